@@ -1,0 +1,223 @@
+"""Behaviour-policy learner: TorchRL SAC on Gymnasium MuJoCo v5, with snapshots and resume.
+
+This produces the behaviour policies of the D4RL protocol: the actor is
+snapshotted every ``snapshot_every`` frames and each snapshot is evaluated;
+``medium`` is later chosen as the first snapshot reaching about one third of
+the final return, ``expert`` is the final actor and ``medium-replay`` replays
+the snapshots up to medium, each for the frames it collected in training.
+
+A run directory holds ``checkpoint.pt`` (everything needed to resume: networks,
+optimisers, replay buffer, frame counter, RNG) and ``snapshots/`` with one
+``step_XXXXXXX.pt`` per snapshot plus ``index.json`` (steps, evaluation
+returns, and the frames each snapshot collected). A killed run restarted with
+the same arguments resumes from its last checkpoint.
+
+Example (tiny; the real budget is ~1M frames):
+    >>> from torchrl_bies.behavior.sac import SACConfig, train_sac
+    >>> cfg = SACConfig(env="hopper", total_frames=2000, init_random_frames=1000,
+    ...                 frames_per_batch=500, snapshot_every=1000, checkpoint_every=1000,
+    ...                 eval_episodes=1)
+    >>> index = train_sac(cfg, "/tmp/sac_doc_run")  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import MLP, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate
+from tqdm.auto import tqdm
+
+from torchrl_bies.behavior.actor import ActorSpec, make_actor, save_snapshot, write_json
+from torchrl_bies.data.registry import gym_id
+
+__all__ = ["SACConfig", "train_sac", "make_gym_env", "read_index"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class SACConfig:
+    """SAC hyperparameters (TorchRL sota-implementations defaults) and run budget."""
+
+    env: str = "hopper"  # short env name (hopper, halfcheetah, walker2d)
+    seed: int = 0
+    total_frames: int = 1_000_000  # environment steps
+    init_random_frames: int = 5_000  # uniform-random warm-up steps
+    frames_per_batch: int = 1_000  # collector batch; utd_ratio updates per frame follow it
+    utd_ratio: float = 1.0  # gradient updates per collected frame
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    lr: float = 3e-4
+    gamma: float = 0.99
+    tau: float = 0.005
+    hidden: tuple[int, ...] = (256, 256)
+    snapshot_every: int = 10_000  # frames between actor snapshots
+    checkpoint_every: int = 25_000  # frames between resumable checkpoints
+    eval_episodes: int = 5  # stochastic-policy episodes per snapshot evaluation
+    threads: int = 1
+
+
+def make_gym_env(env: str, seed: int | None = None) -> TransformedEnv:
+    """The TorchRL env used for behaviour training: ``GymEnv(<v5 id>)`` in float32."""
+    base = GymEnv(gym_id(env), device="cpu")
+    out = TransformedEnv(base, DoubleToFloat())
+    if seed is not None:
+        out.set_seed(seed)
+    return out
+
+
+def _make_qvalue(obs_dim: int, act_dim: int, hidden) -> ValueOperator:
+    net = MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=list(hidden),
+              activation_class=nn.ReLU)
+    return ValueOperator(net, in_keys=["observation", "action"])
+
+
+def read_index(run_dir: str | Path) -> dict:
+    """Reads ``snapshots/index.json`` of a behaviour run."""
+    path = Path(run_dir) / "snapshots" / "index.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no snapshot index at {path}")
+    return json.loads(path.read_text())
+
+
+@torch.no_grad()
+def evaluate_actor(actor: TensorDictModule, env: TransformedEnv, episodes: int,
+                   exploration: ExplorationType) -> list[float]:
+    """Undiscounted returns of ``episodes`` episodes (max 1000 steps each)."""
+    returns = []
+    with set_exploration_type(exploration):
+        for _ in range(episodes):
+            td = env.rollout(1000, actor, break_when_any_done=True)
+            returns.append(float(td["next", "reward"].sum()))
+    return returns
+
+
+def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dict:
+    """Trains (or resumes) a SAC behaviour learner; returns the snapshot index.
+
+    Args:
+        cfg: the configuration; a resumed run must use the same one.
+        run_dir: run directory (created; holds checkpoint and snapshots).
+        progress: show a tqdm bar.
+    """
+    torch.set_num_threads(cfg.threads)
+    run_dir = Path(run_dir)
+    snap_dir = run_dir / "snapshots"
+    snap_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path = run_dir / "checkpoint.pt"
+
+    torch.manual_seed(cfg.seed)
+    env = make_gym_env(cfg.env, cfg.seed)
+    eval_env = make_gym_env(cfg.env, cfg.seed + 10_000)
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    act_spec = env.action_spec
+    spec = ActorSpec(obs_dim=obs_dim, act_dim=act_spec.shape[-1],
+                     low=act_spec.space.low.tolist(), high=act_spec.space.high.tolist(),
+                     hidden=tuple(cfg.hidden))
+    actor = make_actor(spec)
+    qvalue = _make_qvalue(obs_dim, spec.act_dim, cfg.hidden)
+    # lazy init
+    with torch.no_grad():
+        td0 = env.reset()
+        actor(td0)
+        qvalue(td0)
+
+    loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2",
+                   delay_qvalue=True, alpha_init=1.0, action_spec=act_spec)
+    loss.make_value_estimator(gamma=cfg.gamma)
+    target = SoftUpdate(loss, tau=cfg.tau)
+    opt_actor = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=cfg.lr)
+    opt_q = torch.optim.Adam(loss.qvalue_network_params.flatten_keys().values(), lr=cfg.lr)
+    opt_alpha = torch.optim.Adam([loss.log_alpha], lr=cfg.lr)
+    rb = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size),
+                                batch_size=cfg.batch_size)
+
+    frames = 0
+    index = {"env": cfg.env, "gym_id": gym_id(cfg.env), "config": dataclasses.asdict(cfg),
+             "init_random_frames": cfg.init_random_frames, "snapshots": []}
+    if ckpt_path.is_file():
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        loss.load_state_dict(state["loss"])
+        opt_actor.load_state_dict(state["opt_actor"])
+        opt_q.load_state_dict(state["opt_q"])
+        opt_alpha.load_state_dict(state["opt_alpha"])
+        rb.extend(state["buffer"])
+        frames = state["frames"]
+        index = state["index"]
+        index["config"] = dataclasses.asdict(cfg)
+        torch.set_rng_state(state["torch_rng"])
+        log.info("resumed %s at %d frames", run_dir, frames)
+    if frames >= cfg.total_frames:
+        return index
+
+    def snapshot(step: int) -> None:
+        name = f"step_{step:07d}.pt"
+        save_snapshot(actor, spec, snap_dir / name)
+        rets = evaluate_actor(actor, eval_env, cfg.eval_episodes, ExplorationType.RANDOM)
+        det = evaluate_actor(actor, eval_env, max(1, cfg.eval_episodes // 2),
+                             ExplorationType.DETERMINISTIC)
+        index["snapshots"].append({
+            "step": step, "file": name,
+            "return_mean": float(torch.tensor(rets).mean()),
+            "return_std": float(torch.tensor(rets).std()) if len(rets) > 1 else 0.0,
+            "deterministic_return_mean": float(torch.tensor(det).mean()),
+            "frames": cfg.snapshot_every,
+            "wall_time": time.time(),
+        })
+        write_json(index, snap_dir / "index.json")
+
+    def checkpoint() -> None:
+        state = {"loss": loss.state_dict(), "opt_actor": opt_actor.state_dict(),
+                 "opt_q": opt_q.state_dict(), "opt_alpha": opt_alpha.state_dict(),
+                 "buffer": rb[:len(rb)] if len(rb) else None, "frames": frames,
+                 "index": index, "torch_rng": torch.get_rng_state()}
+        tmp = ckpt_path.with_name("checkpoint.pt.tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, ckpt_path)
+
+    if frames == 0:
+        snapshot(0)
+    collector = Collector(
+        env, actor, frames_per_batch=cfg.frames_per_batch,
+        total_frames=cfg.total_frames - frames,
+        init_random_frames=max(0, cfg.init_random_frames - frames),
+        device="cpu",
+    )
+    bar = tqdm(total=cfg.total_frames, initial=frames, disable=not progress,
+               desc=f"SAC {cfg.env}", unit="frame", smoothing=0.05)
+    updates_per_batch = int(cfg.frames_per_batch * cfg.utd_ratio)
+    for batch in collector:
+        batch = batch.reshape(-1)
+        rb.extend(batch)
+        frames += batch.numel()
+        if frames >= cfg.init_random_frames:
+            for _ in range(updates_per_batch):
+                sample = rb.sample()
+                out = loss(sample)
+                opt_q.zero_grad(); opt_actor.zero_grad(); opt_alpha.zero_grad()
+                (out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"]).backward()
+                opt_q.step(); opt_actor.step(); opt_alpha.step()
+                target.step()
+        collector.update_policy_weights_()
+        bar.update(batch.numel())
+        if frames % cfg.snapshot_every == 0:
+            snapshot(frames)
+            bar.set_postfix(eval_return=index["snapshots"][-1]["return_mean"])
+        if frames % cfg.checkpoint_every == 0 or frames >= cfg.total_frames:
+            checkpoint()
+    bar.close()
+    collector.shutdown()
+    return index
+

@@ -1,0 +1,144 @@
+"""Vectorised, deterministic collection of behaviour episodes in Gymnasium MuJoCo v5.
+
+``collect_episodes`` steps ``num_envs`` real environments side by side, asks the
+behaviour for all their actions in one batched call, and returns complete
+episodes in Minari's layout (``observations`` has one more row than the other
+fields). It stops at exactly ``num_steps`` transitions; episodes still running
+then are closed as truncated (their last next-observation is real).
+
+Determinism: every episode is reset with its own seed ``seed * 1_000_003 + k``
+(k counts episodes in start order), uniform actions come from a NumPy
+generator seeded with ``seed`` and policy sampling from a forked torch RNG
+seeded with ``seed``; the result does not depend on the global RNG state.
+
+Example:
+    >>> eps = collect_episodes("hopper", RandomBehavior(), num_steps=50, seed=0, num_envs=4)
+    >>> sum(len(e["actions"]) for e in eps)
+    50
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tqdm.auto import tqdm
+
+from torchrl_bies.data.registry import gym_id
+
+__all__ = ["RandomBehavior", "PolicyBehavior", "collect_episodes", "EPISODE_SEED_STRIDE"]
+
+EPISODE_SEED_STRIDE = 1_000_003
+
+
+class RandomBehavior:
+    """Uniform actions within the action bounds (D4RL's and Minari's ``random``)."""
+
+    name = "random"
+
+    def __call__(self, obs: np.ndarray, space: gym.spaces.Box, rng: np.random.Generator) -> np.ndarray:
+        return rng.uniform(space.low, space.high, size=(obs.shape[0], *space.shape)).astype(np.float32)
+
+
+@dataclasses.dataclass
+class PolicyBehavior:
+    """A TorchRL actor queried in batch; stochastic (``RANDOM``) by default, as in training."""
+
+    actor: torch.nn.Module
+    exploration: ExplorationType = ExplorationType.RANDOM
+    name: str = "policy"
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray, space: gym.spaces.Box, rng: np.random.Generator) -> np.ndarray:
+        td = TensorDict(observation=torch.as_tensor(obs, dtype=torch.float32), batch_size=[obs.shape[0]])
+        with set_exploration_type(self.exploration):
+            action = self.actor(td)["action"]
+        return action.numpy().clip(space.low, space.high)
+
+
+def _new_episode(obs: np.ndarray, seed: int) -> dict:
+    return {"seed": seed, "observations": [obs], "actions": [], "rewards": [],
+            "terminations": [], "truncations": []}
+
+
+def _close(ep: dict) -> dict:
+    return {
+        "seed": ep["seed"],
+        "observations": np.asarray(ep["observations"], dtype=np.float32),
+        "actions": np.asarray(ep["actions"], dtype=np.float32),
+        "rewards": np.asarray(ep["rewards"], dtype=np.float32),
+        "terminations": np.asarray(ep["terminations"], dtype=bool),
+        "truncations": np.asarray(ep["truncations"], dtype=bool),
+    }
+
+
+def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs: int = 32,
+                     first_episode: int = 0, progress: bool = True, desc: str | None = None) -> list[dict]:
+    """Collects exactly ``num_steps`` transitions of ``behavior`` in ``env``.
+
+    Args:
+        env: short env name (``hopper``, ``halfcheetah``, ``walker2d``).
+        behavior: ``RandomBehavior()`` or ``PolicyBehavior(actor)``.
+        num_steps: transitions to collect.
+        seed: base seed (episode resets, uniform actions, policy sampling).
+        num_envs: environments stepped side by side.
+        first_episode: index of the first episode (for seeds continuing across calls).
+        progress: show a tqdm bar.
+        desc: the bar's label.
+
+    Returns:
+        Episodes in start order, each a dict of NumPy arrays in Minari's layout
+        plus its reset ``seed``.
+    """
+    if num_steps <= 0:
+        raise ValueError(f"num_steps must be positive, got {num_steps}")
+    num_envs = min(num_envs, num_steps)
+    envs = [gym.make(gym_id(env)) for _ in range(num_envs)]
+    space = envs[0].action_space
+    rng = np.random.default_rng(seed)
+    next_episode = first_episode
+    running, done_eps = [], []
+    for e in envs:
+        ep_seed = seed * EPISODE_SEED_STRIDE + next_episode
+        obs, _ = e.reset(seed=ep_seed)
+        e.action_space.seed(ep_seed)
+        running.append((next_episode, _new_episode(obs, ep_seed)))
+        next_episode += 1
+    steps = 0
+    bar = tqdm(total=num_steps, disable=not progress, desc=desc or f"{env} {behavior.name}",
+               unit="step", smoothing=0.05)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        while steps < num_steps:
+            active = min(num_envs, num_steps - steps)
+            obs = np.stack([running[i][1]["observations"][-1] for i in range(active)])
+            actions = behavior(obs, space, rng)
+            for i in range(active):
+                e = envs[i]
+                o, r, term, trunc, _ = e.step(actions[i])
+                ep = running[i][1]
+                ep["actions"].append(actions[i])
+                ep["rewards"].append(r)
+                ep["terminations"].append(term)
+                ep["truncations"].append(trunc)
+                ep["observations"].append(o)
+                if term or trunc:
+                    done_eps.append((running[i][0], _close(ep)))
+                    ep_seed = seed * EPISODE_SEED_STRIDE + next_episode
+                    obs0, _ = e.reset(seed=ep_seed)
+                    running[i] = (next_episode, _new_episode(obs0, ep_seed))
+                    next_episode += 1
+            steps += active
+            bar.update(active)
+    bar.close()
+    for k, ep in running:
+        if ep["actions"]:
+            ep["truncations"][-1] = True
+            done_eps.append((k, _close(ep)))
+    for e in envs:
+        e.close()
+    done_eps.sort(key=lambda x: x[0])
+    return [ep for _, ep in done_eps]

@@ -1,0 +1,145 @@
+"""D4RL-protocol datasets generated from the shipped behaviour snapshots, as Minari datasets.
+
+Levels (per env):
+
+- ``random``: uniform actions, ``num_steps`` (1M) transitions;
+- ``medium``: the medium snapshot (first at ~1/3 of the expert's return), 1M;
+- ``expert``: the final snapshot, 1M;
+- ``medium-replay``: the behaviour learner's own history up to medium, regenerated
+  by replaying each snapshot for the frames it collected in training
+  (uniform actions for the warm-up);
+- ``medium-expert``: medium + expert (2M); ``mixed``: random + medium + expert
+  (3M, the paper's definition). Composite levels reuse their generated parts.
+
+Policies act stochastically (their TanhNormal is sampled), as during training.
+Datasets go to ``<data root>/minari/torchrl_bies/<env>/<level>[-seed<k>]-v0`` and are
+written atomically. A dataset that exists is not generated again.
+
+Example:
+    >>> path = generate_dataset("hopper", "random", num_steps=2000, root="/tmp/tb_doc")  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import torch
+
+from torchrl_bies.behavior.actor import load_snapshot
+from torchrl_bies.behavior.snapshots import read_package_index
+from torchrl_bies.data.collect import PolicyBehavior, RandomBehavior, collect_episodes
+from torchrl_bies.data.minari_io import minari_dataset_path, read_minari_dataset, write_minari_dataset
+from torchrl_bies.data.registry import COMPOSITE_LEVELS, D4RL_REF_SCORES, check_env, check_level
+from torchrl_bies.data.root import data_root
+
+__all__ = ["generate_dataset", "generated_dataset_id", "generated_dataset_path", "DEFAULT_STEPS"]
+
+log = logging.getLogger(__name__)
+
+#: transitions per base level, as D4RL
+DEFAULT_STEPS = 1_000_000
+#: fixed seed offsets per level, so that levels never share episode seeds
+_LEVEL_SEED = {"random": 0, "medium": 1, "expert": 2, "medium-replay": 3}
+
+
+def generated_dataset_id(env: str, level: str, seed: int = 0, num_steps: int = DEFAULT_STEPS) -> str:
+    """Minari id of a generated dataset; non-default seed or size is part of the name."""
+    name = level
+    if seed:
+        name += f"-seed{seed}"
+    if num_steps != DEFAULT_STEPS:
+        name += f"-n{num_steps}"
+    return f"torchrl_bies/{check_env(env)}/{check_level(level)}{name[len(level):]}-v0"
+
+
+def generated_dataset_path(env: str, level: str, seed: int = 0, num_steps: int = DEFAULT_STEPS,
+                           root: str | Path | None = None) -> Path:
+    """Folder of a generated dataset under the data root."""
+    return minari_dataset_path(generated_dataset_id(env, level, seed, num_steps),
+                               data_root(root) / "minari")
+
+
+def _is_complete(path: Path) -> bool:
+    return (path / "data" / "metadata.json").is_file()
+
+
+def _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress):
+    level_seed = seed * 10 + _LEVEL_SEED[level]
+    if level == "random":
+        return collect_episodes(env, RandomBehavior(), num_steps, level_seed, num_envs,
+                                progress=progress, desc=f"{env}-{level}")
+    index, folder = read_package_index(env, snapshot_dir)
+    if level in ("medium", "expert"):
+        actor, _ = load_snapshot(folder / index[level]["file"])
+        return collect_episodes(env, PolicyBehavior(actor, name=level), num_steps, level_seed,
+                                num_envs, progress=progress, desc=f"{env}-{level}")
+    # medium-replay: the learner's own history up to medium, scaled to num_steps if smaller
+    segments = index["replay_segments"]
+    total = sum(s["frames"] for s in segments)
+    scale = min(1.0, num_steps / total)
+    episodes, first = [], 0
+    for k, seg in enumerate(segments):
+        frames = max(1, round(seg["frames"] * scale))
+        if seg["policy"] == "random":
+            behavior = RandomBehavior()
+        else:
+            actor, _ = load_snapshot(folder / seg["policy"])
+            behavior = PolicyBehavior(actor, name=seg["policy"])
+        eps = collect_episodes(env, behavior, frames, level_seed, num_envs, first_episode=first,
+                               progress=progress, desc=f"{env}-{level} {k + 1}/{len(segments)}")
+        first += len(eps) + num_envs  # leave room: episode seeds never repeat across segments
+        episodes.extend(eps)
+    return episodes
+
+
+def generate_dataset(env: str, level: str, seed: int = 0, num_steps: int = DEFAULT_STEPS,
+                     root: str | Path | None = None, num_envs: int = 32,
+                     snapshot_dir: str | Path | None = None, overwrite: bool = False,
+                     progress: bool = True) -> Path:
+    """Generates (or finds) a dataset and returns its Minari folder.
+
+    Args:
+        env: ``hopper``, ``halfcheetah`` or ``walker2d``.
+        level: one of :data:`~torchrl_bies.data.registry.LEVELS`.
+        seed: generation seed; the same seed gives the same dataset.
+        num_steps: transitions per base level (composites sum their parts);
+            ``medium-replay`` keeps its recorded size, or is scaled down to ``num_steps``.
+        root: data root (default :func:`~torchrl_bies.data.root.data_root`).
+        num_envs: simulators stepped side by side.
+        snapshot_dir: behaviour snapshots to use (default: those shipped in the package).
+        overwrite: regenerate even if the dataset exists.
+        progress: show progress bars.
+    """
+    check_env(env)
+    check_level(level)
+    path = generated_dataset_path(env, level, seed, num_steps, root)
+    if _is_complete(path) and not overwrite:
+        return path
+    if level in COMPOSITE_LEVELS:
+        parts = [generate_dataset(env, part, seed, num_steps, root, num_envs, snapshot_dir,
+                                  progress=progress) for part in COMPOSITE_LEVELS[level]]
+        episodes = []
+        for part in parts:
+            td = read_minari_dataset(part)
+            episodes.extend(_tensordict_episodes(td))
+        description = f"{level} = " + " + ".join(COMPOSITE_LEVELS[level])
+    else:
+        episodes = _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress)
+        description = f"{env} {level}: D4RL protocol on Gymnasium MuJoCo v5, generated by torchrl_bies"
+    log.info("writing %s (%d episodes)", path, len(episodes))
+    return write_minari_dataset(generated_dataset_id(env, level, seed, num_steps), episodes,
+                                data_root(root) / "minari", env, D4RL_REF_SCORES[env], description)
+
+
+def _tensordict_episodes(td):
+    """Splits a flat transition TensorDict back into Minari-style episodes."""
+    ep = td["episode"]
+    bounds = (torch.nonzero(ep[1:] != ep[:-1]).squeeze(-1) + 1).tolist()
+    for s, e in zip([0, *bounds], [*bounds, len(ep)]):
+        part = td[s:e]
+        yield {"observations": torch.cat([part["observation"], part["next", "observation"][-1:]]).numpy(),
+               "actions": part["action"].numpy(),
+               "rewards": part["next", "reward"].squeeze(-1).numpy(),
+               "terminations": part["next", "terminated"].squeeze(-1).numpy(),
+               "truncations": part["next", "truncated"].squeeze(-1).numpy(),
+               "seed": None}
