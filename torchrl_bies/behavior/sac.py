@@ -193,7 +193,7 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
         env, actor, frames_per_batch=cfg.frames_per_batch,
         total_frames=cfg.total_frames - frames,
         init_random_frames=max(0, cfg.init_random_frames - frames),
-        device="cpu",
+        device="cpu", auto_register_policy_transforms=False,
     )
     bar = tqdm(total=cfg.total_frames, initial=frames, disable=not progress,
                desc=f"SAC {cfg.env}", unit="frame", smoothing=0.05)

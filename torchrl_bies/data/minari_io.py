@@ -94,10 +94,10 @@ def write_minari_dataset(dataset_id: str, episodes: list[dict], root: str | Path
     try:
         with _minari_root(tmp_root):
             minari.create_dataset_from_buffers(
-                dataset_id=dataset_id, buffer=buffers, env=gym_id(env),
+                dataset_id=dataset_id, buffer=buffers, env=gym_id(env), eval_env=gym_id(env),
                 action_space=gym_env.action_space, observation_space=gym_env.observation_space,
                 algorithm_name=algorithm_name, ref_min_score=float(ref_scores[0]),
-                ref_max_score=float(ref_scores[1]), description=description or None,
+                ref_max_score=float(ref_scores[1]), description=description or dataset_id,
                 author="torchrl_bies", author_email="torchrl_bies@users.noreply.github.com",
                 code_permalink="https://github.com/torchrl-bies/torchrl_bies",
             )
@@ -165,6 +165,7 @@ def read_minari_dataset(path: str | Path) -> TensorDict:
         raise FileNotFoundError(f"no Minari dataset at {path} (missing data/metadata.json)")
     try:
         ds = minari.MinariDataset(data)
-    except Exception as err:  # noqa: BLE001 - Minari raises many types for a bad folder
-        raise ValueError(f"corrupt Minari dataset at {path}: {err}") from err
-    return episodes_to_tensordict(ds.iterate_episodes())
+        episodes = list(ds.iterate_episodes())
+    except Exception as err:  # noqa: BLE001 - Minari and h5py raise many types for a bad folder
+        raise ValueError(f"corrupt Minari dataset at {path}: {type(err).__name__}: {err}") from err
+    return episodes_to_tensordict(episodes)
