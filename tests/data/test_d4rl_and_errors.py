@@ -137,3 +137,28 @@ def test_minari_source_without_dataset_names_the_id(root, monkeypatch, tmp_path)
     monkeypatch.setattr(minari, "load_dataset", offline)
     with pytest.raises(OfflineDataError, match="could not load Minari dataset 'mujoco/hopper/medium-v0'"):
         load_offline_data("hopper", "medium", source="minari", root=root)
+
+
+def test_d4rl_experience_replay_zeroed_rows_dropped(root):
+    """``D4RLExperienceReplay`` reads TorchRL's memmap cache; its zeroed done rows must not survive."""
+    from tensordict import TensorDict
+
+    n = 12
+    g = torch.Generator().manual_seed(0)
+    done = torch.zeros(n, 1, dtype=torch.bool)
+    done[[4, 9]] = True
+    nxt = torch.randn(n, 11, generator=g)
+    nxt[done.squeeze(-1)] = 0  # what TorchRL does to every done row
+    td = TensorDict({
+        "observation": torch.randn(n, 11, generator=g), "action": torch.randn(n, 3, generator=g),
+        "next": {"observation": nxt, "reward": torch.randn(n, 1, generator=g),
+                 "terminated": done.clone(), "truncated": torch.zeros(n, 1, dtype=torch.bool),
+                 "done": done.clone()},
+    }, batch_size=[n])
+    td.memmap(root / "d4rl" / "hopper-medium-v2")
+    data = load_offline_data("hopper", "medium", source="d4rl", root=root, progress=False)
+    assert len(data) == n - 2 and data.dropped["not_real_next"] == 2
+    assert (data.data["next", "observation"].abs().sum(-1) > 0).all()
+    keep = ~done.squeeze(-1)
+    np.testing.assert_array_equal(data.data["observation"].numpy(), td["observation"][keep].numpy())
+    assert data.stats.num_episodes == 3

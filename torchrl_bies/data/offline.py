@@ -177,7 +177,8 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
         return _Source(dataset_id or path.stem, path, lambda: read_d4rl_hdf5(path),
                        D4RL_REF_SCORES[env], "d4rl")
     dataset_id = dataset_id or f"{env}-{level}-v2"
-    return _Source(dataset_id, None, lambda: load_d4rl_replay(dataset_id, root=data_root(root) / "d4rl"),
+    d4rl_root = data_root(root) / "d4rl"
+    return _Source(dataset_id, d4rl_root / dataset_id, lambda: load_d4rl_replay(dataset_id, root=d4rl_root),
                    D4RL_REF_SCORES[env], "d4rl")
 
 
@@ -228,7 +229,8 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
         raise ValueError(f"unknown nonfinite mode {nonfinite!r}; valid choices: {', '.join(NONFINITE)}")
     src = _resolve(env, level, source, dataset_id, path, seed, num_steps, root, generate, snapshot_dir,
                    progress)
-    fingerprint = json.dumps({"source": _fingerprint(src.path) if src.path else src.dataset_id,
+    fingerprint = json.dumps({"source": _fingerprint(src.path) if src.path and src.path.exists()
+                              else src.dataset_id,
                               "nonfinite": nonfinite})
     folder = data_root(root) / "buffers" / source / src.dataset_id.replace("/", "__")
     cached = (folder / "fingerprint.txt").is_file() and \
