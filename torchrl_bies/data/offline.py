@@ -95,6 +95,7 @@ class OfflineData:
     source: str
     dataset_id: str
     dropped: dict[str, int]
+    fingerprint: str = ""  # changes whenever the source data or its loading options change
 
     @property
     def data(self) -> TensorDict:
@@ -250,7 +251,7 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
     )
     dropped = {k: int(v) for k, v in extra["dropped"].items()}
     return OfflineData(buffer=buffer, stats=stats, env=env, level=level, source=source,
-                       dataset_id=src.dataset_id, dropped=dropped)
+                       dataset_id=src.dataset_id, dropped=dropped, fingerprint=fingerprint)
 
 
 def _build(src: _Source, nonfinite: str, folder: Path, fingerprint: str):

@@ -17,6 +17,7 @@ __all__ = [
     "check_env",
     "check_level",
     "normalized_score",
+    "action_bounds",
 ]
 
 #: short name -> Gymnasium MuJoCo v5 id
@@ -60,6 +61,14 @@ def check_level(level: str) -> str:
 def gym_id(env: str) -> str:
     """Gymnasium id of a short env name (``hopper`` -> ``Hopper-v5``)."""
     return ENVS[check_env(env)]
+
+
+def action_bounds(env: str) -> tuple[list[float], list[float]]:
+    """``(low, high)`` of the env's action space."""
+    import gymnasium as gym
+
+    space = gym.spec(gym_id(env)).make().action_space
+    return space.low.tolist(), space.high.tolist()
 
 
 def normalized_score(env: str, ret, ref: tuple[float, float] | None = None):

@@ -1,0 +1,22 @@
+"""``make_smdp_env``: an :class:`SMDPEnv` for a dataset and its trained ensemble.
+
+Example:
+    >>> env = make_smdp_env(model, data, batch_size=[64])  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+from torchrl_bies.data.offline import OfflineData
+from torchrl_bies.data.registry import action_bounds
+from torchrl_bies.envs.smdp import SMDPEnv
+from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.termination import get_termination_fn
+
+__all__ = ["make_smdp_env"]
+
+
+def make_smdp_env(model: GaussianEnsemble, data: OfflineData, *, batch_size=None, device="cpu",
+                  next_state: str = "sample", penalty: bool = True, seed: int | None = None) -> SMDPEnv:
+    """The S-MDP of ``data``'s task: ρ₀ from the dataset, the task's termination and action bounds."""
+    low, high = action_bounds(data.env)
+    return SMDPEnv(model.to(device), data.stats.init_states, get_termination_fn(data.env), low, high,
+                   next_state=next_state, penalty=penalty, device=device, batch_size=batch_size, seed=seed)

@@ -1,0 +1,193 @@
+"""``SMDPEnv``: the learned S-MDP as a TorchRL ``ModelBasedEnvBase``.
+
+One step runs the ensemble on ``(observation, action)`` for every row at once
+and writes, under ``"next"``:
+
+- ``observation``: ``s + Δs`` from one uniformly drawn elite's Gaussian per row
+  (``next_state="sample"``, MOPO) or the elite mean (``next_state="mean"``);
+- ``reward``: r̂, the elite-mean predicted reward;
+- ``q``: the ensemble disagreement ``−max_{i,j} ||μ_i − μ_j||²`` over the elites'
+  predicted means of ``[Δs, r]`` (the paper's uncertainty signal, ``q ≤ 0``);
+- ``u`` (``penalty=True``): MOPO's penalty ``max_i ||σ_i||₂`` over the elites;
+- ``terminated`` from the task's termination function (non-finite predictions
+  terminate; their next observation is replaced by the current one so the
+  numbers stay finite), ``truncated`` (always false: horizons are the caller's),
+  ``done``.
+
+Reset draws start states from ρ₀ (``init_states``, e.g. the dataset's episode
+starts) for the rows being reset, or keeps the ``observation`` of a tensordict
+passed to ``reset`` (branched rollouts from dataset states, as MOPO).
+
+Example:
+    >>> import torch
+    >>> from torchrl_bies.models.ensemble import GaussianEnsemble
+    >>> from torchrl_bies.models.termination import hopper
+    >>> model = GaussianEnsemble(11, 3, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0., 0.))
+    >>> env = SMDPEnv(model, init_states=torch.zeros(10, 11) + torch.tensor([1.25] + [0.] * 10),
+    ...               termination_fn=hopper, action_low=-1.0, action_high=1.0, batch_size=[4])
+    >>> td = env.rollout(5, break_when_any_done=False)
+    >>> td["next", "q"].shape
+    torch.Size([4, 5, 1])
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs.model_based import ModelBasedEnvBase
+
+from torchrl_bies.models.ensemble import GaussianEnsemble
+
+__all__ = ["SMDPEnv", "SMDPWorldModel", "NEXT_STATE_MODES"]
+
+NEXT_STATE_MODES = ("sample", "mean")
+
+
+class SMDPWorldModel(nn.Module):
+    """The S-MDP transition on tensors: ``(s, a) -> (s', r̂, q, u, terminated)`` for a batch.
+
+    Args:
+        ensemble: the trained :class:`GaussianEnsemble`.
+        termination_fn: ``fn(obs, action, next_obs) -> [..., 1] bool``.
+        next_state: ``"sample"`` (a random elite's Gaussian per row) or ``"mean"`` (elite mean).
+        penalty: also return MOPO's ``u``.
+    """
+
+    def __init__(self, ensemble: GaussianEnsemble, termination_fn: Callable, next_state: str = "sample",
+                 penalty: bool = True):
+        super().__init__()
+        if next_state not in NEXT_STATE_MODES:
+            raise ValueError(f"unknown next_state {next_state!r}; valid choices: {', '.join(NEXT_STATE_MODES)}")
+        self.ensemble = ensemble
+        self.termination_fn = termination_fn
+        self.next_state = next_state
+        self.penalty = penalty
+        self.generator: torch.Generator | None = None
+        self.grad = False  # the S-MDP is a simulator: no autograd graph unless asked for
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor):
+        with torch.set_grad_enabled(self.grad and torch.is_grad_enabled()):
+            return self._forward(obs, action)
+
+    def _forward(self, obs: torch.Tensor, action: torch.Tensor):
+        batch_shape = obs.shape[:-1]
+        s = obs.reshape(-1, obs.shape[-1])
+        a = action.reshape(-1, action.shape[-1])
+        mean, logvar = self.ensemble(s, a)  # [E, B, D]
+        elites = self.ensemble.elites
+        mean, logvar = mean[elites], logvar[elites]  # [K, B, D]
+        K, B, _ = mean.shape
+        reward = mean[..., -1].mean(0)
+        mu = mean.transpose(0, 1)  # [B, K, D]
+        sq = mu.pow(2).sum(-1)
+        dist = sq.unsqueeze(-1) + sq.unsqueeze(-2) - 2 * torch.bmm(mu, mu.transpose(1, 2))
+        q = -dist.flatten(1).amax(-1).clamp_min(0)
+        std = torch.exp(0.5 * logvar)
+        if self.next_state == "sample":
+            pick = torch.randint(K, (B,), device=s.device, generator=self.generator)
+            rows = torch.arange(B, device=s.device)
+            noise = torch.randn(B, mean.shape[-1], device=s.device, generator=self.generator)
+            delta = mean[pick, rows] + std[pick, rows] * noise
+        else:
+            delta = mean.mean(0)
+        next_obs = s + delta[..., :-1]
+        terminated = self.termination_fn(s, a, next_obs).reshape(B, 1)
+        finite = torch.isfinite(next_obs).all(-1, keepdim=True) & torch.isfinite(reward).unsqueeze(-1)
+        next_obs = torch.where(finite, next_obs, s)
+        reward = torch.where(finite.squeeze(-1), reward, torch.zeros_like(reward))
+        terminated = terminated | ~finite
+        out = [next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1),
+               q.reshape(*batch_shape, 1), terminated.reshape(*batch_shape, 1)]
+        if self.penalty:
+            u = std.norm(dim=-1).amax(0)
+            out.append(u.reshape(*batch_shape, 1))
+        return tuple(out)
+
+
+class SMDPEnv(ModelBasedEnvBase):
+    """The S-MDP of a trained ensemble as a TorchRL env.
+
+    Args:
+        ensemble: the trained :class:`GaussianEnsemble`.
+        init_states: ρ₀, start states ``[N, obs_dim]`` drawn uniformly at reset.
+        termination_fn: ``fn(obs, action, next_obs) -> terminated``; see
+            :mod:`torchrl_bies.models.termination`.
+        action_low: lower action bound (scalar or ``[act_dim]``).
+        action_high: upper action bound.
+
+    Keyword Args:
+        next_state: ``"sample"`` (default) or ``"mean"``.
+        penalty: emit MOPO's penalty ``u`` (default ``True``).
+        q_key: key of the disagreement signal (default ``"q"``).
+        u_key: key of the penalty (default ``"u"``).
+        device: where the env and the ensemble live.
+        batch_size: the env batch size (``[]`` by default; a reset tensordict may bring its own).
+        seed: seed of the env's own generator (start states, elite choice, Gaussian noise).
+    """
+
+    def __init__(self, ensemble: GaussianEnsemble, init_states: torch.Tensor, termination_fn: Callable,
+                 action_low, action_high, *, next_state: str = "sample", penalty: bool = True,
+                 q_key: str = "q", u_key: str = "u", device="cpu", batch_size=None, seed: int | None = None):
+        world = SMDPWorldModel(ensemble, termination_fn, next_state, penalty)
+        out_keys = ["observation", "reward", q_key, "terminated"] + ([u_key] if penalty else [])
+        module = TensorDictModule(world, in_keys=["observation", "action"], out_keys=out_keys)
+        super().__init__(module, device=device, batch_size=torch.Size(batch_size or []))
+        self.q_key, self.u_key, self.penalty = q_key, u_key, penalty
+        obs_dim, act_dim = ensemble.obs_dim, ensemble.act_dim
+        self.init_states = init_states.to(self.device, torch.float32)
+        if self.init_states.ndim != 2 or self.init_states.shape[-1] != obs_dim:
+            raise ValueError(f"init_states must be [N, {obs_dim}], got {list(self.init_states.shape)}")
+        bs = self.batch_size
+        obs_spec = {"observation": Unbounded(shape=(*bs, obs_dim), device=self.device),
+                    q_key: Unbounded(shape=(*bs, 1), device=self.device)}
+        if penalty:
+            obs_spec[u_key] = Unbounded(shape=(*bs, 1), device=self.device)
+        self.observation_spec = Composite(**obs_spec, shape=bs)
+        low = torch.as_tensor(action_low, dtype=torch.float32).expand(act_dim)
+        high = torch.as_tensor(action_high, dtype=torch.float32).expand(act_dim)
+        self.action_spec = Bounded(low=low.expand(*bs, act_dim), high=high.expand(*bs, act_dim),
+                                   shape=(*bs, act_dim), device=self.device)
+        self.reward_spec = Unbounded(shape=(*bs, 1), device=self.device)
+        flag = Categorical(2, shape=(*bs, 1), dtype=torch.bool, device=self.device)
+        self.done_spec = Composite(done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=bs)
+        self._generator = torch.Generator(device=self.device)
+        self._generator.manual_seed(seed if seed is not None else torch.seed() % (2**63))
+        world.generator = self._generator
+
+    @property
+    def world(self) -> SMDPWorldModel:
+        return self.world_model.module
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._generator.manual_seed(int(seed) if seed is not None else 0)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        out = super()._step(tensordict)
+        out["done"] = out["terminated"].clone()
+        out["truncated"] = torch.zeros_like(out["terminated"])
+        return out
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        batch = tensordict.batch_size if tensordict is not None and tensordict.batch_size else self.batch_size
+        n = int(torch.Size(batch).numel())
+        given = tensordict is not None and "observation" in tensordict.keys() and "_reset" not in tensordict.keys()
+        if given:
+            obs = tensordict["observation"].to(self.device, torch.float32)
+        else:
+            idx = torch.randint(self.init_states.shape[0], (n,), device=self.device, generator=self._generator)
+            obs = self.init_states[idx].reshape(*batch, -1)
+            if tensordict is not None and "_reset" in tensordict.keys() and "observation" in tensordict.keys():
+                mask = tensordict["_reset"].reshape(*batch, 1).to(self.device)
+                obs = torch.where(mask, obs, tensordict["observation"].to(self.device))
+        zeros = torch.zeros(*batch, 1, device=self.device)
+        out = {"observation": obs, self.q_key: zeros,
+               "done": torch.zeros(*batch, 1, dtype=torch.bool, device=self.device),
+               "terminated": torch.zeros(*batch, 1, dtype=torch.bool, device=self.device),
+               "truncated": torch.zeros(*batch, 1, dtype=torch.bool, device=self.device)}
+        if self.penalty:
+            out[self.u_key] = zeros.clone()
+        return TensorDict(out, batch_size=batch, device=self.device)

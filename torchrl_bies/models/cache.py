@@ -1,0 +1,108 @@
+"""Trained S-MDP ensembles on disk: saved once per dataset, seed and configuration, then reused.
+
+A saved model is a plain dict (``state_dict``, configs, training report, the
+dataset statistics BiES needs) loadable with ``torch.load(weights_only=True)``.
+The cache key hashes the dataset fingerprint, the model and training configs
+(seed included), so every algorithm and ablation on one dataset shares one
+S-MDP; changing any of them trains a new one.
+
+Example:
+    >>> from torchrl_bies.data import load_offline_data  # doctest: +SKIP
+    >>> data = load_offline_data("hopper", "medium")  # doctest: +SKIP
+    >>> model, info = fit_or_load_ensemble(data, TrainConfig(seed=0))  # doctest: +SKIP
+    >>> info["cache_hit"]  # doctest: +SKIP
+    False
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+from pathlib import Path
+
+import torch
+
+from torchrl_bies.data.offline import OfflineData
+from torchrl_bies.data.root import data_root
+from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
+from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
+
+__all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path"]
+
+log = logging.getLogger(__name__)
+
+
+def _config_dict(cfg) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg: TrainConfig,
+                        root=None) -> Path:
+    """Where the ensemble trained on ``data`` with these configs is (or will be) saved."""
+    train = _config_dict(train_cfg)
+    train.pop("max_time_s", None)  # a wall-time cap does not define the model...
+    key = json.dumps({"data": data.dataset_id, "fingerprint": data.fingerprint,
+                      "model": _config_dict(model_cfg), "train": train}, sort_keys=True)
+    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+    name = data.dataset_id.replace("/", "__")
+    return data_root(root) / "models" / f"{name}-seed{train_cfg.seed}-{digest}" / "ensemble.pt"
+
+
+def save_ensemble(path: str | Path, model: GaussianEnsemble, info: dict) -> None:
+    """Writes the ensemble and ``info`` (plain Python / tensors) atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {"obs_dim": model.obs_dim, "act_dim": model.act_dim, "config": _config_dict(model.config),
+            "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "info": info}
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+
+
+def load_ensemble(path: str | Path, device=None) -> tuple[GaussianEnsemble, dict]:
+    """Loads a saved ensemble (``weights_only=True``); returns it with its ``info``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no saved ensemble at {path}")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        cfg = dict(blob["config"])
+        model = GaussianEnsemble(blob["obs_dim"], blob["act_dim"], **cfg)
+        model.load_state_dict(blob["state_dict"])
+    except Exception as err:  # noqa: BLE001 - any failure here means an unusable file
+        raise ValueError(f"corrupt saved ensemble {path}: {type(err).__name__}: {err}") from err
+    return model.to(device or "cpu").eval(), blob["info"]
+
+
+def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None,
+                         model_cfg: EnsembleConfig | None = None, device=None, root=None,
+                         progress: bool = True, cache: bool = True) -> tuple[GaussianEnsemble, dict]:
+    """The S-MDP ensemble of ``data``: loaded from the cache, or trained and saved.
+
+    Returns:
+        ``(model, info)`` with ``info`` holding ``cache_hit``, ``path``, the training report
+        (``holdout_mse``, ``elites``, ``epochs``, ``wall_time_s``, ...).
+    """
+    train_cfg = train_cfg or TrainConfig()
+    model_cfg = model_cfg or EnsembleConfig()
+    path = ensemble_cache_path(data, model_cfg, train_cfg, root)
+    if cache and path.is_file():
+        model, info = load_ensemble(path, device)
+        log.info("S-MDP cache hit: %s", path)
+        return model, {**info, "cache_hit": True, "path": str(path)}
+    torch.manual_seed(train_cfg.seed)
+    obs_dim = data.data["observation"].shape[-1]
+    act_dim = data.data["action"].shape[-1]
+    model = GaussianEnsemble(obs_dim, act_dim, **{k: v for k, v in dataclasses.asdict(model_cfg).items()})
+    model.to(device or "cpu")
+    report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress)
+    info = {k: v for k, v in dataclasses.asdict(report).items() if k != "history"}
+    info["history"] = [{"epoch": h["epoch"], "train_loss": h["train_loss"],
+                        "holdout_mse_mean": float(sum(h["holdout_mse"]) / len(h["holdout_mse"]))}
+                       for h in report.history]
+    info.update(dataset_id=data.dataset_id, train_config=_config_dict(train_cfg))
+    if cache:
+        save_ensemble(path, model, info)
+    return model.eval(), {**info, "cache_hit": False, "path": str(path)}

@@ -1,0 +1,175 @@
+"""``GaussianEnsemble``: E Gaussian dynamics models computed together, one batched matmul per layer.
+
+Each member maps a standardised ``(s, a)`` to a diagonal Gaussian over
+``[Δs, r]``. Members are stacked along a leading dimension: a layer holds
+weights ``[E, in, out]`` and runs as ``torch.baddbmm`` on inputs ``[E, B, in]``;
+no Python loop over members. The log-variance is softly bounded by learned
+``max_logvar`` / ``min_logvar`` (PETS/MOPO), regularised by
+``0.01 (Σ max_logvar − Σ min_logvar)``.
+
+Example:
+    >>> import torch
+    >>> model = GaussianEnsemble(obs_dim=11, act_dim=3, num_members=7, hidden=(32, 32))
+    >>> mean, logvar = model(torch.zeros(5, 11), torch.zeros(5, 3))
+    >>> mean.shape, logvar.shape            # [members, batch, obs_dim + 1]
+    (torch.Size([7, 5, 12]), torch.Size([7, 5, 12]))
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+__all__ = ["EnsembleLinear", "GaussianEnsemble", "EnsembleConfig"]
+
+
+@dataclasses.dataclass
+class EnsembleConfig:
+    """Architecture of the ensemble (defaults: MOPO / OfflineRL-Kit / mbrl-lib)."""
+
+    num_members: int = 7
+    num_elites: int = 5
+    hidden: tuple[int, ...] = (200, 200, 200, 200)
+    weight_decay: tuple[float, ...] = (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4)  # one per layer
+    init_max_logvar: float = 0.5
+    init_min_logvar: float = -10.0
+    logvar_bound_coef: float = 0.01
+
+    def __post_init__(self):
+        self.hidden = tuple(self.hidden)
+        self.weight_decay = tuple(self.weight_decay)
+        if len(self.weight_decay) != len(self.hidden) + 1:
+            raise ValueError(f"weight_decay needs one entry per layer ({len(self.hidden) + 1}), "
+                             f"got {len(self.weight_decay)}")
+        if not 0 < self.num_elites <= self.num_members:
+            raise ValueError(f"num_elites must be in 1..num_members={self.num_members}, got {self.num_elites}")
+
+
+class EnsembleLinear(nn.Module):
+    """``E`` independent linear layers applied as one batched matmul.
+
+    Args:
+        num_members: ensemble size E.
+        in_features: input size.
+        out_features: output size.
+
+    Input ``[E, B, in]`` -> output ``[E, B, out]``.
+    """
+
+    def __init__(self, num_members: int, in_features: int, out_features: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(num_members, in_features, out_features))
+        self.bias = nn.Parameter(torch.zeros(num_members, 1, out_features))
+        # truncated-normal init with std 1 / (2 sqrt(in)), as PETS/MBPO
+        nn.init.trunc_normal_(self.weight, std=1 / (2 * math.sqrt(in_features)))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class GaussianEnsemble(nn.Module):
+    """A bootstrap ensemble of diagonal-Gaussian MLPs over ``[Δs, r]``.
+
+    Args:
+        obs_dim: state size.
+        act_dim: action size.
+        num_members: E; the other fields of :class:`EnsembleConfig` as keywords.
+
+    Buffers ``input_mean``/``input_std`` standardise ``(s, a)``; they are set by
+    :meth:`set_input_stats` (the trainer does it from the training rows).
+    ``elites`` holds the indices of the elite members (default: all).
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, num_members: int = 7, **kwargs):
+        super().__init__()
+        self.config = EnsembleConfig(num_members=num_members, **kwargs)
+        cfg = self.config
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.out_dim = obs_dim + 1
+        sizes = [obs_dim + act_dim, *cfg.hidden]
+        self.layers = nn.ModuleList(EnsembleLinear(num_members, i, o) for i, o in zip(sizes[:-1], sizes[1:]))
+        self.head = EnsembleLinear(num_members, sizes[-1], 2 * self.out_dim)
+        self.max_logvar = nn.Parameter(torch.full((1, 1, self.out_dim), cfg.init_max_logvar))
+        self.min_logvar = nn.Parameter(torch.full((1, 1, self.out_dim), cfg.init_min_logvar))
+        self.register_buffer("input_mean", torch.zeros(obs_dim + act_dim))
+        self.register_buffer("input_std", torch.ones(obs_dim + act_dim))
+        self.register_buffer("elites", torch.arange(min(cfg.num_elites, num_members)))
+
+    @classmethod
+    def fit(cls, data, train_cfg=None, model_cfg=None, device=None, root=None, progress=True, cache=True):
+        """Trains (or loads from the cache) the ensemble of an :class:`~torchrl_bies.data.OfflineData`.
+
+        See :func:`torchrl_bies.models.cache.fit_or_load_ensemble`; returns ``(model, info)``.
+        """
+        from torchrl_bies.models.cache import fit_or_load_ensemble
+
+        return fit_or_load_ensemble(data, train_cfg, model_cfg, device, root, progress, cache)
+
+    @property
+    def num_members(self) -> int:
+        return self.config.num_members
+
+    def set_input_stats(self, inputs: torch.Tensor) -> None:
+        """Standardisation of ``(s, a)`` from training inputs ``[N, obs_dim + act_dim]``."""
+        self.input_mean.copy_(inputs.mean(0))
+        self.input_std.copy_(inputs.std(0).clamp_min(1e-6))
+
+    def forward_normalized(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Forward on already-joined inputs ``[E, B, in]`` (raw units); returns mean, bounded logvar."""
+        h = (x - self.input_mean) / self.input_std
+        for layer in self.layers:
+            h = F.silu(layer(h))
+        mean, logvar = self.head(h).chunk(2, dim=-1)
+        logvar = self.max_logvar - F.softplus(self.max_logvar - logvar)
+        logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
+        return mean, logvar
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Predicts ``[Δs, r]`` for every member.
+
+        Args:
+            obs: ``[B, obs_dim]`` (shared by all members) or ``[E, B, obs_dim]``.
+            action: same leading shape as ``obs``.
+
+        Returns:
+            ``(mean, logvar)``, each ``[E, B, obs_dim + 1]``.
+        """
+        x = torch.cat([obs, action], dim=-1)
+        if x.dim() == 2:
+            x = x.unsqueeze(0).expand(self.num_members, *x.shape)
+        return self.forward_normalized(x)
+
+    def weight_decay_loss(self) -> torch.Tensor:
+        """Σ_l decay_l · ||W_l||² / 2 over all members (MOPO's per-layer L2)."""
+        mats = [layer.weight for layer in self.layers] + [self.head.weight]
+        return sum(d * w.pow(2).sum() / 2 for d, w in zip(self.config.weight_decay, mats))
+
+    def nll_loss(self, x: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Gaussian NLL (+ log-variance bound regulariser + weight decay), and per-member MSE.
+
+        Args:
+            x: inputs ``[E, B, in]``; target: ``[E, B, obs_dim + 1]``.
+
+        Returns:
+            ``(loss, mse)`` with ``loss`` a scalar summed over members and ``mse`` ``[E]``.
+        """
+        mean, logvar = self.forward_normalized(x)
+        inv_var = torch.exp(-logvar)
+        nll = ((mean - target).pow(2) * inv_var + logvar).mean(dim=(1, 2)).sum()
+        bounds = self.config.logvar_bound_coef * (self.max_logvar.sum() - self.min_logvar.sum())
+        loss = nll + bounds + self.weight_decay_loss()
+        mse = (mean - target).detach().pow(2).mean(dim=(1, 2))
+        return loss, mse
+
+    @torch.no_grad()
+    def mse(self, x: torch.Tensor, target: torch.Tensor, chunk: int = 8192) -> torch.Tensor:
+        """Per-member MSE of the means on inputs ``[N, in]`` shared by members; returns ``[E]``."""
+        total = torch.zeros(self.num_members, device=x.device)
+        for i in range(0, x.shape[0], chunk):
+            xb = x[i:i + chunk].unsqueeze(0).expand(self.num_members, -1, -1)
+            mean, _ = self.forward_normalized(xb)
+            total += (mean - target[i:i + chunk]).pow(2).sum(dim=(1, 2))
+        return total / (x.shape[0] * self.out_dim)

@@ -1,0 +1,167 @@
+"""Training a :class:`GaussianEnsemble` on offline transitions (MOPO/MBPO protocol).
+
+- inputs ``(s, a)``, targets ``[s' − s, r]``; only rows with a real next
+  observation (the offline loader keeps only those);
+- a holdout split of ``min(holdout_ratio · N, max_holdout)`` rows;
+- every member trains on its own bootstrap resample (or permutation) of the
+  training rows, in one batched step per minibatch for all members;
+- early stopping: stop after ``patience`` epochs in which no member improved its
+  holdout MSE by more than ``improvement`` (relative); each member keeps the
+  weights of its best epoch; the elites are the members of lowest holdout MSE.
+
+Example:
+    >>> import torch
+    >>> from tensordict import TensorDict
+    >>> n = 512
+    >>> rows = TensorDict({"observation": torch.randn(n, 3), "action": torch.randn(n, 1),
+    ...                    "next": {"observation": torch.randn(n, 3), "reward": torch.randn(n, 1)}}, [n])
+    >>> model = GaussianEnsemble(3, 1, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0., 0.))
+    >>> report = fit_ensemble(model, rows, TrainConfig(max_epochs=2), progress=False)
+    >>> len(report.holdout_mse), report.epochs
+    (3, 2)
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import torch
+from tensordict import TensorDict
+from tqdm.auto import tqdm
+
+from torchrl_bies.models.ensemble import GaussianEnsemble
+
+__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "model_inputs_targets"]
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """Ensemble training settings."""
+
+    lr: float = 1e-3
+    batch_size: int = 256
+    holdout_ratio: float = 0.2
+    max_holdout: int = 1000  # MOPO's cap; raise it for large datasets
+    bootstrap: str = "bootstrap"  # "bootstrap" (resample with replacement) | "permutation"
+    max_epochs: int | None = None  # None: until early stopping
+    max_time_s: float | None = None  # wall-time cap
+    patience: int = 5
+    improvement: float = 0.01
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.bootstrap not in ("bootstrap", "permutation"):
+            raise ValueError(f"unknown bootstrap mode {self.bootstrap!r}; valid choices: bootstrap, permutation")
+
+
+@dataclasses.dataclass
+class TrainReport:
+    """What the training did: per-member best holdout MSE, elites, epochs, wall time, history."""
+
+    holdout_mse: list[float]
+    elites: list[int]
+    epochs: int
+    wall_time_s: float
+    stopped_by: str  # "early_stopping" | "max_epochs" | "max_time"
+    history: list[dict]
+    num_train: int
+    num_holdout: int
+
+
+def model_inputs_targets(rows: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
+    """``x = [s, a]``, ``y = [s' − s, r]`` from TorchRL-layout transitions."""
+    obs = rows["observation"].float()
+    x = torch.cat([obs, rows["action"].float()], dim=-1)
+    y = torch.cat([rows["next", "observation"].float() - obs, rows["next", "reward"].float().reshape(-1, 1)],
+                  dim=-1)
+    return x, y
+
+
+def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | None = None,
+                 device: str | torch.device | None = None, progress: bool = True) -> TrainReport:
+    """Trains ``model`` in place on ``rows``; returns a :class:`TrainReport`.
+
+    Args:
+        model: the ensemble (its input statistics are set from the training rows).
+        rows: transitions in TorchRL's layout (``observation``, ``action``,
+            ``("next", "observation")``, ``("next", "reward")``).
+        cfg: training settings.
+        device: where to train (default: the model's device).
+        progress: show a tqdm bar with train loss and holdout MSE.
+    """
+    cfg = cfg or TrainConfig()
+    device = torch.device(device) if device is not None else next(model.parameters()).device
+    model.to(device)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    x, y = model_inputs_targets(rows)
+    n = x.shape[0]
+    n_hold = int(min(cfg.holdout_ratio * n, cfg.max_holdout))
+    if n - n_hold < cfg.batch_size:
+        raise ValueError(f"too few rows to train: {n} rows, {n_hold} held out, batch {cfg.batch_size}")
+    perm = torch.randperm(n, generator=gen)
+    x, y = x[perm].to(device), y[perm].to(device)
+    x_hold, y_hold = x[:n_hold], y[:n_hold]
+    x_train, y_train = x[n_hold:], y[n_hold:]
+    n_train = x_train.shape[0]
+    model.set_input_stats(x_train)
+    E = model.num_members
+    if cfg.bootstrap == "bootstrap":
+        member_rows = torch.randint(n_train, (E, n_train), generator=gen)
+    else:
+        member_rows = torch.stack([torch.randperm(n_train, generator=gen) for _ in range(E)])
+    member_rows = member_rows.to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+
+    per_member = [p for p in model.parameters() if p.dim() >= 1 and p.shape[0] == E]
+    best_state = [p.detach().clone() for p in per_member]
+    best_mse = model.mse(x_hold, y_hold) if n_hold else torch.full((E,), float("inf"), device=device)
+    history, epoch, since_update, stopped_by = [], 0, 0, "early_stopping"
+    t0 = time.perf_counter()
+    bar = tqdm(disable=not progress, desc="ensemble", unit="epoch")
+    while True:
+        order = torch.argsort(torch.rand(E, n_train, generator=gen), dim=1).to(device)
+        idx = torch.gather(member_rows, 1, order)
+        model.train()
+        losses = []
+        for b in range(0, n_train, cfg.batch_size):
+            ib = idx[:, b:b + cfg.batch_size]
+            loss, _ = model.nll_loss(x_train[ib], y_train[ib])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(loss.detach())
+        epoch += 1
+        model.eval()
+        mse = model.mse(x_hold, y_hold)
+        improved = (best_mse - mse) / best_mse > cfg.improvement
+        if improved.any():
+            with torch.no_grad():
+                for p, b in zip(per_member, best_state):
+                    b[improved] = p[improved]
+            best_mse = torch.where(improved, mse, best_mse)
+            since_update = 0
+        else:
+            since_update += 1
+        train_loss = float(torch.stack(losses).mean())
+        history.append({"epoch": epoch, "train_loss": train_loss, "holdout_mse": mse.tolist(),
+                        "time_s": time.perf_counter() - t0})
+        bar.update(1)
+        bar.set_postfix(train_loss=f"{train_loss:.4f}", holdout_mse=f"{float(mse.mean()):.5f}")
+        if since_update >= cfg.patience:
+            break
+        if cfg.max_epochs is not None and epoch >= cfg.max_epochs:
+            stopped_by = "max_epochs"
+            break
+        if cfg.max_time_s is not None and time.perf_counter() - t0 >= cfg.max_time_s:
+            stopped_by = "max_time"
+            break
+    bar.close()
+    with torch.no_grad():  # every member ends with the weights of its best epoch
+        for p, b in zip(per_member, best_state):
+            p.copy_(b)
+    final = model.mse(x_hold, y_hold) if n_hold else best_mse
+    elites = torch.argsort(final)[: model.config.num_elites]
+    model.elites.copy_(elites.sort().values.to(model.elites.device))
+    return TrainReport(holdout_mse=final.tolist(), elites=model.elites.tolist(), epochs=epoch,
+                       wall_time_s=time.perf_counter() - t0, stopped_by=stopped_by, history=history,
+                       num_train=n_train, num_holdout=n_hold)
