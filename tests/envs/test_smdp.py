@@ -1,0 +1,101 @@
+"""SMDPEnv: TorchRL specs, keys, rollouts, collectors, reset semantics, q and u."""
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torchrl.collectors import Collector
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_bies.envs.smdp import SMDPEnv
+from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.termination import halfcheetah, hopper
+
+OBS, ACT = 11, 3
+
+
+def _env(batch_size=(), **kw):
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT, num_members=4, num_elites=3, hidden=(16,), weight_decay=(0.0, 0.0))
+    init = torch.randn(20, OBS) * 0.01
+    init[:, 0] = 1.25
+    kw.setdefault("termination_fn", halfcheetah)
+    return SMDPEnv(model, init, action_low=-1.0, action_high=1.0, batch_size=batch_size, seed=0, **kw)
+
+
+@pytest.mark.parametrize("batch_size", [(), (5,), (2, 3)])
+def test_check_env_specs(batch_size):
+    check_env_specs(_env(batch_size))
+    check_env_specs(_env(batch_size, penalty=False, next_state="mean"))
+
+
+def test_rollout_keys_shapes_and_values():
+    env = _env((6,))
+    td = env.rollout(7, break_when_any_done=False)
+    assert td.shape == (6, 7)
+    for key in [("next", "observation"), ("next", "reward"), ("next", "q"), ("next", "u"),
+                ("next", "done"), ("next", "terminated"), ("next", "truncated"), "action"]:
+        assert key in td.keys(True), key
+    assert (td["next", "q"] <= 0).all() and (td["next", "u"] > 0).all()
+    assert not td["next", "reward"].requires_grad
+    # q and the reward recomputed from the ensemble on the same inputs
+    model = env.world.ensemble
+    mean, logvar = model(td["observation"][:, 0], td["action"][:, 0])
+    mu = mean[model.elites]
+    q = -torch.stack([(mu[i] - mu[j]).pow(2).sum(-1) for i in range(3) for j in range(3)]).amax(0)
+    torch.testing.assert_close(td["next", "q"][:, 0, 0], q, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(td["next", "reward"][:, 0, 0], mu[..., -1].mean(0), atol=1e-5, rtol=1e-5)
+    u = torch.exp(0.5 * logvar[model.elites]).norm(dim=-1).amax(0)
+    torch.testing.assert_close(td["next", "u"][:, 0, 0], u, atol=1e-5, rtol=1e-5)
+
+
+def test_mean_mode_is_deterministic_and_sample_mode_seeded():
+    a = _env((4,), next_state="mean").rollout(5, break_when_any_done=False)
+    b = _env((4,), next_state="mean").rollout(5, break_when_any_done=False, tensordict=None)
+    assert torch.equal(a["observation"][:, 1:], a["next", "observation"][:, :-1])
+    env1, env2 = _env((4,)), _env((4,))
+    torch.manual_seed(1)
+    r1 = env1.rollout(5, break_when_any_done=False)
+    torch.manual_seed(1)
+    r2 = env2.rollout(5, break_when_any_done=False)
+    assert torch.equal(r1["next", "observation"], r2["next", "observation"])
+    del b
+
+
+def test_reset_from_given_states_and_start_states_from_rho0():
+    env = _env()
+    start = TensorDict(observation=torch.full((9, OBS), 0.5), batch_size=[9])
+    td = env.reset(start)
+    assert td.batch_size == (9,) and torch.equal(td["observation"], start["observation"])
+    drawn = env.reset(TensorDict(batch_size=[50]))["observation"]
+    assert ((drawn.unsqueeze(1) - env.init_states.unsqueeze(0)).abs().sum(-1).min(-1).values == 0).all()
+
+
+def test_partial_reset_after_termination_keeps_live_rows():
+    env = _env((8,), termination_fn=hopper)
+    td = env.rollout(20, break_when_any_done=False)
+    assert td["next", "done"].any()  # untrained models fall fast
+    # after a done row the next root observation is a rho_0 state
+    b, t = td["next", "done"][:, :-1, 0].nonzero()[0].tolist()
+    restart = td["observation"][b, t + 1]
+    assert ((env.init_states - restart).abs().sum(-1) == 0).any()
+
+
+def test_policy_rollout_and_collector():
+    env = _env((4,))
+    policy = TensorDictModule(torch.nn.Sequential(torch.nn.Linear(OBS, ACT), torch.nn.Tanh()),
+                              in_keys=["observation"], out_keys=["action"])
+    td = env.rollout(10, policy, break_when_any_done=False)
+    assert td.shape == (4, 10)
+    collector = Collector(env, policy, frames_per_batch=40, total_frames=120)
+    batches = [b for b in collector]
+    collector.shutdown()
+    assert len(batches) == 3 and all(b.numel() == 40 for b in batches)
+    assert all(("next", "q") in b.keys(True) for b in batches)
+
+
+def test_bad_arguments():
+    model = GaussianEnsemble(OBS, ACT, num_members=2, num_elites=1, hidden=(4,), weight_decay=(0.0, 0.0))
+    with pytest.raises(ValueError, match="valid choices: sample, mean"):
+        SMDPEnv(model, torch.zeros(3, OBS), hopper, -1.0, 1.0, next_state="mode")
+    with pytest.raises(ValueError, match=r"init_states must be \[N, 11\]"):
+        SMDPEnv(model, torch.zeros(3, 5), hopper, -1.0, 1.0)

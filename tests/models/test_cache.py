@@ -1,0 +1,39 @@
+"""The S-MDP cache: a second fit with the same dataset, seed and config loads instead of training."""
+import pytest
+import torch
+
+import torchrl_bies.models.cache as cache
+from torchrl_bies.data import load_offline_data
+from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig, load_ensemble
+
+TINY = EnsembleConfig(num_members=3, num_elites=2, hidden=(16,), weight_decay=(0.0, 0.0))
+
+
+def test_cache_hit_skips_training(root, monkeypatch):
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
+    model, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=2), TINY, root=root, progress=False)
+    assert not info["cache_hit"] and info["epochs"] == 2
+
+    def must_not_train(*args, **kwargs):
+        raise AssertionError("trained although a cached model exists")
+
+    monkeypatch.setattr(cache, "fit_ensemble", must_not_train)
+    again, info2 = GaussianEnsemble.fit(data, TrainConfig(max_epochs=2), TINY, root=root, progress=False)
+    assert info2["cache_hit"] and info2["path"] == info["path"]
+    for (k, v), (k2, v2) in zip(model.state_dict().items(), again.state_dict().items()):
+        assert k == k2 and torch.equal(v, v2)
+    with pytest.raises(AssertionError, match="trained although"):  # another seed is another model
+        GaussianEnsemble.fit(data, TrainConfig(max_epochs=2, seed=1), TINY, root=root, progress=False)
+
+
+def test_saved_file_is_weights_only_and_corrupt_is_reported(root, tmp_path):
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
+    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
+    blob = torch.load(info["path"], weights_only=True)
+    assert {"state_dict", "config", "info", "obs_dim", "act_dim"} <= set(blob)
+    model, meta = load_ensemble(info["path"])
+    assert model.elites.tolist() == meta["elites"]
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(ValueError, match="corrupt saved ensemble"):
+        load_ensemble(bad)

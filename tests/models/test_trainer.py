@@ -1,0 +1,68 @@
+"""Ensemble training: learns a toy system, early stopping keeps each member's best weights, elites."""
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
+
+
+def _toy_rows(n=2000, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(n, 3, generator=g)
+    act = torch.rand(n, 1, generator=g) * 2 - 1
+    nxt = obs + 0.1 * torch.cat([act, obs[:, :1] * act, -obs[:, 2:]], -1)
+    rew = (obs[:, :1] - act.pow(2))
+    return TensorDict({"observation": obs, "action": act, "next": {"observation": nxt, "reward": rew}}, [n])
+
+
+def _small(**kw):
+    return GaussianEnsemble(3, 1, num_members=4, num_elites=2, hidden=(32, 32), weight_decay=(0.0, 0.0, 0.0), **kw)
+
+
+def test_learns_toy_dynamics():
+    torch.manual_seed(0)
+    model = _small()
+    rows = _toy_rows()
+    report = fit_ensemble(model, rows, TrainConfig(max_epochs=30, max_holdout=400), progress=False)
+    # targets have variance ~0.5; a learned model is far better than predicting zero
+    assert max(report.holdout_mse) < 0.02, report.holdout_mse
+    assert report.num_holdout == 400 and report.num_train == 1600
+    assert len(report.elites) == 2 and set(report.elites) <= set(range(4))
+    assert report.elites == sorted(range(4), key=lambda m: report.holdout_mse[m])[:2] or \
+        sorted(report.elites) == sorted(sorted(range(4), key=lambda m: report.holdout_mse[m])[:2])
+
+
+def test_early_stopping_restores_best_weights(monkeypatch):
+    torch.manual_seed(0)
+    model = _small()
+    # scripted holdout MSE per call: initial, then epochs 1..; member 0 is best at epoch 2, others at epoch 1
+    script = [torch.tensor([1.0, 1.0, 1.0, 1.0]), torch.tensor([0.8, 0.5, 0.5, 0.5]),
+              torch.tensor([0.4, 0.9, 0.9, 0.9])] + [torch.tensor([0.9, 0.9, 0.9, 0.9])] * 6
+    seen = []
+
+    def scripted_mse(x, y, chunk=8192):
+        seen.append([p.detach().clone() for p in model.layers[0].parameters()])
+        return script[len(seen) - 1] if len(seen) <= len(script) else torch.tensor([0.9] * 4)
+
+    monkeypatch.setattr(model, "mse", scripted_mse)
+    report = fit_ensemble(model, _toy_rows(600), TrainConfig(max_holdout=100, patience=5), progress=False)
+    assert report.epochs == 7 and report.stopped_by == "early_stopping"
+    w, b = model.layers[0].weight, model.layers[0].bias
+    torch.testing.assert_close(w[0], seen[2][0][0])  # member 0: weights after epoch 2
+    torch.testing.assert_close(b[0], seen[2][1][0])
+    for m in (1, 2, 3):  # the others: weights after epoch 1
+        torch.testing.assert_close(w[m], seen[1][0][m])
+    assert len(seen) == 9  # initial, 7 epochs, final (after the restore)
+    assert not torch.equal(w[1], seen[7][0][1])  # not the last epoch's weights
+
+
+def test_caps_and_bad_config():
+    report = fit_ensemble(_small(), _toy_rows(600), TrainConfig(max_epochs=2, max_holdout=100), progress=False)
+    assert report.epochs == 2 and report.stopped_by == "max_epochs"
+    report = fit_ensemble(_small(), _toy_rows(600), TrainConfig(max_time_s=0.0, max_holdout=100), progress=False)
+    assert report.epochs == 1 and report.stopped_by == "max_time"
+    with pytest.raises(ValueError, match="valid choices: bootstrap, permutation"):
+        TrainConfig(bootstrap="jackknife")
+    with pytest.raises(ValueError, match="too few rows"):
+        fit_ensemble(_small(), _toy_rows(100), TrainConfig(), progress=False)
