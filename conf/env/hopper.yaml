@@ -1,0 +1,2 @@
+# Gymnasium MuJoCo v5 task (short name; see torchrl_bies.data.registry.ENVS)
+name: hopper

@@ -1,0 +1,3 @@
+# torchrl.record.loggers.CSVLogger under the run directory
+backend: csv
+project: torchrl_bies

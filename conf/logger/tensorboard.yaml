@@ -1,0 +1,3 @@
+# torchrl.record.loggers.TensorboardLogger under the run directory
+backend: tensorboard
+project: torchrl_bies

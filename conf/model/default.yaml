@@ -1,0 +1,21 @@
+# The S-MDP: bootstrap ensemble of Gaussian dynamics models (MOPO / mbrl-lib defaults)
+ensemble:
+  num_members: 7
+  num_elites: 5
+  hidden: [200, 200, 200, 200]
+  weight_decay: [2.5e-5, 5.0e-5, 7.5e-5, 7.5e-5, 1.0e-4]   # one per layer
+  init_max_logvar: 0.5
+  init_min_logvar: -10.0
+  logvar_bound_coef: 0.01
+train:
+  lr: 1.0e-3
+  batch_size: 256
+  holdout_ratio: 0.2
+  max_holdout: 5000     # MOPO uses 1000; 5000 gives a steadier early-stopping signal on 1M rows
+  bootstrap: bootstrap  # bootstrap | permutation
+  max_epochs: null      # null: until early stopping
+  max_time_s: null      # wall-time cap in seconds
+  patience: 5
+  improvement: 0.01
+next_state: sample      # sample (a random elite's Gaussian, MOPO) | mean (elite mean)
+cache: true             # reuse the trained S-MDP for the same dataset, seed and config

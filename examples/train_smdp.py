@@ -1,0 +1,63 @@
+"""Trains (or loads from the cache) the S-MDP of a dataset and reports its quality.
+
+    python examples/train_smdp.py env=hopper data=medium
+    python examples/train_smdp.py env=hopper data=medium model.train.max_time_s=3600
+
+Writes ``smdp_report.json`` in the Hydra run directory: training wall time,
+epochs, holdout MSE per member, elites, and the 1/10/100-step open-loop
+prediction errors and return gap on held-out real trajectories (a dataset of
+the same level generated with another seed; see ``torchrl_bies.models.quality``).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from torchrl_bies.builders import make_offline_data, make_smdp_model
+from torchrl_bies.data import load_offline_data
+from torchrl_bies.models.quality import open_loop_report, real_segments
+
+log = logging.getLogger(__name__)
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    torch.manual_seed(cfg.seed)
+    # Create the dataset
+    t0 = time.perf_counter()
+    data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress)
+    t_data = time.perf_counter() - t0
+    # Create (or load) the S-MDP
+    t0 = time.perf_counter()
+    model, info = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
+    t_model = time.perf_counter() - t0
+    # Held-out real trajectories: the same level, another generation seed
+    heldout = load_offline_data(cfg.env.name, cfg.data.level, cfg.data.source, seed=cfg.data.seed + 1000,
+                                num_steps=min(cfg.data.num_steps, 100_000), progress=cfg.progress) \
+        if cfg.data.source == "generated" else data
+    quality = {}
+    for horizon in (1, 10, 100):
+        try:
+            seg = real_segments(heldout.data[:], horizon=100 if horizon == 100 else horizon, max_segments=512)
+        except ValueError as err:
+            log.warning("%s", err)
+            continue
+        quality[horizon] = open_loop_report(model, seg, horizons=(1, 10, 100))
+    report = {"dataset": data.dataset_id, "transitions": len(data), "data_s": t_data, "smdp_s": t_model,
+              "cache_hit": info["cache_hit"], "epochs": info["epochs"], "train_wall_s": info["wall_time_s"],
+              "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],
+              "open_loop": quality, "threads": torch.get_num_threads()}
+    out = Path(HydraConfig.get().runtime.output_dir) / "smdp_report.json"
+    out.write_text(json.dumps(report, indent=1))
+    print(json.dumps(report, indent=1))
+
+
+if __name__ == "__main__":
+    main()
