@@ -1,0 +1,66 @@
+"""Population evaluation in the S-MDP: fused path == SMDPEnv.rollout path, shared starts, J definitions."""
+import pytest
+import torch
+
+from torchrl_bies.envs.smdp import SMDPEnv
+from torchrl_bies.es.problem import SMDPProblem
+from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.termination import hopper
+from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
+
+OBS, ACT = 11, 3
+
+
+def _setup(next_state="mean", **kw):
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0.0, 0.0))
+    with torch.no_grad():
+        model.head.weight.mul_(0.05)  # small steps: rows survive a while, then some fall
+    init = torch.randn(30, OBS) * 0.005
+    init[:, 0] = 0.7 + torch.rand(30) * 0.2  # near the height limit: some rows fall within the horizon
+    env = SMDPEnv(model, init, hopper, -1.0, 1.0, next_state=next_state, seed=0)
+    policy = MLPPolicy(OBS, ACT, hidden=(8,))
+    problem = SMDPProblem(env, PolicyPopulation(policy), horizon=25, num_starts=3, **kw)
+    theta = policy.flat_parameters() + 0.3 * torch.randn(6, policy.num_parameters)
+    return problem, theta
+
+
+def test_fused_and_env_rollout_agree():
+    problem, theta = _setup()
+    starts = problem.start_states(3)
+    fused = problem.evaluate(theta, starts)
+    problem.rollout = "env"
+    env = problem.evaluate(theta, starts)
+    for k in fused:
+        torch.testing.assert_close(fused[k], env[k], atol=1e-4, rtol=1e-4)
+    assert (fused["length"] < 25).any() and (fused["length"] > 1).any()  # terminations exercised
+
+
+def test_pairs_share_starts():
+    problem, _ = _setup()
+    starts = problem.start_states(4)
+    assert starts.shape == (8, 3, OBS) and torch.equal(starts[:4], starts[4:])
+
+
+def test_objective_definitions():
+    problem, theta = _setup(q_average="horizon", penalty_lambda=0.5)
+    starts = problem.start_states(3)
+    r, q, u, alive = problem._fused(theta, starts)
+    out = problem.evaluate(theta, starts)
+    P, M, H = 6, 3, 25
+    torch.testing.assert_close(out["J_r"], (r * alive).sum(-1).reshape(P, M).mean(-1))
+    torch.testing.assert_close(out["J_q"], ((q * alive).sum(-1) / H).reshape(P, M).mean(-1))
+    torch.testing.assert_close(out["J_pen"], ((r - 0.5 * u) * alive).sum(-1).reshape(P, M).mean(-1))
+    # alive is 1 up to and including the terminating step, then 0
+    assert ((alive[:, 1:] - alive[:, :-1]) <= 0).all()
+    problem.q_average = "alive"
+    alive_avg = problem.evaluate(theta, starts)["J_q"]
+    assert (alive_avg <= out["J_q"] + 1e-6).all()  # q ≤ 0: dividing by fewer steps is more negative
+
+
+def test_bad_modes():
+    problem, _ = _setup()
+    with pytest.raises(ValueError, match="valid choices: horizon, alive"):
+        SMDPProblem(problem.env, problem.population, q_average="max")
+    with pytest.raises(ValueError, match="valid choices: fused, env"):
+        SMDPProblem(problem.env, problem.population, rollout="gpu")

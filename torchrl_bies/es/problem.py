@@ -1,0 +1,151 @@
+"""Evaluating a population of policies in the S-MDP: J^r, J^q (and J with MOPO's penalty) per candidate.
+
+All ``P = 2N`` candidates × ``M`` start states step together: one batched
+policy forward (population × starts) and one ensemble forward per time step.
+Antithetic pairs share their start states (candidate k and k + N start from
+the same M states, drawn from ρ₀).
+
+Per candidate, averaged over its M starts, over the steps before termination
+(the terminating transition counts):
+
+- ``J_r = Σ_t r̂_t`` (model return);
+- ``J_q = (1/H) Σ_t q_t`` (``q_average="horizon"``, the paper) or the mean over
+  live steps (``q_average="alive"``);
+- ``J_pen = Σ_t (r̂_t − λ u_t)`` (single-objective ES with penalty, Eq. 2);
+- ``length``: live steps.
+
+Two paths compute the same numbers: a fused loop over the S-MDP transition
+(``rollout="fused"``, stops as soon as every row has terminated) and TorchRL's
+``SMDPEnv.rollout`` (``rollout="env"``).
+
+Example:
+    >>> problem = SMDPProblem(env, PolicyPopulation(policy), horizon=100, num_starts=4)  # doctest: +SKIP
+    >>> out = problem.evaluate(es.ask())  # doctest: +SKIP
+    >>> out["J_r"].shape  # doctest: +SKIP
+    torch.Size([64])
+"""
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+
+from torchrl_bies.envs.smdp import SMDPEnv
+from torchrl_bies.policies.mlp import PolicyPopulation
+
+__all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES"]
+
+ROLLOUT_MODES = ("fused", "env")
+Q_AVERAGES = ("horizon", "alive")
+
+
+class _PopulationActor(torch.nn.Module):
+    """``observation [P*M, obs] -> action [P*M, act]`` for a fixed population (TorchRL policy)."""
+
+    def __init__(self, population: PolicyPopulation, theta: torch.Tensor, num_starts: int):
+        super().__init__()
+        self.population, self.theta, self.num_starts = population, theta, num_starts
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        P = self.theta.shape[0]
+        return self.population(self.theta, obs.reshape(P, self.num_starts, -1)).reshape(P * self.num_starts, -1)
+
+
+class SMDPProblem:
+    """The BiES objectives of a population, from rollouts in an :class:`SMDPEnv`.
+
+    Args:
+        env: the S-MDP (its batch size is ignored: the problem brings its own).
+        population: the policy architecture's population view.
+        horizon: H, steps per rollout.
+        num_starts: M start states per candidate.
+        q_average: ``horizon`` (paper) or ``alive``.
+        penalty_lambda: λ of ``J_pen``.
+        rollout: ``fused`` (default) or ``env``.
+    """
+
+    def __init__(self, env: SMDPEnv, population: PolicyPopulation, horizon: int = 1000, num_starts: int = 4,
+                 q_average: str = "horizon", penalty_lambda: float = 1.0, rollout: str = "fused"):
+        if q_average not in Q_AVERAGES:
+            raise ValueError(f"unknown q_average {q_average!r}; valid choices: {', '.join(Q_AVERAGES)}")
+        if rollout not in ROLLOUT_MODES:
+            raise ValueError(f"unknown rollout {rollout!r}; valid choices: {', '.join(ROLLOUT_MODES)}")
+        self.env, self.population = env, population
+        self.horizon, self.num_starts = horizon, num_starts
+        self.q_average, self.penalty_lambda, self.rollout = q_average, penalty_lambda, rollout
+
+    def start_states(self, num_pairs: int) -> torch.Tensor:
+        """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates."""
+        init = self.env.init_states
+        idx = torch.randint(init.shape[0], (num_pairs, self.num_starts), device=init.device,
+                            generator=self.env._generator)
+        starts = init[idx]
+        return torch.cat([starts, starts])
+
+    @torch.no_grad()
+    def evaluate(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Objectives of ``candidates [P, d]`` (P even: antithetic pairs ``k`` and ``k + P/2``)."""
+        P = candidates.shape[0]
+        candidates = candidates.to(self.env.device)
+        if starts is None:
+            starts = self.start_states(P // 2)
+        if self.rollout == "fused":
+            r, q, u, alive = self._fused(candidates, starts)
+        else:
+            r, q, u, alive = self._env_rollout(candidates, starts)
+        M, H = self.num_starts, self.horizon
+        length = alive.sum(-1)
+        j_r = (r * alive).sum(-1)
+        q_sum = (q * alive).sum(-1)
+        j_q = q_sum / H if self.q_average == "horizon" else q_sum / length.clamp_min(1)
+        j_pen = ((r - self.penalty_lambda * u) * alive).sum(-1)
+
+        def per_candidate(x):
+            return x.reshape(P, M).mean(-1)
+
+        return {"J_r": per_candidate(j_r), "J_q": per_candidate(j_q), "J_pen": per_candidate(j_pen),
+                "length": per_candidate(length.float())}
+
+    def _fused(self, theta, starts):
+        P, M, _ = starts.shape
+        world = self.env.world
+        s = starts.reshape(P * M, -1)
+        alive = torch.ones(P * M, dtype=torch.bool, device=s.device)
+        rs, qs, us, alives = [], [], [], []
+        for _ in range(self.horizon):
+            a = self.population(theta, s.reshape(P, M, -1)).reshape(P * M, -1)
+            out = world(s, a)
+            nxt, r, q, term = out[:4]
+            u = out[4] if len(out) > 4 else torch.zeros_like(r)
+            rs.append(r.squeeze(-1)); qs.append(q.squeeze(-1)); us.append(u.squeeze(-1))
+            alives.append(alive)
+            alive = alive & ~term.squeeze(-1)
+            if not alive.any():
+                break
+            s = nxt
+        pad = self.horizon - len(rs)
+        stack = [torch.stack(x, -1) for x in (rs, qs, us, alives)]
+        if pad:
+            stack = [torch.nn.functional.pad(x, (0, pad)) for x in stack]
+        return stack[0], stack[1], stack[2], stack[3].float()
+
+    def _env_rollout(self, theta, starts):
+        P, M, _ = starts.shape
+        actor = TensorDictModule(_PopulationActor(self.population, theta, M), in_keys=["observation"],
+                                 out_keys=["action"])
+        td0 = self.env.reset(TensorDict(observation=starts.reshape(P * M, -1), batch_size=[P * M],
+                                        device=self.env.device))
+        td = self.env.rollout(self.horizon, actor, tensordict=td0, auto_reset=False, break_when_any_done=False)
+        nxt = td["next"]
+        done = nxt["done"].squeeze(-1)
+        # alive at step t: no termination strictly before t
+        before = torch.cumsum(done.float(), -1) - done.float()
+        alive = (before == 0).float()
+        u = nxt[self.env.u_key].squeeze(-1) if self.env.penalty else torch.zeros_like(alive)
+        return nxt["reward"].squeeze(-1), nxt[self.env.q_key].squeeze(-1), u, alive
+
+    def state_dict(self) -> dict:
+        return {"generator": self.env._generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.env._generator.set_state(state["generator"])
