@@ -10,12 +10,14 @@ Example:
 """
 from __future__ import annotations
 
+import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 
-__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs"]
+__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_searcher", "make_problem",
+           "make_logger"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True) -> OfflineData:
@@ -36,3 +38,48 @@ def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str =
     """The S-MDP ensemble of ``data`` (trained, or loaded from the cache) from ``cfg.model``."""
     model_cfg, train_cfg = ensemble_configs(cfg, seed)
     return GaussianEnsemble.fit(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache)
+
+
+def make_policy(cfg: DictConfig, data: OfflineData):
+    """The BiES MLP policy of ``cfg.algo.policy``, normalised with the dataset's state statistics."""
+    from torchrl_bies.data.registry import action_bounds
+    from torchrl_bies.policies import MLPPolicy
+
+    low, high = action_bounds(data.env)
+    return MLPPolicy(data.data["observation"].shape[-1], data.data["action"].shape[-1], hidden=tuple(cfg.hidden),
+                     low=torch.tensor(low), high=torch.tensor(high), activation=cfg.activation,
+                     obs_mean=data.stats.obs_mean, obs_var=data.stats.obs_var)
+
+
+def make_searcher(cfg: DictConfig, theta0, seed: int):
+    """The BiES searcher of ``cfg.algo``."""
+    from torchrl_bies.es.core import BiES, BiESConfig
+
+    return BiES(theta0, BiESConfig(num_pairs=cfg.num_pairs, num_elites=cfg.num_elites, sigma=cfg.sigma, lr=cfg.lr,
+                                   optimizer=cfg.optimizer, alpha=cfg.alpha,
+                                   grad_normalization=cfg.grad_normalization, seed=seed))
+
+
+def make_problem(cfg: DictConfig, env, policy):
+    """The S-MDP evaluation problem of ``cfg.algo``."""
+    from torchrl_bies.es.problem import SMDPProblem
+    from torchrl_bies.policies import PolicyPopulation
+
+    return SMDPProblem(env, PolicyPopulation(policy), horizon=cfg.horizon, num_starts=cfg.num_starts,
+                       q_average=cfg.q_average, penalty_lambda=cfg.penalty_lambda, rollout=cfg.rollout)
+
+
+def make_logger(cfg: DictConfig, run_dir, exp_name: str):
+    """A ``torchrl.record.loggers`` logger from ``cfg.logger`` (csv | wandb | tensorboard)."""
+    import os
+
+    from torchrl.record.loggers import CSVLogger, TensorboardLogger, WandbLogger
+
+    if cfg.backend == "csv":
+        return CSVLogger(exp_name=exp_name, log_dir=str(run_dir))
+    if cfg.backend == "tensorboard":
+        return TensorboardLogger(exp_name=exp_name, log_dir=str(run_dir))
+    if cfg.backend == "wandb":
+        mode = os.environ.get("WANDB_MODE", cfg.mode)
+        return WandbLogger(exp_name=exp_name, save_dir=str(run_dir), project=cfg.project, offline=mode == "offline")
+    raise ValueError(f"unknown logger backend {cfg.backend!r}; valid choices: csv, wandb, tensorboard")

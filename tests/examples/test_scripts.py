@@ -39,3 +39,45 @@ def test_train_smdp_script(root, tmp_path):
     _run([str(REPO / "examples" / "train_smdp.py"), "env=hopper", "data=random", "data.num_steps=3000",
           "model=tiny", "progress=false", f"hydra.run.dir={run_dir}"], root, tmp_path)
     assert json.loads((run_dir / "smdp_report.json").read_text())["cache_hit"]
+
+
+TINY_BIES = ["env=hopper", "data=random", "+experiment=quick", "model=tiny", "data.num_steps=5000",
+             "algo.iterations=4", "algo.eval.every=2", "algo.bc.steps=200", "algo.horizon=30", "progress=false"]
+
+
+def test_bies_end_to_end_outputs(root, tmp_path):
+    run_dir = tmp_path / "run"
+    proc = _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"hydra.run.dir={run_dir}"], root, tmp_path)
+    assert "BC score" in proc.stdout and "alpha mean" in proc.stdout
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["iterations"] == 4 and 0 <= summary["alpha_min"] <= summary["alpha_max"] <= 1
+    lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
+    assert len(lines) == 5 and lines[0].startswith("iteration,alpha")
+    assert (run_dir / "checkpoint.pt").is_file() and (run_dir / ".hydra" / "config.yaml").is_file()
+    for png in ("learning_curves.png", "population_cloud.png"):
+        assert (run_dir / "plots" / png).read_bytes()[:4] == b"\x89PNG"
+    assert any((run_dir).glob("*/scalars/alpha.csv"))  # torchrl CSVLogger
+
+
+def test_bies_resume_matches_uninterrupted_run(root, tmp_path):
+    import torch
+
+    full, part = tmp_path / "full", tmp_path / "part"
+    _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"hydra.run.dir={full}"], root, tmp_path)
+    _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=2", f"hydra.run.dir={part}"], root, tmp_path)
+    assert torch.load(part / "checkpoint.pt", weights_only=False)["searcher"]["iteration"] == 2
+    _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"hydra.run.dir={part}"], root, tmp_path)  # resumes
+    a = torch.load(full / "checkpoint.pt", weights_only=False)
+    b = torch.load(part / "checkpoint.pt", weights_only=False)
+    assert b["searcher"]["iteration"] == 4
+    assert torch.equal(a["searcher"]["theta"], b["searcher"]["theta"])
+    assert [h["J_r_mean"] for h in a["history"]] == [h["J_r_mean"] for h in b["history"]]
+
+
+def test_bies_multirun_two_jobs(root, tmp_path):
+    sweep = tmp_path / "sweep"
+    _run([str(REPO / "examples" / "bies.py"), "-m", *TINY_BIES, "algo.iterations=2", "seed=0,1",
+          "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}"], root, tmp_path)
+    summaries = sorted(sweep.glob("*/summary.json"))
+    assert len(summaries) == 2
+    assert {json.loads(p.read_text())["seed"] for p in summaries} == {0, 1}

@@ -50,7 +50,7 @@ def behavior_cloning(policy: MLPPolicy, data: OfflineData, cfg: BCConfig | None 
         loss.backward()
         opt.step()
         if step % 200 == 0 or step == cfg.steps - 1:
-            train_loss = float(loss)
+            train_loss = loss.item()
             bar.set_postfix(loss=f"{train_loss:.4f}")
     policy.eval()
     with torch.no_grad():

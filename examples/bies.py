@@ -1,0 +1,118 @@
+"""BiES end to end: data -> S-MDP (cached) -> behaviour cloning -> BiES -> real-env evaluation.
+
+    python examples/bies.py env=hopper data=medium
+    python examples/bies.py env=hopper data=medium algo=es_wp            # ablations: es_wp, bies_no_bc,
+    python examples/bies.py env=hopper data=medium +experiment=quick     #   bies_fixed_alpha; quick preset
+    python examples/bies.py -m env=hopper data=medium,medium-replay seed=0,1 hydra/launcher=joblib
+
+The run directory (``outputs/<env>-<level>/<algo>/seed<k>`` by default) holds the
+resolved config (``.hydra/``), ``metrics.csv``, ``checkpoint.pt``, ``summary.json``,
+the logger's files and PNG plots. Restarting the same command resumes from the
+checkpoint (``resume=false`` starts over).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from torchrl_bies.builders import (make_logger, make_offline_data, make_policy, make_problem, make_searcher,
+                                   make_smdp_model)
+from torchrl_bies.envs import make_smdp_env
+from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
+from torchrl_bies.evaluation.real_env import evaluate_policy
+from torchrl_bies.policies import BCConfig, behavior_cloning
+from torchrl_bies.trainers.loop import ESLoop
+
+log = logging.getLogger(__name__)
+
+
+@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> dict:
+    run_dir = Path(HydraConfig.get().runtime.output_dir)
+    torch.manual_seed(cfg.seed)
+    times = {}
+    if not cfg.resume:
+        (run_dir / "checkpoint.pt").unlink(missing_ok=True)
+    resuming = (run_dir / "checkpoint.pt").is_file()
+
+    # Create the dataset
+    t0 = time.perf_counter()
+    data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress)
+    times["data_s"] = time.perf_counter() - t0
+
+    # Create the S-MDP (trained once per dataset, seed and model config; cached)
+    t0 = time.perf_counter()
+    model, smdp_info = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
+    env = make_smdp_env(model, data, device=cfg.device, next_state=cfg.model.next_state, seed=cfg.seed)
+    times["smdp_s"] = time.perf_counter() - t0
+
+    # Create the policy: behaviour cloning gives theta_0 (unless resuming or ablated)
+    t0 = time.perf_counter()
+    policy = make_policy(cfg.algo.policy, data).to(cfg.device)
+    bc_report = None
+    if cfg.algo.bc.enabled and not resuming:
+        bc_cfg = BCConfig(steps=cfg.algo.bc.steps, batch_size=cfg.algo.bc.batch_size, lr=cfg.algo.bc.lr,
+                          holdout=cfg.algo.bc.holdout, seed=cfg.seed)
+        bc_report = behavior_cloning(policy, data, bc_cfg, device=cfg.device, progress=cfg.progress)
+        log.info("behaviour cloning: held-out MSE %.4f", bc_report["holdout_loss"])
+    times["bc_s"] = time.perf_counter() - t0
+
+    # Create the searcher, the problem and the loop
+    searcher = make_searcher(cfg.algo, policy.flat_parameters(), cfg.seed)
+    problem = make_problem(cfg.algo, env, policy)
+    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{cfg.algo.name}-s{cfg.seed}")
+    ref = data.stats.ref_scores
+
+    def evaluate(p):
+        return evaluate_policy(cfg.env.name, p, episodes=cfg.algo.eval.episodes, seed=10_000 + cfg.seed,
+                               ref_scores=ref)
+
+    loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
+                  objective=cfg.algo.objective, eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
+                  log=lambda m, step: [logger.log_scalar(k, float(v), step=step) for k, v in m.items()],
+                  progress=cfg.progress)
+
+    # Train
+    t0 = time.perf_counter()
+    history = loop.run(cfg.algo.iterations)
+    times["es_s"] = time.perf_counter() - t0
+
+    # Report
+    title = f"{cfg.env.name}-{cfg.data.level} {cfg.algo.name} seed {cfg.seed}"
+    plot_learning_curves(history, run_dir / "plots" / "learning_curves.png", title)
+    plot_population_cloud(loop.clouds, run_dir / "plots" / "population_cloud.png", title)
+    evals = [h for h in history if h["eval_score"] is not None]
+    alphas = torch.tensor([h["alpha"] for h in history])
+    summary = {
+        "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name, "seed": cfg.seed,
+        "dataset": data.dataset_id, "bc_score": loop.initial_eval["score_mean"],
+        "final_score": evals[-1]["eval_score"], "final_score_std": evals[-1]["eval_score_std"],
+        "best_score": max(h["eval_score"] for h in evals), "model_return": history[-1]["model_return"],
+        "model_score": history[-1]["model_score"], "alpha_mean": float(alphas.mean()),
+        "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()), "iterations": len(history),
+        "smdp_cache_hit": smdp_info["cache_hit"], "bc": bc_report, "times": times,
+        "es_wall_time_s": history[-1]["wall_time_s"],
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    rows = [("BC score", f"{summary['bc_score']:.1f}"),
+            ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
+            ("best score", f"{summary['best_score']:.1f}"),
+            ("model return (θ)", f"{summary['model_return']:.1f} (score {summary['model_score']:.1f})"),
+            ("alpha mean [min, max]", f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, "
+                                      f"{summary['alpha_max']:.2f}]"),
+            ("wall time", ", ".join(f"{k[:-2]} {v:.0f}s" for k, v in times.items()))]
+    width = max(len(k) for k, _ in rows)
+    print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
+    print(f"run directory: {run_dir}")
+    return summary
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,65 @@
+"""PNG plots of a BiES run: E/M learning curves and the (J^r, J^q) population cloud.
+
+Example:
+    >>> plot_learning_curves(history, "curves.png")  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+__all__ = ["plot_learning_curves", "plot_population_cloud"]
+
+
+def plot_learning_curves(history: list[dict], path: str | Path, title: str = "") -> Path:
+    """E (real-env normalised score) and M (model return of θ, normalised) per iteration, and α."""
+    it = [h["iteration"] for h in history]
+    fig, (ax, ax_a) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    ax.plot(it, [h["model_score"] for h in history], label="M: model return of θ (normalised)", color="tab:blue")
+    ev = [(h["iteration"], h["eval_score"], h.get("eval_score_std", 0.0)) for h in history
+          if h.get("eval_score") is not None]
+    if ev:
+        x, y, s = zip(*ev)
+        ax.errorbar(x, y, yerr=s, label="E: real return (normalised)", color="tab:red", marker="o", capsize=3)
+    ax.set_ylabel("normalised score")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    ax_a.plot(it, [h["alpha"] for h in history], color="tab:green")
+    ax_a.set_ylabel("α")
+    ax_a.set_xlabel("iteration")
+    ax_a.set_ylim(-0.05, 1.05)
+    ax_a.grid(alpha=0.3)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "") -> Path:
+    """Scatter of the candidates' (J^r, J^q) for recorded iterations, coloured by iteration, θ marked."""
+    fig, ax = plt.subplots(figsize=(7, 5))
+    cmap = plt.get_cmap("viridis")
+    n = max(len(clouds) - 1, 1)
+    for k, c in enumerate(clouds):
+        colour = cmap(k / n)
+        ax.scatter(c["J_r"], c["J_q"], s=6, color=colour, alpha=0.4)
+        ax.scatter([c["theta_J_r"]], [c["theta_J_q"]], s=60, color=colour, marker="*", edgecolor="k",
+                   linewidth=0.5, label=f"θ at iteration {c['iteration']}" if k in (0, len(clouds) - 1) else None)
+    ax.set_xlabel("J^r (model return)")
+    ax.set_ylabel("J^q (uncertainty, higher is more certain)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

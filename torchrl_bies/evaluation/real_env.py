@@ -1,0 +1,49 @@
+"""Evaluating a deterministic policy in the real Gymnasium MuJoCo v5 task.
+
+``n`` episodes run side by side (one simulator each, one batched policy call
+per step); episode ``i`` is reset with seed ``seed + i``, so an evaluation is
+reproducible and independent of any training RNG.
+
+Example:
+    >>> import torch
+    >>> from torchrl_bies.policies.mlp import MLPPolicy
+    >>> out = evaluate_policy("hopper", MLPPolicy(11, 3, hidden=(8,)), episodes=2, seed=0)
+    >>> sorted(out)
+    ['length', 'returns', 'score_mean', 'score_std', 'scores']
+"""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from torchrl_bies.data.registry import gym_id, normalized_score
+
+__all__ = ["evaluate_policy"]
+
+
+@torch.no_grad()
+def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed: int = 0,
+                    max_steps: int = 1000, ref_scores: tuple[float, float] | None = None) -> dict:
+    """Undiscounted returns and normalised scores of ``policy`` (obs -> action) over ``episodes`` episodes."""
+    envs = [gym.make(gym_id(env), max_episode_steps=max_steps) for _ in range(episodes)]
+    obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(envs)]).astype(np.float32)
+    returns = np.zeros(episodes)
+    length = np.zeros(episodes, dtype=np.int64)
+    running = np.ones(episodes, dtype=bool)
+    device = next((b.device for b in policy.buffers()), torch.device("cpu"))
+    while running.any():
+        live = np.flatnonzero(running)
+        actions = policy(torch.as_tensor(obs[live], device=device)).cpu().numpy()
+        for k, i in enumerate(live):
+            o, r, term, trunc, _ = envs[i].step(actions[k])
+            returns[i] += r
+            length[i] += 1
+            obs[i] = o
+            if term or trunc:
+                running[i] = False
+    for e in envs:
+        e.close()
+    scores = normalized_score(env, returns, ref_scores)
+    return {"returns": returns.tolist(), "scores": scores.tolist(), "length": length.tolist(),
+            "score_mean": float(scores.mean()), "score_std": float(scores.std())}

@@ -1,0 +1,156 @@
+"""The ES loop: ask → evaluate in the S-MDP → tell, with evaluation, logging and exact resume.
+
+:class:`ESLoop` sequences a searcher (:class:`~torchrl_bies.es.core.BiES`) and
+a problem (:class:`~torchrl_bies.es.problem.SMDPProblem`); it owns no algorithm
+logic. Every iteration it records the candidates' objectives, α and the model
+return of θ itself (M); every ``eval_every`` iterations and at the end it
+evaluates θ in the real environment (E). After each iteration it writes
+``checkpoint.pt`` atomically (searcher and problem RNG states included), so a
+killed run restarted on the same directory continues where it stopped and ends
+with the same parameters as an uninterrupted run.
+
+Example:
+    >>> loop = ESLoop(searcher, problem, policy, evaluate=lambda p: evaluate_policy("hopper", p),
+    ...               run_dir="run", score=data.stats.normalized_score)  # doctest: +SKIP
+    >>> history = loop.run(iterations=100)  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import csv
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+import torch
+from tqdm.auto import tqdm
+
+from torchrl_bies.es.core import BiES
+from torchrl_bies.es.problem import SMDPProblem
+from torchrl_bies.policies.mlp import MLPPolicy
+
+__all__ = ["ESLoop", "OBJECTIVES", "CSV_FIELDS"]
+
+OBJECTIVES = ("bi", "penalized")
+CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "grad_r_norm", "grad_q_norm",
+              "grad_cos", "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
+              "eval_score_std", "wall_time_s"]
+
+
+class ESLoop:
+    """Runs an ask/tell searcher on an S-MDP problem with checkpoints.
+
+    Args:
+        searcher: the ES searcher (``ask``/``tell``/``state_dict``).
+        problem: evaluates candidate populations.
+        policy: the architecture θ belongs to (evaluated in the real env).
+        evaluate: ``policy -> {"returns", "score_mean", "score_std", ...}`` in the real env.
+        run_dir: where ``checkpoint.pt`` and ``metrics.csv`` go.
+        score: return -> normalised score.
+        objective: ``bi`` (BiES: tell(J_r, J_q)) or ``penalized`` (ES w/p: tell(J_pen, None)).
+        eval_every: real-env evaluation period in iterations.
+        cloud_every: population-cloud record period in iterations.
+        log: ``(metrics: dict, step: int) -> None`` (e.g. a TorchRL logger).
+        progress: show a tqdm bar.
+    """
+
+    def __init__(self, searcher: BiES, problem: SMDPProblem, policy: MLPPolicy, evaluate: Callable,
+                 run_dir: str | Path, score: Callable, objective: str = "bi", eval_every: int = 10,
+                 cloud_every: int = 10, log: Callable | None = None, progress: bool = True):
+        if objective not in OBJECTIVES:
+            raise ValueError(f"unknown objective {objective!r}; valid choices: {', '.join(OBJECTIVES)}")
+        self.searcher, self.problem, self.policy = searcher, problem, policy
+        self.evaluate_real, self.score, self.objective = evaluate, score, objective
+        self.eval_every, self.cloud_every = eval_every, cloud_every
+        self.log, self.progress = log, progress
+        self.run_dir = Path(run_dir)
+        self.ckpt_path = self.run_dir / "checkpoint.pt"
+        self.history: list[dict] = []
+        self.clouds: list[dict] = []
+        self.initial_eval: dict | None = None
+        self.elapsed = 0.0
+
+    # -- checkpointing -----------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {"searcher": self.searcher.state_dict(), "problem": self.problem.state_dict(),
+                "history": self.history, "clouds": self.clouds, "initial_eval": self.initial_eval,
+                "elapsed": self.elapsed}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.searcher.load_state_dict(state["searcher"])
+        self.problem.load_state_dict(state["problem"])
+        self.history, self.clouds = state["history"], state["clouds"]
+        self.initial_eval, self.elapsed = state["initial_eval"], state["elapsed"]
+
+    def save(self) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        tmp = self.ckpt_path.with_name("checkpoint.pt.tmp")
+        torch.save(self.state_dict(), tmp)
+        os.replace(tmp, self.ckpt_path)
+
+    def resume(self) -> bool:
+        """Loads ``checkpoint.pt`` if present; returns whether it did."""
+        if not self.ckpt_path.is_file():
+            return False
+        self.load_state_dict(torch.load(self.ckpt_path, map_location="cpu", weights_only=False))
+        return True
+
+    # -- the loop ----------------------------------------------------------------------------------
+    def _real_eval(self, theta: torch.Tensor) -> dict:
+        self.policy.load_flat_parameters(theta)
+        return self.evaluate_real(self.policy)
+
+    def _model_eval(self, theta: torch.Tensor) -> dict:
+        out = self.problem.evaluate(theta.unsqueeze(0).expand(2, -1))
+        return {k: float(v[0]) for k, v in out.items()}
+
+    def run(self, iterations: int) -> list[dict]:
+        """Runs (or continues) until ``iterations`` iterations are done; returns the history."""
+        self.resume()
+        if self.initial_eval is None:
+            self.initial_eval = self._real_eval(self.searcher.theta)
+        start = self.searcher.iteration
+        bar = tqdm(total=iterations, initial=start, disable=not self.progress, desc="BiES", unit="it")
+        for it in range(start, iterations):
+            t0 = time.perf_counter()
+            candidates = self.searcher.ask()
+            out = self.problem.evaluate(candidates)
+            if self.objective == "bi":
+                info = self.searcher.tell(out["J_r"], out["J_q"])
+            else:
+                info = self.searcher.tell(out["J_pen"], None)
+            theta = self.searcher.theta
+            model = self._model_eval(theta)
+            row = {k: info.get(k) for k in CSV_FIELDS if k in info}
+            row.update(iteration=it + 1, model_return=model["J_r"], model_score=float(self.score(model["J_r"])),
+                       model_J_q=model["J_q"], model_length=model["length"], eval_return=None, eval_score=None,
+                       eval_score_std=None)
+            if (it + 1) % self.eval_every == 0 or it + 1 == iterations:
+                ev = self._real_eval(theta)
+                row.update(eval_return=float(sum(ev["returns"]) / len(ev["returns"])), eval_score=ev["score_mean"],
+                           eval_score_std=ev["score_std"])
+            if it % self.cloud_every == 0 or it + 1 == iterations:
+                self.clouds.append({"iteration": it + 1, "J_r": out["J_r"].tolist(), "J_q": out["J_q"].tolist(),
+                                    "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]})
+            self.elapsed += time.perf_counter() - t0
+            row["wall_time_s"] = self.elapsed
+            self.history.append(row)
+            self.save()
+            self._write_csv()
+            if self.log is not None:
+                self.log({k: v for k, v in row.items() if v is not None}, it + 1)
+            bar.update(1)
+            bar.set_postfix(alpha=f"{row['alpha']:.2f}", model=f"{row['model_score']:.1f}",
+                            real="-" if row["eval_score"] is None else f"{row['eval_score']:.1f}")
+        bar.close()
+        return self.history
+
+    def _write_csv(self) -> None:
+        path = self.run_dir / "metrics.csv"
+        tmp = path.with_name("metrics.csv.tmp")
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
+            writer.writeheader()
+            for row in self.history:
+                writer.writerow(row)
+        os.replace(tmp, path)
