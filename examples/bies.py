@@ -28,6 +28,7 @@ from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.policies import BCConfig, behavior_cloning
+from torchrl_bies.trainers.hook import make_es_trainer
 from torchrl_bies.trainers.loop import ESLoop
 
 log = logging.getLogger(__name__)
@@ -76,12 +77,13 @@ def main(cfg: DictConfig) -> dict:
 
     loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
                   objective=cfg.algo.objective, eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
-                  log=lambda m, step: [logger.log_scalar(k, float(v), step=step) for k, v in m.items()],
                   progress=cfg.progress)
+    trainer = make_es_trainer(loop, cfg.algo.iterations, logger=logger, progress=cfg.progress)
 
-    # Train
+    # Train: the TorchRL trainer iterates populations; BiESHook tells the searcher
     t0 = time.perf_counter()
-    history = loop.run(cfg.algo.iterations)
+    trainer.train()
+    history = loop.history
     times["es_s"] = time.perf_counter() - t0
 
     # Report

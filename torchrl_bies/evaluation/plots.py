@@ -15,6 +15,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 __all__ = ["plot_learning_curves", "plot_population_cloud"]
 
 
+def _save(fig, path: str | Path) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_learning_curves(history: list[dict], path: str | Path, title: str = "") -> Path:
     """E (real-env normalised score) and M (model return of θ, normalised) per iteration, and α."""
     it = [h["iteration"] for h in history]
@@ -34,12 +43,7 @@ def plot_learning_curves(history: list[dict], path: str | Path, title: str = "")
     ax_a.set_xlabel("iteration")
     ax_a.set_ylim(-0.05, 1.05)
     ax_a.grid(alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "") -> Path:
@@ -57,9 +61,4 @@ def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

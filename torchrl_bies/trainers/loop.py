@@ -104,45 +104,62 @@ class ESLoop:
         out = self.problem.evaluate(theta.unsqueeze(0).expand(2, -1))
         return {k: float(v[0]) for k, v in out.items()}
 
-    def run(self, iterations: int) -> list[dict]:
-        """Runs (or continues) until ``iterations`` iterations are done; returns the history."""
+    def populations(self, iterations: int):
+        """Yields ``(candidates, objectives)`` per remaining iteration (ask + evaluate); resumes first.
+
+        Each yielded population must be passed to :meth:`tell` before the next one is drawn.
+        """
         self.resume()
         if self.initial_eval is None:
             self.initial_eval = self._real_eval(self.searcher.theta)
-        start = self.searcher.iteration
-        bar = tqdm(total=iterations, initial=start, disable=not self.progress, desc="BiES", unit="it")
-        for it in range(start, iterations):
-            t0 = time.perf_counter()
+        self._iterations = iterations
+        while self.searcher.iteration < iterations:
+            self._t0 = time.perf_counter()
             candidates = self.searcher.ask()
-            out = self.problem.evaluate(candidates)
-            if self.objective == "bi":
-                info = self.searcher.tell(out["J_r"], out["J_q"])
-            else:
-                info = self.searcher.tell(out["J_pen"], None)
-            theta = self.searcher.theta
-            model = self._model_eval(theta)
-            row = {k: info.get(k) for k in CSV_FIELDS if k in info}
-            row.update(iteration=it + 1, model_return=model["J_r"], model_score=float(self.score(model["J_r"])),
-                       model_J_q=model["J_q"], model_length=model["length"], eval_return=None, eval_score=None,
-                       eval_score_std=None)
-            if (it + 1) % self.eval_every == 0 or it + 1 == iterations:
-                ev = self._real_eval(theta)
-                row.update(eval_return=float(sum(ev["returns"]) / len(ev["returns"])), eval_score=ev["score_mean"],
-                           eval_score_std=ev["score_std"])
-            if it % self.cloud_every == 0 or it + 1 == iterations:
-                self.clouds.append({"iteration": it + 1, "J_r": out["J_r"].tolist(), "J_q": out["J_q"].tolist(),
-                                    "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]})
-            self.elapsed += time.perf_counter() - t0
-            row["wall_time_s"] = self.elapsed
-            self.history.append(row)
-            self.save()
-            self._write_csv()
-            if self.log is not None:
-                self.log({k: v for k, v in row.items() if v is not None}, it + 1)
+            yield candidates, self.problem.evaluate(candidates)
+
+    def tell(self, out: dict) -> dict:
+        """Updates θ from a population's objectives, evaluates, records, checkpoints; returns the row."""
+        it, iterations = self.searcher.iteration, self._iterations
+        if self.objective == "bi":
+            info = self.searcher.tell(out["J_r"], out["J_q"])
+        else:
+            info = self.searcher.tell(out["J_pen"], None)
+        theta = self.searcher.theta
+        model = self._model_eval(theta)
+        row = {k: info.get(k) for k in CSV_FIELDS if k in info}
+        row.update(iteration=it + 1, model_return=model["J_r"], model_score=float(self.score(model["J_r"])),
+                   model_J_q=model["J_q"], model_length=model["length"], eval_return=None, eval_score=None,
+                   eval_score_std=None)
+        if (it + 1) % self.eval_every == 0 or it + 1 == iterations:
+            ev = self._real_eval(theta)
+            row.update(eval_return=float(sum(ev["returns"]) / len(ev["returns"])), eval_score=ev["score_mean"],
+                       eval_score_std=ev["score_std"])
+        if it % self.cloud_every == 0 or it + 1 == iterations:
+            self.clouds.append({"iteration": it + 1, "J_r": out["J_r"].tolist(), "J_q": out["J_q"].tolist(),
+                                "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]})
+        self.elapsed += time.perf_counter() - self._t0
+        row["wall_time_s"] = self.elapsed
+        self.history.append(row)
+        self.save()
+        self._write_csv()
+        if self.log is not None:
+            self.log({k: v for k, v in row.items() if v is not None}, it + 1)
+        return row
+
+    def run(self, iterations: int) -> list[dict]:
+        """Runs (or continues) until ``iterations`` iterations are done, without a TorchRL Trainer."""
+        bar = None
+        for _, out in self.populations(iterations):
+            if bar is None:
+                bar = tqdm(total=iterations, initial=self.searcher.iteration, disable=not self.progress,
+                           desc="BiES", unit="it")
+            row = self.tell(out)
             bar.update(1)
             bar.set_postfix(alpha=f"{row['alpha']:.2f}", model=f"{row['model_score']:.1f}",
                             real="-" if row["eval_score"] is None else f"{row['eval_score']:.1f}")
-        bar.close()
+        if bar is not None:
+            bar.close()
         return self.history
 
     def _write_csv(self) -> None:

@@ -1,0 +1,98 @@
+"""BiES inside ``torchrl.trainers.Trainer``: a population source and a ``TrainerHookBase``.
+
+TorchRL's trainer iterates a data source and calls hooks on every batch. Here
+the data source (:class:`ESPopulationCollector`) yields one evaluated
+population per ES iteration (a TensorDict of ``[2N]`` candidates with their
+``J_r``, ``J_q``, ``J_pen``, ``length``), and :class:`BiESHook`, registered on
+``batch_process``, tells the searcher and returns the iteration's statistics
+to the trainer's logger (``pre_steps_log``). The trainer does no gradient
+steps (``optim_steps_per_batch=0``): the ES update is the hook. The hook's
+``state_dict`` is the whole search state, so the trainer's checkpoint holds it.
+
+Example:
+    >>> trainer = make_es_trainer(loop, iterations=100, logger=logger)  # doctest: +SKIP
+    >>> trainer.train()  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+from torchrl.trainers import Trainer, TrainerHookBase
+
+from torchrl_bies.trainers.loop import ESLoop
+
+__all__ = ["ESPopulationCollector", "BiESHook", "make_es_trainer"]
+
+
+class ESPopulationCollector:
+    """The trainer's data source: one evaluated population (``[2N]`` candidates) per ES iteration."""
+
+    init_random_frames = 0
+
+    def __init__(self, loop: ESLoop, iterations: int):
+        self.loop, self.iterations = loop, iterations
+
+    def __iter__(self):
+        for candidates, out in self.loop.populations(self.iterations):
+            yield TensorDict({**out, "candidate": torch.arange(candidates.shape[0])},
+                             batch_size=[candidates.shape[0]])
+
+    def set_seed(self, seed: int, static_seed: bool = False) -> int:
+        return seed
+
+    def shutdown(self) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        pass
+
+
+class BiESHook(TrainerHookBase):
+    """Tells the searcher on every population batch and reports the iteration to the trainer's logger."""
+
+    def __init__(self, loop: ESLoop):
+        self.loop = loop
+        self.last: dict = {}
+
+    def __call__(self, batch: TensorDict) -> TensorDict:
+        self.last = self.loop.tell({k: batch[k] for k in ("J_r", "J_q", "J_pen", "length")})
+        return batch
+
+    def log(self, batch: TensorDict) -> dict:
+        """Scalars of the last iteration (``pre_steps_log``); α is shown in the progress bar."""
+        return {k: float(v) for k, v in self.last.items() if isinstance(v, (int, float)) and k != "iteration"}
+
+    def register(self, trainer: Trainer, name: str = "bies") -> None:
+        trainer.register_op("batch_process", self)
+        trainer.register_op("pre_steps_log", self.log)
+        trainer.register_module(name, self)
+
+    def state_dict(self) -> dict[str, Any]:
+        return self.loop.state_dict()
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.loop.load_state_dict(state_dict)
+
+
+class _NoLoss(torch.nn.Module):
+    """ES takes no gradient steps: the trainer's loss slot is empty."""
+
+    def forward(self, td):  # pragma: no cover - never called with optim_steps_per_batch=0
+        return TensorDict()
+
+
+def make_es_trainer(loop: ESLoop, iterations: int, logger=None, progress: bool = True,
+                    save_trainer_file=None) -> Trainer:
+    """A TorchRL ``Trainer`` that runs ``loop`` for ``iterations`` ES iterations through :class:`BiESHook`."""
+    population = 2 * loop.searcher.cfg.num_pairs
+    trainer = Trainer(collector=ESPopulationCollector(loop, iterations), total_frames=iterations * population,
+                      frame_skip=1, optim_steps_per_batch=0, loss_module=_NoLoss(), optimizer=None, logger=logger,
+                      progress_bar=progress, log_interval=population, save_trainer_interval=population,
+                      save_trainer_file=save_trainer_file, auto_log_optim_steps=False)
+    BiESHook(loop).register(trainer)
+    return trainer
