@@ -1,0 +1,133 @@
+"""S-MDP rollout throughput against this machine's own batched-matmul rate, measured in one run.
+
+    python benchmarks/rollout.py                      # default sizes, JSON to benchmarks/results/rollout.json
+    python benchmarks/rollout.py --device cuda --threads 0
+
+(a) peak ``torch.bmm`` GFLOP/s at the ensemble's hidden-layer shape ``[E, B, 200] x [E, 200, 200]``;
+(b) one S-MDP step (policy population + ensemble + termination + q + u) for 64, 512, 4096 rows:
+    rows/s, achieved GFLOP/s and its fraction of (a);
+(c) one full BiES iteration (2N candidates x M starts x H steps) through ``SMDPEnv.rollout`` and through
+    the fused loop, and their ratio, at H = 100 and at the paper's H = 1000.
+Medians over repeats; an untrained ensemble with termination disabled (halfcheetah), so every row lives
+for the whole horizon (the worst case).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+from torchrl_bies.envs.smdp import SMDPEnv
+from torchrl_bies.es.problem import SMDPProblem
+from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.termination import halfcheetah
+from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
+
+OBS, ACT = 11, 3  # hopper
+
+
+def _time(fn, repeats: int, device) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        t = time.perf_counter()
+        fn()
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def ensemble_flops(model: GaussianEnsemble, rows: int) -> float:
+    sizes = [(layer.weight.shape[1], layer.weight.shape[2]) for layer in [*model.layers, model.head]]
+    return 2.0 * rows * model.num_members * sum(i * o for i, o in sizes)
+
+
+def policy_flops(policy: MLPPolicy, rows: int) -> float:
+    return 2.0 * rows * sum(layer.in_features * layer.out_features for layer in policy.layers)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: leave torch's default)")
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--iteration-repeats", type=int, default=3)
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "rollout.json"))
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT).to(device).eval()
+    policy = MLPPolicy(OBS, ACT, hidden=(64, 64)).to(device)
+    pop = PolicyPopulation(policy)
+    result = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+              "threads": torch.get_num_threads(), "device": str(device), "torch": torch.__version__}
+
+    # (a) peak bmm rate at the ensemble's hidden shape
+    peak = {}
+    with torch.inference_mode():
+        for rows in (64, 512, 4096):
+            a = torch.randn(7, rows, 200, device=device)
+            b = torch.randn(7, 200, 200, device=device)
+            dt = _time(lambda: torch.bmm(a, b), args.repeats, device)
+            peak[rows] = 2 * 7 * rows * 200 * 200 / dt / 1e9
+    result["bmm_gflops"] = peak
+    peak_rate = max(peak.values())
+
+    # (b) one S-MDP step
+    init = torch.randn(100, OBS, device=device)
+    env = SMDPEnv(model, init, halfcheetah, -1.0, 1.0, device=device, seed=0)
+    step = {}
+    with torch.inference_mode():
+        for rows in (64, 512, 4096):
+            P = 64 if rows >= 64 else rows
+            s = torch.randn(P, rows // P, OBS, device=device)
+            theta = policy.flat_parameters().to(device).expand(P, -1).contiguous()
+
+            def one_step():
+                a = pop(theta, s).reshape(rows, ACT)
+                return env.world(s.reshape(rows, OBS), a)
+
+            dt = _time(one_step, args.repeats, device)
+            flops = ensemble_flops(model, rows) + policy_flops(policy, rows)
+            step[rows] = {"rows_per_s": rows / dt, "gflops": flops / dt / 1e9,
+                          "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms": dt * 1e3}
+    result["smdp_step"] = step
+
+    # (c) a whole BiES iteration: SMDPEnv.rollout vs the fused loop
+    iteration = {}
+    for horizon in (100, 1000):
+        problem = SMDPProblem(env, pop, horizon=horizon, num_starts=4)
+        theta = policy.flat_parameters().to(device) + 0.01 * torch.randn(64, policy.num_parameters, device=device)
+        times = {}
+        for mode in ("fused", "env"):
+            problem.rollout = mode
+            times[mode] = _time(lambda: problem.evaluate(theta), args.iteration_repeats, device)
+        iteration[horizon] = {"fused_s": times["fused"], "env_s": times["env"],
+                              "env_over_fused": times["env"] / times["fused"], "rows": 64 * 4}
+    result["bies_iteration"] = iteration
+
+    print(f"machine: {result['machine']}, {result['cpus']} CPUs, torch threads {result['threads']}, {device}")
+    print("(a) bmm [7,B,200]x[7,200,200]: " + ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in peak.items()))
+    print("(b) S-MDP step     rows/s      GFLOP/s   of peak")
+    for rows, s in step.items():
+        print(f"    {rows:>5} rows {s['rows_per_s']:>11,.0f} {s['gflops']:>10.1f} {100 * s['fraction_of_peak']:>7.0f} %")
+    print("(c) BiES iteration (64 candidates x 4 starts)   fused      SMDPEnv.rollout   ratio")
+    for h, it in iteration.items():
+        print(f"    H={h:<5} {it['fused_s']:>30.2f} s {it['env_s']:>12.2f} s {it['env_over_fused']:>8.2f}")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
