@@ -106,3 +106,15 @@ def test_killed_generation_leaves_no_dataset(root, monkeypatch):
     assert not leftovers
     with pytest.raises(FileNotFoundError, match="does not exist"):
         load_offline_data("hopper", "random", num_steps=500, root=root, generate=False)
+
+
+def test_sharded_collection_independent_of_workers():
+    from torchrl_bies.data.collect import collect_sharded
+
+    a = collect_sharded("hopper", RandomBehavior(), 20_002, seed=5, num_envs=8, shards=2, workers=1, progress=False)
+    b = collect_sharded("hopper", RandomBehavior(), 20_002, seed=5, num_envs=8, shards=2, workers=2, progress=False)
+    assert sum(len(e["actions"]) for e in a) == 20_002
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x["observations"], y["observations"])
+        np.testing.assert_array_equal(x["actions"], y["actions"])

@@ -19,6 +19,9 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 
 import gymnasium as gym
 import numpy as np
@@ -29,7 +32,7 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.data.registry import gym_id
 
-__all__ = ["RandomBehavior", "PolicyBehavior", "collect_episodes", "EPISODE_SEED_STRIDE"]
+__all__ = ["RandomBehavior", "PolicyBehavior", "collect_episodes", "collect_sharded", "EPISODE_SEED_STRIDE"]
 
 EPISODE_SEED_STRIDE = 1_000_003
 
@@ -76,7 +79,8 @@ def _close(ep: dict) -> dict:
 
 
 def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs: int = 32,
-                     first_episode: int = 0, progress: bool = True, desc: str | None = None) -> list[dict]:
+                     first_episode: int = 0, progress: bool = True, desc: str | None = None,
+                     position: int | None = None) -> list[dict]:
     """Collects exactly ``num_steps`` transitions of ``behavior`` in ``env``.
 
     Args:
@@ -88,6 +92,7 @@ def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs
         first_episode: index of the first episode (for seeds continuing across calls).
         progress: show a tqdm bar.
         desc: the bar's label.
+        position: the bar's line (for bars of parallel workers).
 
     Returns:
         Episodes in start order, each a dict of NumPy arrays in Minari's layout
@@ -109,7 +114,7 @@ def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs
         next_episode += 1
     steps = 0
     bar = tqdm(total=num_steps, disable=not progress, desc=desc or f"{env} {behavior.name}",
-               unit="step", smoothing=0.05)
+               unit="step", smoothing=0.05, position=position)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         while steps < num_steps:
@@ -142,3 +147,35 @@ def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs
         e.close()
     done_eps.sort(key=lambda x: x[0])
     return [ep for _, ep in done_eps]
+
+
+def _shard_worker(args):
+    torch.set_num_threads(1)
+    env, behavior, steps, seed, num_envs, progress, desc, position = args
+    return collect_episodes(env, behavior, steps, seed, num_envs, progress=progress,
+                            desc=f"{desc} [{position + 1}]", position=position)
+
+
+def collect_sharded(env: str, behavior, num_steps: int, seed: int = 0, num_envs: int = 32, shards: int = 2,
+                    workers: int | None = None, progress: bool = True, desc: str | None = None) -> list[dict]:
+    """:func:`collect_episodes` split into ``shards`` independent parts, run in ``workers`` processes.
+
+    Shard ``i`` collects ``num_steps / shards`` steps with seed ``seed * 64 + i``; the result depends on
+    ``shards`` but not on ``workers`` (1 runs them one after the other in this process).
+    """
+    if not 1 <= shards <= 64:
+        raise ValueError(f"shards must be in 1..64, got {shards}")
+    shards = min(shards, num_steps)
+    sizes = [num_steps // shards + (i < num_steps % shards) for i in range(shards)]
+    desc = desc or f"{env} {behavior.name}"
+    jobs = [(env, behavior, n, seed * 64 + i, num_envs, progress, desc, i) for i, n in enumerate(sizes)]
+    workers = min(shards, workers if workers is not None else (os.cpu_count() or 1))
+    if num_steps < 20_000:  # not worth a process start
+        workers = 1
+    if workers <= 1:
+        parts = [_shard_worker(job) for job in jobs]
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            parts = list(pool.map(_shard_worker, jobs))
+    return [ep for part in parts for ep in part]

@@ -27,7 +27,7 @@ import torch
 
 from torchrl_bies.behavior.actor import load_snapshot
 from torchrl_bies.behavior.snapshots import read_package_index
-from torchrl_bies.data.collect import PolicyBehavior, RandomBehavior, collect_episodes
+from torchrl_bies.data.collect import PolicyBehavior, RandomBehavior, collect_sharded
 from torchrl_bies.data.minari_io import minari_dataset_path, read_minari_dataset, write_minari_dataset
 from torchrl_bies.data.registry import COMPOSITE_LEVELS, D4RL_REF_SCORES, check_env, check_level
 from torchrl_bies.data.root import data_root
@@ -38,6 +38,8 @@ log = logging.getLogger(__name__)
 
 #: transitions per base level, as D4RL
 DEFAULT_STEPS = 1_000_000
+#: independent parts a base level is collected in (the data depend on it, not on the worker count)
+SHARDS = 2
 #: fixed seed offsets per level, so that levels never share episode seeds
 _LEVEL_SEED = {"random": 0, "medium": 1, "expert": 2, "medium-replay": 3}
 
@@ -63,21 +65,21 @@ def _is_complete(path: Path) -> bool:
     return (path / "data" / "metadata.json").is_file()
 
 
-def _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress):
+def _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress, workers):
     level_seed = seed * 10 + _LEVEL_SEED[level]
+    kw = dict(num_envs=num_envs, shards=SHARDS, workers=workers, progress=progress)
     if level == "random":
-        return collect_episodes(env, RandomBehavior(), num_steps, level_seed, num_envs,
-                                progress=progress, desc=f"{env}-{level}")
+        return collect_sharded(env, RandomBehavior(), num_steps, level_seed, desc=f"{env}-{level}", **kw)
     index, folder = read_package_index(env, snapshot_dir)
     if level in ("medium", "expert"):
         actor, _ = load_snapshot(folder / index[level]["file"])
-        return collect_episodes(env, PolicyBehavior(actor, name=level), num_steps, level_seed,
-                                num_envs, progress=progress, desc=f"{env}-{level}")
+        return collect_sharded(env, PolicyBehavior(actor, name=level), num_steps, level_seed,
+                               desc=f"{env}-{level}", **kw)
     # medium-replay: the learner's own history up to medium, scaled to num_steps if smaller
     segments = index["replay_segments"]
     total = sum(s["frames"] for s in segments)
     scale = min(1.0, num_steps / total)
-    episodes, first = [], 0
+    episodes = []
     for k, seg in enumerate(segments):
         frames = max(1, round(seg["frames"] * scale))
         if seg["policy"] == "random":
@@ -85,9 +87,9 @@ def _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress):
         else:
             actor, _ = load_snapshot(folder / seg["policy"])
             behavior = PolicyBehavior(actor, name=seg["policy"])
-        eps = collect_episodes(env, behavior, frames, level_seed, num_envs, first_episode=first,
-                               progress=progress, desc=f"{env}-{level} {k + 1}/{len(segments)}")
-        first += len(eps) + num_envs  # leave room: episode seeds never repeat across segments
+        # segment k gets its own seed: episode seeds never repeat across segments
+        eps = collect_sharded(env, behavior, frames, level_seed * 10_007 + k, desc=f"{env}-{level} {k + 1}/"
+                              f"{len(segments)}", **kw)
         episodes.extend(eps)
     return episodes
 
@@ -95,7 +97,7 @@ def _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress):
 def generate_dataset(env: str, level: str, seed: int = 0, num_steps: int = DEFAULT_STEPS,
                      root: str | Path | None = None, num_envs: int = 32,
                      snapshot_dir: str | Path | None = None, overwrite: bool = False,
-                     progress: bool = True) -> Path:
+                     progress: bool = True, workers: int | None = None) -> Path:
     """Generates (or finds) a dataset and returns its Minari folder.
 
     Args:
@@ -109,6 +111,7 @@ def generate_dataset(env: str, level: str, seed: int = 0, num_steps: int = DEFAU
         snapshot_dir: behaviour snapshots to use (default: those shipped in the package).
         overwrite: regenerate even if the dataset exists.
         progress: show progress bars.
+        workers: processes collecting the shards in parallel (default: one per CPU, at most ``SHARDS``).
     """
     check_env(env)
     check_level(level)
@@ -117,14 +120,14 @@ def generate_dataset(env: str, level: str, seed: int = 0, num_steps: int = DEFAU
         return path
     if level in COMPOSITE_LEVELS:
         parts = [generate_dataset(env, part, seed, num_steps, root, num_envs, snapshot_dir,
-                                  progress=progress) for part in COMPOSITE_LEVELS[level]]
+                                  progress=progress, workers=workers) for part in COMPOSITE_LEVELS[level]]
         episodes = []
         for part in parts:
             td = read_minari_dataset(part)
             episodes.extend(_tensordict_episodes(td))
         description = f"{level} = " + " + ".join(COMPOSITE_LEVELS[level])
     else:
-        episodes = _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress)
+        episodes = _episodes_of(env, level, seed, num_steps, num_envs, snapshot_dir, progress, workers)
         description = f"{env} {level}: D4RL protocol on Gymnasium MuJoCo v5, generated by torchrl_bies"
     log.info("writing %s (%d episodes)", path, len(episodes))
     return write_minari_dataset(generated_dataset_id(env, level, seed, num_steps), episodes,
