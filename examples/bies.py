@@ -78,7 +78,8 @@ def main(cfg: DictConfig) -> dict:
     loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
                   objective=cfg.algo.objective, eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
                   progress=cfg.progress)
-    trainer = make_es_trainer(loop, cfg.algo.iterations, logger=logger, progress=cfg.progress)
+    trainer = make_es_trainer(loop, cfg.algo.iterations, logger=logger, progress=cfg.progress,
+                              save_trainer_file=run_dir / "trainer.pt")
 
     # Train: the TorchRL trainer iterates populations; BiESHook tells the searcher
     t0 = time.perf_counter()

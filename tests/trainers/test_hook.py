@@ -33,3 +33,12 @@ def test_trainer_runs_bies_and_matches_plain_loop(tmp_path):
     plain.run(3)
     assert torch.equal(plain.searcher.theta, loop.searcher.theta)
     assert [h["alpha"] for h in plain.history] == [h["alpha"] for h in loop.history]
+
+
+def test_trainer_checkpoint_restores_search_state(tmp_path):
+    loop = _loop(tmp_path / "a")
+    make_es_trainer(loop, iterations=2, progress=False, save_trainer_file=tmp_path / "a" / "trainer.pt").train()
+    other = _loop(tmp_path / "b")
+    trainer = make_es_trainer(other, iterations=2, progress=False)
+    trainer.load_from_file(tmp_path / "a" / "trainer.pt")
+    assert other.searcher.iteration == 2 and torch.equal(other.searcher.theta, loop.searcher.theta)

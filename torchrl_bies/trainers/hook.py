@@ -15,6 +15,7 @@ Example:
 """
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import torch
@@ -88,8 +89,14 @@ class _NoLoss(torch.nn.Module):
 
 def make_es_trainer(loop: ESLoop, iterations: int, logger=None, progress: bool = True,
                     save_trainer_file=None) -> Trainer:
-    """A TorchRL ``Trainer`` that runs ``loop`` for ``iterations`` ES iterations through :class:`BiESHook`."""
+    """A TorchRL ``Trainer`` that runs ``loop`` for ``iterations`` ES iterations through :class:`BiESHook`.
+
+    With ``save_trainer_file`` the trainer also writes its own checkpoint (loop state included) every
+    iteration; ``trainer.load_from_file(path)`` restores it.
+    """
     population = 2 * loop.searcher.cfg.num_pairs
+    # torchrl 0.14 announces its next checkpoint format on every save; the legacy one is what 0.14 loads
+    warnings.filterwarnings("ignore", message=".*CKPT_BACKEND.*", module="torchrl.trainers")
     trainer = Trainer(collector=ESPopulationCollector(loop, iterations), total_frames=iterations * population,
                       frame_skip=1, optim_steps_per_batch=0, loss_module=_NoLoss(), optimizer=None, logger=logger,
                       progress_bar=progress, log_interval=population, save_trainer_interval=population,
