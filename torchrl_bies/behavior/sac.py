@@ -30,16 +30,14 @@ from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictModule
-from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import DoubleToFloat, GymEnv, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.modules import MLP, ValueOperator
-from torchrl.objectives import SACLoss, SoftUpdate
 from tqdm.auto import tqdm
 
-from torchrl_bies.behavior.actor import ActorSpec, make_actor, save_snapshot, write_json
+from torchrl_bies.agents.sac import SACAgent
+from torchrl_bies.behavior.actor import ActorSpec, save_snapshot, write_json
 from torchrl_bies.data.registry import gym_id
 
 __all__ = ["SACConfig", "train_sac", "make_gym_env", "read_index"]
@@ -76,12 +74,6 @@ def make_gym_env(env: str, seed: int | None = None) -> TransformedEnv:
     if seed is not None:
         out.set_seed(seed)
     return out
-
-
-def _make_qvalue(obs_dim: int, act_dim: int, hidden) -> ValueOperator:
-    net = MLP(in_features=obs_dim + act_dim, out_features=1, num_cells=list(hidden),
-              activation_class=nn.ReLU)
-    return ValueOperator(net, in_keys=["observation", "action"])
 
 
 def read_index(run_dir: str | Path) -> dict:
@@ -126,21 +118,8 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
     spec = ActorSpec(obs_dim=obs_dim, act_dim=act_spec.shape[-1],
                      low=act_spec.space.low.tolist(), high=act_spec.space.high.tolist(),
                      hidden=tuple(cfg.hidden))
-    actor = make_actor(spec)
-    qvalue = _make_qvalue(obs_dim, spec.act_dim, cfg.hidden)
-    # lazy init
-    with torch.no_grad():
-        td0 = env.reset()
-        actor(td0)
-        qvalue(td0)
-
-    loss = SACLoss(actor, qvalue, num_qvalue_nets=2, loss_function="l2",
-                   delay_qvalue=True, alpha_init=1.0, action_spec=act_spec)
-    loss.make_value_estimator(gamma=cfg.gamma)
-    target = SoftUpdate(loss, tau=cfg.tau)
-    opt_actor = torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=cfg.lr)
-    opt_q = torch.optim.Adam(loss.qvalue_network_params.flatten_keys().values(), lr=cfg.lr)
-    opt_alpha = torch.optim.Adam([loss.log_alpha], lr=cfg.lr)
+    agent = SACAgent(spec, act_spec, lr=cfg.lr, gamma=cfg.gamma, tau=cfg.tau)
+    actor = agent.actor
     rb = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size),
                                 batch_size=cfg.batch_size)
 
@@ -149,10 +128,7 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
              "init_random_frames": cfg.init_random_frames, "snapshots": []}
     if ckpt_path.is_file():
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        loss.load_state_dict(state["loss"])
-        opt_actor.load_state_dict(state["opt_actor"])
-        opt_q.load_state_dict(state["opt_q"])
-        opt_alpha.load_state_dict(state["opt_alpha"])
+        agent.load_state_dict(state)
         rb.extend(state["buffer"])
         frames = state["frames"]
         index = state["index"]
@@ -179,9 +155,7 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
         write_json(index, snap_dir / "index.json")
 
     def checkpoint() -> None:
-        state = {"loss": loss.state_dict(), "opt_actor": opt_actor.state_dict(),
-                 "opt_q": opt_q.state_dict(), "opt_alpha": opt_alpha.state_dict(),
-                 "buffer": rb[:len(rb)] if len(rb) else None, "frames": frames,
+        state = {**agent.state_dict(), "buffer": rb[:len(rb)] if len(rb) else None, "frames": frames,
                  "index": index, "torch_rng": torch.get_rng_state()}
         tmp = ckpt_path.with_name("checkpoint.pt.tmp")
         torch.save(state, tmp)
@@ -204,12 +178,7 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
         frames += batch.numel()
         if frames >= cfg.init_random_frames:
             for _ in range(updates_per_batch):
-                sample = rb.sample()
-                out = loss(sample)
-                opt_q.zero_grad(); opt_actor.zero_grad(); opt_alpha.zero_grad()
-                (out["loss_qvalue"] + out["loss_actor"] + out["loss_alpha"]).backward()
-                opt_q.step(); opt_actor.step(); opt_alpha.step()
-                target.step()
+                agent.update(rb.sample())
         collector.update_policy_weights_()
         bar.update(batch.numel())
         if frames % cfg.snapshot_every == 0:
