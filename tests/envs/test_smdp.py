@@ -99,3 +99,22 @@ def test_bad_arguments():
         SMDPEnv(model, torch.zeros(3, OBS), hopper, -1.0, 1.0, next_state="mode")
     with pytest.raises(ValueError, match=r"init_states must be \[N, 11\]"):
         SMDPEnv(model, torch.zeros(3, 5), hopper, -1.0, 1.0)
+
+
+def test_penalized_reward_transform():
+    from torchrl.envs import StepCounter, TransformedEnv
+
+    from torchrl_bies.envs import PenalizedReward
+
+    env = TransformedEnv(_env((4,), next_state="mean"), PenalizedReward(2.0))
+    env.append_transform(StepCounter(max_steps=3))
+    check_env_specs(env)
+    policy = TensorDictModule(lambda obs: torch.zeros(*obs.shape[:-1], ACT), in_keys=["observation"],
+                              out_keys=["action"])
+    env.set_seed(0)
+    td = env.rollout(3, policy, break_when_any_done=False)
+    raw = _env((4,), next_state="mean")
+    raw.set_seed(0)
+    ref = raw.rollout(3, policy, break_when_any_done=False)
+    torch.testing.assert_close(td["next", "reward"], ref["next", "reward"] - 2.0 * ref["next", "u"])
+    assert td["next", "truncated"][:, -1].all()

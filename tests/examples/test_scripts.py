@@ -81,3 +81,14 @@ def test_bies_multirun_two_jobs(root, tmp_path):
     summaries = sorted(sweep.glob("*/summary.json"))
     assert len(summaries) == 2
     assert {json.loads(p.read_text())["seed"] for p in summaries} == {0, 1}
+
+
+def test_mopo_script_tiny(root, tmp_path):
+    run_dir = tmp_path / "mopo"
+    _run([str(REPO / "examples" / "mopo.py"), "env=hopper", "data=random", "data.num_steps=5000", "model=tiny",
+          "progress=false", "mopo.epochs=2", "mopo.steps_per_epoch=20", "mopo.rollout_every=10",
+          "mopo.rollout_batch=50", "mopo.eval_every=1", "mopo.eval_episodes=2", "mopo.hidden=[32,32]",
+          f"hydra.run.dir={run_dir}"], root, tmp_path)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["algo"] == "mopo" and (summary["horizon"], summary["penalty"]) == (5, 1.0)  # MOPO: hopper-random
+    assert len((run_dir / "metrics.csv").read_text().strip().splitlines()) == 3

@@ -27,7 +27,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_bies.behavior.actor import ActorSpec, make_actor
 
-__all__ = ["SACAgent", "make_qvalue"]
+__all__ = ["SACAgent", "make_qvalue", "DeterministicPolicy"]
 
 
 def make_qvalue(obs_dim: int, act_dim: int, hidden) -> ValueOperator:
@@ -85,3 +85,19 @@ class SACAgent:
         self.opt_actor.load_state_dict(state["opt_actor"])
         self.opt_q.load_state_dict(state["opt_q"])
         self.opt_alpha.load_state_dict(state["opt_alpha"])
+
+
+class DeterministicPolicy(nn.Module):
+    """``obs -> action`` of a TorchRL actor in deterministic mode (for real-env evaluation)."""
+
+    def __init__(self, actor: nn.Module):
+        super().__init__()
+        self.actor = actor
+
+    @torch.no_grad()
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.actor(TensorDict(observation=obs, batch_size=obs.shape[:-1]))["action"]

@@ -1,0 +1,37 @@
+"""TorchRL transforms for the S-MDP.
+
+``PenalizedReward`` turns ``SMDPEnv``'s reward into MOPO's ``r̂ − λ u`` (λ = 0 is
+MBPO), so any TorchRL agent trains on the penalised S-MDP unchanged.
+
+Example:
+    >>> from torchrl.envs import TransformedEnv
+    >>> env = TransformedEnv(smdp_env, PenalizedReward(penalty=5.0))  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+from tensordict import TensorDictBase
+from torchrl.envs.transforms import Transform
+
+__all__ = ["PenalizedReward"]
+
+
+class PenalizedReward(Transform):
+    """``("next", reward) <- reward − penalty · ("next", u)``.
+
+    Args:
+        penalty: λ.
+        reward_key: the reward entry (default ``"reward"``).
+        u_key: the penalty entry emitted by :class:`~torchrl_bies.envs.SMDPEnv` (default ``"u"``).
+    """
+
+    def __init__(self, penalty: float, reward_key: str = "reward", u_key: str = "u"):
+        super().__init__(in_keys=[reward_key, u_key], out_keys=[reward_key])
+        self.penalty, self.reward_key, self.u_key = float(penalty), reward_key, u_key
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict.set(self.reward_key,
+                            next_tensordict.get(self.reward_key) - self.penalty * next_tensordict.get(self.u_key))
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return tensordict_reset
