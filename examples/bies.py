@@ -2,7 +2,8 @@
 
     python examples/bies.py env=hopper data=medium
     python examples/bies.py env=hopper data=medium algo=es_wp            # ablations: es_wp, bies_no_bc,
-    python examples/bies.py env=hopper data=medium +experiment=quick     #   bies_fixed_alpha; quick preset
+    python examples/bies.py env=hopper data=medium algo=como_cma_es      #   bies_fixed_alpha; baselines:
+    python examples/bies.py env=hopper data=medium +experiment=quick     #   como_cma_es, bc; quick preset
     python examples/bies.py -m env=hopper data=medium,medium-replay seed=0,1 hydra/launcher=joblib
 
 The run directory (``outputs/<env>-<level>/<algo>/seed<k>`` by default) holds the
@@ -79,29 +80,35 @@ def main(cfg: DictConfig) -> dict:
                   objective=cfg.algo.objective, eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
                   progress=cfg.progress)
     trainer = make_es_trainer(loop, cfg.algo.iterations, logger=logger, progress=cfg.progress,
-                              save_trainer_file=run_dir / "trainer.pt")
+                              save_trainer_file=run_dir / "trainer.pt") if cfg.algo.iterations > 0 else None
 
     # Train: the TorchRL trainer iterates populations; BiESHook tells the searcher
     t0 = time.perf_counter()
-    trainer.train()
+    if cfg.algo.iterations > 0:
+        trainer.train()
+    else:  # algo=bc: evaluate theta_0 only
+        loop.run(0)
     history = loop.history
     times["es_s"] = time.perf_counter() - t0
 
     # Report
     title = f"{cfg.env.name}-{cfg.data.level} {cfg.algo.name} seed {cfg.seed}"
-    plot_learning_curves(history, run_dir / "plots" / "learning_curves.png", title)
-    plot_population_cloud(loop.clouds, run_dir / "plots" / "population_cloud.png", title)
-    evals = [h for h in history if h["eval_score"] is not None]
-    alphas = torch.tensor([h["alpha"] for h in history])
+    if history:
+        plot_learning_curves(history, run_dir / "plots" / "learning_curves.png", title)
+        plot_population_cloud(loop.clouds, run_dir / "plots" / "population_cloud.png", title)
+    start = loop.initial_eval
+    evals = [(h["eval_score"], h["eval_score_std"]) for h in history if h["eval_score"] is not None] \
+        or [(start["score_mean"], start["score_std"])]
+    alphas = torch.tensor([h["alpha"] for h in history] or [float("nan")])
+    last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
     summary = {
         "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name, "seed": cfg.seed,
-        "dataset": data.dataset_id, "bc_score": loop.initial_eval["score_mean"],
-        "final_score": evals[-1]["eval_score"], "final_score_std": evals[-1]["eval_score_std"],
-        "best_score": max(h["eval_score"] for h in evals), "model_return": history[-1]["model_return"],
-        "model_score": history[-1]["model_score"], "alpha_mean": float(alphas.mean()),
-        "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()), "iterations": len(history),
-        "smdp_cache_hit": smdp_info["cache_hit"], "bc": bc_report, "times": times,
-        "es_wall_time_s": history[-1]["wall_time_s"],
+        "dataset": data.dataset_id, "bc_score": start["score_mean"],
+        "final_score": evals[-1][0], "final_score_std": evals[-1][1], "best_score": max(e[0] for e in evals),
+        "model_return": last["model_return"], "model_score": last["model_score"],
+        "alpha_mean": float(alphas.mean()), "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()),
+        "iterations": len(history), "smdp_cache_hit": smdp_info["cache_hit"], "bc": bc_report, "times": times,
+        "es_wall_time_s": last["wall_time_s"],
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
     rows = [("BC score", f"{summary['bc_score']:.1f}"),

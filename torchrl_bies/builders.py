@@ -52,8 +52,15 @@ def make_policy(cfg: DictConfig, data: OfflineData):
 
 
 def make_searcher(cfg: DictConfig, theta0, seed: int):
-    """The BiES searcher of ``cfg.algo``."""
+    """The searcher of ``cfg.algo``: BiES (and its ablations) or COMO-CMA-ES."""
     from torchrl_bies.es.core import BiES, BiESConfig
+
+    if cfg.searcher == "como_cma_es":
+        from torchrl_bies.es.como import ComoCMAES, ComoConfig
+
+        return ComoCMAES(theta0, ComoConfig(**OmegaConf.to_container(cfg.como, resolve=True), seed=seed))
+    if cfg.searcher != "bies":
+        raise ValueError(f"unknown searcher {cfg.searcher!r}; valid choices: bies, como_cma_es")
 
     return BiES(theta0, BiESConfig(num_pairs=cfg.num_pairs, num_elites=cfg.num_elites, sigma=cfg.sigma, lr=cfg.lr,
                                    optimizer=cfg.optimizer, alpha=cfg.alpha,

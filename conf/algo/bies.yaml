@@ -1,6 +1,7 @@
 # BiES (Algorithm 2): bi-objective ES on (J^r, J^q) with per-objective elites and the MGDA weight alpha.
 # One set of hyperparameters for all tasks.
 name: bies
+searcher: bies            # bies | como_cma_es
 objective: bi             # bi: tell(J_r, J_q) | penalized: single objective sum(r - lambda*u) (ES w/p, Eq. 2)
 iterations: 100
 num_pairs: 32             # N antithetic pairs -> 2N candidates per iteration

@@ -92,3 +92,19 @@ def test_mopo_script_tiny(root, tmp_path):
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["algo"] == "mopo" and (summary["horizon"], summary["penalty"]) == (5, 1.0)  # MOPO: hopper-random
     assert len((run_dir / "metrics.csv").read_text().strip().splitlines()) == 3
+
+
+def test_bies_script_baselines_como_and_bc(root, tmp_path):
+    for algo in ("como_cma_es", "bc"):
+        run_dir = tmp_path / algo
+        _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"algo={algo}", "algo.iterations=2",
+              "algo.como.num_kernels=2", "algo.como.popsize=4", f"hydra.run.dir={run_dir}"]
+             if algo == "como_cma_es" else
+             [str(REPO / "examples" / "bies.py"), *TINY_BIES, f"algo={algo}", "algo.iterations=0",
+              f"hydra.run.dir={run_dir}"], root, tmp_path)
+        summary = json.loads((run_dir / "summary.json").read_text())
+        assert summary["algo"] == algo
+        if algo == "bc":
+            assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
+        else:
+            assert summary["iterations"] == 2 and (run_dir / "plots" / "population_cloud.png").is_file()

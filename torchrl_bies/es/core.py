@@ -105,6 +105,11 @@ class BiES:
     def theta(self) -> torch.Tensor:
         return self._theta.detach()
 
+    @property
+    def population_size(self) -> int:
+        """Candidates per :meth:`ask` (2N)."""
+        return 2 * self.cfg.num_pairs
+
     def ask(self) -> torch.Tensor:
         """The 2N candidates ``[θ + σε; θ − σε]``, ``[2N, d]``."""
         d = self._theta.numel()

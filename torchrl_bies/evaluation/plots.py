@@ -54,6 +54,10 @@ def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "")
     for k, c in enumerate(clouds):
         colour = cmap(k / n)
         ax.scatter(c["J_r"], c["J_q"], s=6, color=colour, alpha=0.4)
+        if "front_J_r" in c:  # a multi-objective searcher's front (its kernels' own estimates)
+            order = sorted(range(len(c["front_J_r"])), key=lambda i: c["front_J_r"][i])
+            ax.plot([c["front_J_r"][i] for i in order], [c["front_J_q"][i] for i in order], color=colour,
+                    marker="s", markersize=3, linewidth=1)
         ax.scatter([c["theta_J_r"]], [c["theta_J_q"]], s=60, color=colour, marker="*", edgecolor="k",
                    linewidth=0.5, label=f"θ at iteration {c['iteration']}" if k in (0, len(clouds) - 1) else None)
     ax.set_xlabel("J^r (model return)")

@@ -94,7 +94,7 @@ def make_es_trainer(loop: ESLoop, iterations: int, logger=None, progress: bool =
     With ``save_trainer_file`` the trainer also writes its own checkpoint (loop state included) every
     iteration; ``trainer.load_from_file(path)`` restores it.
     """
-    population = 2 * loop.searcher.cfg.num_pairs
+    population = loop.searcher.population_size
     # torchrl 0.14 announces its next checkpoint format on every save; the legacy one is what 0.14 loads
     warnings.filterwarnings("ignore", message=".*CKPT_BACKEND.*", module="torchrl.trainers")
     trainer = Trainer(collector=ESPopulationCollector(loop, iterations), total_frames=iterations * population,

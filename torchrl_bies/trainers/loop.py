@@ -34,7 +34,7 @@ __all__ = ["ESLoop", "OBJECTIVES", "CSV_FIELDS"]
 OBJECTIVES = ("bi", "penalized")
 CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "grad_r_norm", "grad_q_norm",
               "grad_cos", "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
-              "eval_score_std", "wall_time_s"]
+              "eval_score_std", "front_size", "hypervolume", "wall_time_s"]
 
 
 class ESLoop:
@@ -136,8 +136,12 @@ class ESLoop:
             row.update(eval_return=float(sum(ev["returns"]) / len(ev["returns"])), eval_score=ev["score_mean"],
                        eval_score_std=ev["score_std"])
         if it % self.cloud_every == 0 or it + 1 == iterations:
-            self.clouds.append({"iteration": it + 1, "J_r": out["J_r"].tolist(), "J_q": out["J_q"].tolist(),
-                                "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]})
+            cloud = {"iteration": it + 1, "J_r": out["J_r"].tolist(), "J_q": out["J_q"].tolist(),
+                     "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]}
+            if hasattr(self.searcher, "front"):  # multi-objective searchers: their current front
+                front = self.searcher.front()
+                cloud.update(front_J_r=front["J_r"].tolist(), front_J_q=front["J_q"].tolist())
+            self.clouds.append(cloud)
         self.elapsed += time.perf_counter() - self._t0
         row["wall_time_s"] = self.elapsed
         self.history.append(row)

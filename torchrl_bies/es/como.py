@@ -1,0 +1,142 @@
+"""COMO-CMA-ES (PyPI ``comocma``: Sofomore over CMA-ES kernels) on BiES's two objectives.
+
+The same ask/tell surface as :class:`~torchrl_bies.es.core.BiES`, so the same
+problem, loop, trainer hook and evaluation run it: ``ask()`` returns every
+kernel's offspring (padded to an even count: the problem evaluates pairs with
+shared start states; Sofomore re-evaluates each kernel's incumbent with its
+offspring), ``tell(J_r, J_q)`` passes ``(−J^r, −J^q)`` (both
+minimised) to Sofomore. Kernels are separable (diagonal) CMA-ES when
+``diagonal`` — full covariance is impractical for policies with thousands of
+parameters.
+
+Deployed policy (``theta``), chosen from the kernels' incumbents on the
+current front (``pareto_set_cut``, all incumbents if it is empty) by ``select``:
+
+- ``knee`` (default): the point closest to the ideal point after scaling each
+  objective to [0, 1] over the front — a balanced return/uncertainty trade-off;
+- ``max_return``: the highest J^r;
+- ``max_certainty``: the highest J^q.
+
+The reference point (needed for the hypervolume) is set from the first
+population: per objective, its worst value plus ``reference_margin`` times
+the population's range.
+
+Example:
+    >>> import torch
+    >>> es = ComoCMAES(torch.zeros(4), ComoConfig(num_kernels=3, sigma0=0.3, seed=1))
+    >>> for _ in range(5):
+    ...     x = es.ask()
+    ...     _ = es.tell(-(x - 1).pow(2).sum(-1), -(x + 1).pow(2).sum(-1))
+    >>> es.front()["J_r"].shape[0] >= 1
+    True
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+__all__ = ["ComoConfig", "ComoCMAES", "SELECTION_RULES"]
+
+SELECTION_RULES = ("knee", "max_return", "max_certainty")
+
+
+@dataclasses.dataclass
+class ComoConfig:
+    num_kernels: int = 5
+    sigma0: float = 0.02
+    popsize: int | None = None  # per kernel; None: CMA-ES's default 4 + 3 ln d
+    diagonal: bool = True
+    select: str = "knee"
+    reference_margin: float = 0.1
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.select not in SELECTION_RULES:
+            raise ValueError(f"unknown select rule {self.select!r}; valid choices: {', '.join(SELECTION_RULES)}")
+
+
+class ComoCMAES:
+    """Multi-objective CMA-ES over a flat parameter vector, with BiES's ask/tell surface."""
+
+    def __init__(self, theta0: torch.Tensor, cfg: ComoConfig | None = None):
+        import comocma
+
+        self.cfg = cfg or ComoConfig()
+        self.device = theta0.device
+        x0 = theta0.detach().cpu().double().numpy()
+        opts = {"verbose": -9, "CMA_diagonal": self.cfg.diagonal, "seed": self.cfg.seed + 1}
+        if self.cfg.popsize is not None:
+            opts["popsize"] = self.cfg.popsize
+        self.moes = comocma.Sofomore(comocma.get_cmas(self.cfg.num_kernels * [x0], self.cfg.sigma0, opts),
+                                     reference_point=None, opts={"verb_log": 0, "verb_disp": 0})
+        self.iteration = 0
+        self._theta0 = theta0.detach().clone()
+        self._asked = None
+
+    @property
+    def population_size(self) -> int:
+        """Candidates per :meth:`ask`: every kernel's incumbent and offspring, padded to even."""
+        n = sum(k.popsize + 1 for k in self.moes.kernels)
+        return n + n % 2
+
+    def ask(self) -> torch.Tensor:
+        self._asked = self.moes.ask("all")
+        x = torch.as_tensor(np.asarray(self._asked), dtype=torch.float32, device=self.device)
+        if x.shape[0] % 2:  # the problem evaluates pairs: pad with a copy, ignored by tell()
+            x = torch.cat([x, x[-1:]])
+        return x
+
+    def tell(self, j_r: torch.Tensor, j_q: torch.Tensor) -> dict:
+        if self._asked is None:
+            raise RuntimeError("tell() before ask()")
+        n = len(self._asked)
+        f = -torch.stack([j_r[:n], j_q[:n]], -1).double().cpu().numpy()
+        if self.moes.reference_point is None:
+            span = f.max(0) - f.min(0)
+            self.moes.reference_point = (f.max(0) + self.cfg.reference_margin * np.maximum(span, 1e-8)).tolist()
+        self.moes.tell(self._asked, f.tolist())
+        self._asked = None
+        self.iteration += 1
+        front = self.front()
+        return {"iteration": self.iteration - 1, "J_r_mean": float(j_r[:n].mean()), "J_r_max": float(j_r[:n].max()),
+                "J_q_mean": float(j_q[:n].mean()), "J_q_max": float(j_q[:n].max()), "alpha": float("nan"),
+                "front_size": int(front["J_r"].shape[0]), "hypervolume": float(self.moes.best_hypervolume_pareto_front)}
+
+    def front(self) -> dict[str, torch.Tensor]:
+        """The kernels' non-dominated incumbents: ``theta [F, d]``, ``J_r [F]``, ``J_q [F]``.
+
+        As in Sofomore, the objective values are those of each incumbent when it was last evaluated
+        (the kernel means move after every tell).
+        """
+        if self.iteration == 0:  # nothing told yet: the start point
+            return {"theta": self._theta0.unsqueeze(0), "J_r": torch.zeros(1), "J_q": torch.zeros(1)}
+        xs, fs = self.moes.pareto_set_cut, self.moes.pareto_front_cut
+        if not len(xs):
+            xs = [k.incumbent for k in self.moes.kernels]
+            fs = [k.objective_values for k in self.moes.kernels]
+        f = torch.as_tensor(np.asarray(fs, dtype=np.float64))
+        return {"theta": torch.as_tensor(np.asarray(xs), dtype=torch.float32, device=self.device),
+                "J_r": -f[:, 0], "J_q": -f[:, 1]}
+
+    @property
+    def theta(self) -> torch.Tensor:
+        """The deployed policy's parameters, chosen from the front by ``cfg.select``."""
+        front = self.front()
+        if self.cfg.select == "max_return":
+            k = int(front["J_r"].argmax())
+        elif self.cfg.select == "max_certainty":
+            k = int(front["J_q"].argmax())
+        else:
+            obj = torch.stack([front["J_r"], front["J_q"]], -1)
+            span = (obj.max(0).values - obj.min(0).values).clamp_min(1e-12)
+            scaled = (obj.max(0).values - obj) / span  # 0 at the best value of each objective
+            k = int(scaled.norm(dim=-1).argmin())
+        return front["theta"][k]
+
+    def state_dict(self) -> dict:
+        return {"moes": self.moes, "iteration": self.iteration}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.moes, self.iteration = state["moes"], int(state["iteration"])
