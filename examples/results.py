@@ -1,0 +1,38 @@
+"""Paper-style results from run / multirun directories: Markdown + CSV table and PNG learning curves.
+
+    python examples/results.py multirun/2026-12-12_10-00-00 outputs/ --out docs/results
+
+Writes ``<out>.md`` (table), ``<out>.csv`` and ``<out>_curves/<env>-<level>.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+from torchrl_bies.evaluation.results import collect_runs, plot_task_curves, results_table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively)")
+    parser.add_argument("--out", default="results", help="output prefix")
+    args = parser.parse_args()
+    runs = collect_runs(args.dirs)
+    md, rows = results_table(runs)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".md").write_text(
+        "Normalised score of the final policy, mean ± std over seeds (number of seeds).\n\n" + md + "\n")
+    with open(out.with_suffix(".csv"), "w", newline="") as f:
+        csv.writer(f).writerows(rows)
+    curves = plot_task_curves(runs, out.parent / f"{out.name}_curves")
+    print(md)
+    print(f"{len(runs)} runs -> {out.with_suffix('.md')}, {out.with_suffix('.csv')}, {len(curves)} plots")
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"error: {err}")

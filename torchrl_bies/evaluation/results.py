@@ -1,0 +1,124 @@
+"""Results tables and curves from run directories (the paper's Table 2/3/4 layout).
+
+A run is a folder with ``summary.json`` (``env``, ``level``, ``algo``, ``seed``,
+``final_score``) and ``metrics.csv`` (``eval_score`` per iteration or epoch),
+as written by ``examples/bies.py`` and ``examples/mopo.py``. Rows are
+dataset × environment, columns methods, cells mean ± std over seeds of the
+final (last-iteration) policy's normalised score.
+
+Example:
+    >>> runs = collect_runs(["multirun/2026-12-12_10-00-00"])  # doctest: +SKIP
+    >>> print(results_table(runs)[0])  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+__all__ = ["collect_runs", "results_table", "plot_task_curves", "METHOD_ORDER"]
+
+#: column order (methods not listed come after, alphabetically)
+METHOD_ORDER = ["bc", "bies", "es_wp", "bies_no_bc", "bies_fixed_alpha", "como_cma_es", "mopo", "mbpo"]
+
+
+def collect_runs(dirs) -> list[dict]:
+    """Every run (``summary.json``) under the given folders, with its metrics rows attached."""
+    runs = []
+    for d in dirs:
+        d = Path(d)
+        if not d.exists():
+            raise FileNotFoundError(f"no such run directory: {d}")
+        for path in sorted(d.rglob("summary.json")):
+            try:
+                summary = json.loads(path.read_text())
+            except json.JSONDecodeError as err:
+                raise ValueError(f"corrupt summary file {path}: {err}") from err
+            metrics = path.parent / "metrics.csv"
+            summary["curve"] = _curve(metrics) if metrics.is_file() else []
+            summary["path"] = str(path.parent)
+            runs.append(summary)
+    if not runs:
+        raise ValueError(f"no runs found under {', '.join(map(str, dirs))} (looked for */summary.json)")
+    return runs
+
+
+def _curve(path: Path) -> list[tuple[float, float]]:
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    step_key = "iteration" if rows and "iteration" in rows[0] else "epoch"
+    return [(float(r[step_key]), float(r["eval_score"])) for r in rows if r.get("eval_score") not in (None, "")]
+
+
+def _mean_std(values: list[float]) -> tuple[float, float]:
+    m = sum(values) / len(values)
+    return m, math.sqrt(sum((v - m) ** 2 for v in values) / len(values))
+
+
+def _methods(runs) -> list[str]:
+    present = {r["algo"] for r in runs}
+    return [m for m in METHOD_ORDER if m in present] + sorted(present - set(METHOD_ORDER))
+
+
+def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
+    """``(markdown, csv_rows)``: dataset × env rows, method columns, final score mean ± std (n seeds)."""
+    cells = defaultdict(list)
+    for r in runs:
+        cells[(r["level"], r["env"], r["algo"])].append(float(r["final_score"]))
+    methods = _methods(runs)
+    tasks = sorted({(r["level"], r["env"]) for r in runs})
+    md = ["| dataset | env | " + " | ".join(methods) + " |", "|---|---|" + "---:|" * len(methods)]
+    rows = [["dataset", "env"] + [f"{m}_{s}" for m in methods for s in ("mean", "std", "n")]]
+    for level, env in tasks:
+        line, row = [], [level, env]
+        for m in methods:
+            vals = cells.get((level, env, m))
+            if vals:
+                mean, std = _mean_std(vals)
+                line.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
+                row += [f"{mean:.3f}", f"{std:.3f}", str(len(vals))]
+            else:
+                line.append("–")
+                row += ["", "", "0"]
+        md.append(f"| {level} | {env} | " + " | ".join(line) + " |")
+        rows.append(row)
+    return "\n".join(md), rows
+
+
+def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
+    """One PNG per task: evaluation score against training progress (0–1), one line per method
+    (mean over seeds, shaded ± std)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for level, env in sorted({(r["level"], r["env"]) for r in runs}):
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for m in _methods(runs):
+            curves = [r["curve"] for r in runs if (r["level"], r["env"], r["algo"]) == (level, env, m) and r["curve"]]
+            if not curves:
+                continue
+            grid = np.linspace(0, 1, 50)
+            ys = np.stack([np.interp(grid, np.array([c[0] for c in cv]) / max(c[0] for c in cv),
+                                     [c[1] for c in cv]) for cv in curves])
+            mean, std = ys.mean(0), ys.std(0)
+            ax.plot(grid, mean, label=f"{m} ({len(curves)})")
+            ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
+        ax.set_xlabel("training progress (fraction of iterations / epochs)")
+        ax.set_ylabel("normalised score")
+        ax.set_title(f"{env}-{level}")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        path = out_dir / f"{env}-{level}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
