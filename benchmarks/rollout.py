@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
-import statistics
-import time
+import sys
 from pathlib import Path
 
 import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import bmm_peak_gflops, machine_info, median_time  # noqa: E402
 
 from torchrl_bies.envs.smdp import SMDPEnv
 from torchrl_bies.es.problem import SMDPProblem
@@ -30,20 +30,6 @@ from torchrl_bies.models.termination import halfcheetah
 from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
 
 OBS, ACT = 11, 3  # hopper
-
-
-def _time(fn, repeats: int, device) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeats):
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        t = time.perf_counter()
-        fn()
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def ensemble_flops(model: GaussianEnsemble, rows: int) -> float:
@@ -70,17 +56,10 @@ def main() -> None:
     model = GaussianEnsemble(OBS, ACT).to(device).eval()
     policy = MLPPolicy(OBS, ACT, hidden=(64, 64)).to(device)
     pop = PolicyPopulation(policy)
-    result = {"machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-              "threads": torch.get_num_threads(), "device": str(device), "torch": torch.__version__}
+    result = machine_info(device)
 
     # (a) peak bmm rate at the ensemble's hidden shape
-    peak = {}
-    with torch.inference_mode():
-        for rows in (64, 512, 4096):
-            a = torch.randn(7, rows, 200, device=device)
-            b = torch.randn(7, 200, 200, device=device)
-            dt = _time(lambda: torch.bmm(a, b), args.repeats, device)
-            peak[rows] = 2 * 7 * rows * 200 * 200 / dt / 1e9
+    peak = bmm_peak_gflops(device, repeats=args.repeats)
     result["bmm_gflops"] = peak
     peak_rate = max(peak.values())
 
@@ -98,7 +77,7 @@ def main() -> None:
                 a = pop(theta, s).reshape(rows, ACT)
                 return env.world(s.reshape(rows, OBS), a)
 
-            dt = _time(one_step, args.repeats, device)
+            dt = median_time(one_step, args.repeats, device)
             flops = ensemble_flops(model, rows) + policy_flops(policy, rows)
             step[rows] = {"rows_per_s": rows / dt, "gflops": flops / dt / 1e9,
                           "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms": dt * 1e3}
@@ -112,7 +91,7 @@ def main() -> None:
         times = {}
         for mode in ("fused", "env"):
             problem.rollout = mode
-            times[mode] = _time(lambda: problem.evaluate(theta), args.iteration_repeats, device)
+            times[mode] = median_time(lambda: problem.evaluate(theta), args.iteration_repeats, device)
         iteration[horizon] = {"fused_s": times["fused"], "env_s": times["env"],
                               "env_over_fused": times["env"] / times["fused"], "rows": 64 * 4}
     result["bies_iteration"] = iteration

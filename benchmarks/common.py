@@ -1,0 +1,54 @@
+"""Shared benchmark helpers: timing with medians and the machine's batched-matmul peak."""
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+
+import torch
+
+__all__ = ["median_time", "bmm_peak_gflops", "machine_info"]
+
+
+def median_time(fn, repeats: int, device: torch.device) -> float:
+    """Median wall time of ``fn()`` over ``repeats`` calls after one warm-up (CUDA-synchronised)."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        t = time.perf_counter()
+        fn()
+        if device.type == "cuda":
+            torch.cuda.synchronize()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+@torch.inference_mode()
+def bmm_peak_gflops(device: torch.device, rows=(64, 512, 4096), members: int = 7, width: int = 200,
+                    repeats: int = 20) -> dict[int, float]:
+    """GFLOP/s of ``torch.bmm([E, B, w] x [E, w, w])``, the ensemble's hidden-layer shape."""
+    out = {}
+    for b in rows:
+        x = torch.randn(members, b, width, device=device)
+        w = torch.randn(members, width, width, device=device)
+        dt = median_time(lambda: torch.bmm(x, w), repeats, device)
+        out[b] = 2 * members * b * width * width / dt / 1e9
+    return out
+
+
+def machine_info(device: torch.device) -> dict:
+    name = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    if device.type == "cuda":
+        name = torch.cuda.get_device_name(device)
+    return {"machine": name, "cpus": os.cpu_count(), "threads": torch.get_num_threads(), "device": str(device),
+            "torch": torch.__version__}

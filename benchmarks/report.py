@@ -1,0 +1,68 @@
+"""Renders docs/performance.md from the JSON the benchmarks wrote (numbers are never typed).
+
+    python benchmarks/rollout.py && python benchmarks/train.py && python benchmarks/report.py
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+HERE = Path(__file__).parent
+OUT = HERE.parent / "docs" / "performance.md"
+
+
+def _load(name):
+    path = HERE / "results" / f"{name}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def main() -> None:
+    lines = ["# Performance", "", "Produced by `python benchmarks/report.py` from `benchmarks/results/*.json` "
+             "(do not edit by hand). Medians over repeats; the machine is shared, so compare ratios measured "
+             "in one run.", ""]
+    roll = _load("rollout")
+    if roll:
+        peak = max(roll["bmm_gflops"].values())
+        lines += [f"## S-MDP rollout (`benchmarks/rollout.py`)", "",
+                  f"Machine: {roll['machine']}, {roll['cpus']} CPUs, torch threads {roll['threads']}, "
+                  f"device {roll['device']}, torch {roll['torch']}.", "",
+                  "bmm peak at `[7, B, 200] x [7, 200, 200]`: " +
+                  ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in roll["bmm_gflops"].items()) +
+                  f" (peak {peak:.1f}).", "",
+                  "| rows | S-MDP step rows/s | GFLOP/s | fraction of peak | ms/step |", "|---:|---:|---:|---:|---:|"]
+        for rows, s in roll["smdp_step"].items():
+            lines.append(f"| {rows} | {s['rows_per_s']:,.0f} | {s['gflops']:.1f} | {100 * s['fraction_of_peak']:.0f} % "
+                         f"| {s['ms']:.2f} |")
+        lines += ["", "| horizon | BiES iteration, fused | through `SMDPEnv.rollout` | ratio |", "|---:|---:|---:|---:|"]
+        for h, it in roll["bies_iteration"].items():
+            lines.append(f"| {h} | {it['fused_s']:.2f} s | {it['env_s']:.2f} s | {it['env_over_fused']:.2f} |")
+        lines.append("")
+    train = _load("train")
+    if train:
+        peak = max(train["bmm_gflops"].values())
+        lines += ["## Ensemble training (`benchmarks/train.py`)", "",
+                  f"Machine: {train['machine']}, {train['cpus']} CPUs, torch threads {train['threads']}, "
+                  f"device {train['device']}; bmm peak {peak:.1f} GFLOP/s.", "",
+                  "| batch | samples/s (rows x members) | GFLOP/s | fraction of peak | epoch on 1M rows |",
+                  "|---:|---:|---:|---:|---:|"]
+        for b, r in train["train_step"].items():
+            lines.append(f"| {b} | {r['samples_per_s']:,.0f} | {r['gflops']:.1f} | {100 * r['fraction_of_peak']:.0f} % "
+                         f"| {r['epoch_s_1M']:.0f} s |")
+        lines.append("")
+    e2e = _load("end_to_end")
+    if e2e:
+        lines += ["## End to end (`benchmarks/end_to_end.py`)", "",
+                  "| command | S-MDP cached | data | S-MDP | BC | ES | total | peak RSS |",
+                  "|---|---|---:|---:|---:|---:|---:|---:|"]
+        for r in e2e:
+            st = r["stages_s"]
+            lines.append(f"| `{r['command']}` | {r['smdp_cache_hit']} | {st['data_s']:.0f} s | {st['smdp_s']:.0f} s | "
+                         f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB |")
+        lines.append("")
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+"""Ensemble training throughput against the machine's batched-matmul peak, measured in one run.
+
+    python benchmarks/train.py                    # JSON to benchmarks/results/train.json
+    python benchmarks/train.py --device cuda
+
+For batch sizes 256 (the default), 1024 and 4096: samples/s (rows x members), achieved GFLOP/s
+(forward + backward ~ 3x the forward FLOPs) and the fraction of the bmm peak, and the implied
+epoch time on 1M transitions (800k training rows after the holdout). A real minibatch step of
+``fit_ensemble``: gather, NLL + bounds + weight decay, backward, Adam.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+from common import bmm_peak_gflops, machine_info, median_time  # noqa: E402
+from rollout import ensemble_flops  # noqa: E402
+
+from torchrl_bies.models.ensemble import GaussianEnsemble  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--threads", type=int, default=0)
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "train.json"))
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    device = torch.device(args.device)
+    torch.manual_seed(0)
+    result = machine_info(device)
+    peak = bmm_peak_gflops(device, repeats=args.repeats)
+    result["bmm_gflops"] = peak
+    peak_rate = max(peak.values())
+    n_rows = 200_000
+    x = torch.randn(n_rows, 14, device=device)
+    y = torch.randn(n_rows, 12, device=device)
+    model = GaussianEnsemble(11, 3).to(device)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    E = model.num_members
+    out = {}
+    for batch in (256, 1024, 4096):
+        idx = torch.randint(n_rows, (E, batch), device=device)
+
+        def step():
+            loss, _ = model.nll_loss(x[idx], y[idx])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+
+        dt = median_time(step, args.repeats, device)
+        flops = 3 * ensemble_flops(model, batch)
+        out[batch] = {"samples_per_s": E * batch / dt, "gflops": flops / dt / 1e9,
+                      "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms_per_step": dt * 1e3,
+                      "epoch_s_1M": 800_000 / batch * dt}
+    result["train_step"] = out
+    print(f"machine: {result['machine']}, {result['cpus']} CPUs, torch threads {result['threads']}, {device}")
+    print("bmm peak: " + ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in peak.items()))
+    print("batch   samples/s (x members)   GFLOP/s   of peak   epoch on 1M")
+    for b, r in out.items():
+        print(f"{b:>5} {r['samples_per_s']:>22,.0f} {r['gflops']:>10.1f} {100 * r['fraction_of_peak']:>8.0f} % "
+              f"{r['epoch_s_1M']:>10.0f} s")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
