@@ -23,7 +23,7 @@ def main() -> None:
     roll = _load("rollout")
     if roll:
         peak = max(roll["bmm_gflops"].values())
-        lines += [f"## S-MDP rollout (`benchmarks/rollout.py`)", "",
+        lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",
                   f"Machine: {roll['machine']}, {roll['cpus']} CPUs, torch threads {roll['threads']}, "
                   f"device {roll['device']}, torch {roll['torch']}.", "",
                   "bmm peak at `[7, B, 200] x [7, 200, 200]`: " +

@@ -1,7 +1,7 @@
 """torchrl_bies: BiES (bi-objective evolution strategy for model-based offline RL) on TorchRL."""
 from torchrl_bies.data import OfflineData, load_offline_data
-from torchrl_bies.envs import SMDPEnv, make_smdp_env
+from torchrl_bies.envs import PenalizedReward, SMDPEnv, make_smdp_env
 from torchrl_bies.models import GaussianEnsemble
 
 __version__ = "0.1.0"
-__all__ = ["load_offline_data", "OfflineData", "SMDPEnv", "make_smdp_env", "GaussianEnsemble"]
+__all__ = ["load_offline_data", "OfflineData", "SMDPEnv", "make_smdp_env", "PenalizedReward", "GaussianEnsemble"]
