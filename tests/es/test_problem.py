@@ -64,3 +64,33 @@ def test_bad_modes():
         SMDPProblem(problem.env, problem.population, q_average="max")
     with pytest.raises(ValueError, match="valid choices: fused, env"):
         SMDPProblem(problem.env, problem.population, rollout="gpu")
+
+
+class _ToyWorld(torch.nn.Module):
+    """A 1-D task: reward −(a − 0.5)², no termination, q = −a² / 10 (prefers small actions)."""
+
+    def forward(self, s, a):
+        r = -(a - 0.5).pow(2).sum(-1, keepdim=True)
+        q = -a.pow(2).sum(-1, keepdim=True) / 10
+        return s, r, q, torch.zeros_like(r, dtype=torch.bool), torch.zeros_like(r)
+
+
+def test_bies_learns_on_a_toy_smdp():
+    from torchrl_bies.es.core import BiES, BiESConfig
+
+    torch.manual_seed(0)
+    model = GaussianEnsemble(2, 1, num_members=2, num_elites=2, hidden=(4,), weight_decay=(0.0, 0.0))
+    env = SMDPEnv(model, torch.randn(10, 2), hopper, -1.0, 1.0, seed=0)
+    env.world_model.module = _ToyWorld()
+    policy = MLPPolicy(2, 1, hidden=(8,))
+    problem = SMDPProblem(env, PolicyPopulation(policy), horizon=10, num_starts=2)
+    es = BiES(policy.flat_parameters(), BiESConfig(num_pairs=16, num_elites=8, sigma=0.05, lr=0.03, seed=0,
+                                                   grad_normalization="l2"))
+    start = problem.evaluate(es.theta.expand(2, -1))["J_r"][0]
+    for _ in range(60):
+        out = problem.evaluate(es.ask())
+        info = es.tell(out["J_r"], out["J_q"])
+    end = problem.evaluate(es.theta.expand(2, -1))
+    # the return improves a lot; the actions settle between the two optima (0 and 0.5)
+    assert end["J_r"][0] > start + 1.0 and end["J_r"][0] > -1.0, (start, end)
+    assert 0.0 < info["alpha"] < 1.0

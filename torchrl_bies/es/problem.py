@@ -82,7 +82,7 @@ class SMDPProblem:
         starts = init[idx]
         return torch.cat([starts, starts])
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def evaluate(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """Objectives of ``candidates [P, d]`` (P even: antithetic pairs ``k`` and ``k + P/2``)."""
         P = candidates.shape[0]
@@ -112,7 +112,7 @@ class SMDPProblem:
         s = starts.reshape(P * M, -1)
         alive = torch.ones(P * M, dtype=torch.bool, device=s.device)
         rs, qs, us, alives = [], [], [], []
-        for _ in range(self.horizon):
+        for t in range(self.horizon):
             a = self.population(theta, s.reshape(P, M, -1)).reshape(P * M, -1)
             out = world(s, a)
             nxt, r, q, term = out[:4]
@@ -120,7 +120,7 @@ class SMDPProblem:
             rs.append(r.squeeze(-1)); qs.append(q.squeeze(-1)); us.append(u.squeeze(-1))
             alives.append(alive)
             alive = alive & ~term.squeeze(-1)
-            if not alive.any():
+            if t % 16 == 15 and not alive.any():  # a host sync: only every 16 steps
                 break
             s = nxt
         pad = self.horizon - len(rs)
