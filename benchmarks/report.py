@@ -33,9 +33,12 @@ def main() -> None:
         for rows, s in roll["smdp_step"].items():
             lines.append(f"| {rows} | {s['rows_per_s']:,.0f} | {s['gflops']:.1f} | {100 * s['fraction_of_peak']:.0f} % "
                          f"| {s['ms']:.2f} |")
-        lines += ["", "| horizon | BiES iteration, fused | through `SMDPEnv.rollout` | ratio |", "|---:|---:|---:|---:|"]
+        lines += ["", "BiES iteration (64 candidates x 4 start states), first run of the compiled path excluded:", "",
+                  "| horizon | fused | `SMDPEnv.rollout` | env / fused | fused + `torch.compile` | compiled / fused |",
+                  "|---:|---:|---:|---:|---:|---:|"]
         for h, it in roll["bies_iteration"].items():
-            lines.append(f"| {h} | {it['fused_s']:.2f} s | {it['env_s']:.2f} s | {it['env_over_fused']:.2f} |")
+            lines.append(f"| {h} | {it['fused_s']:.2f} s | {it['env_s']:.2f} s | {it['env_over_fused']:.2f} | "
+                         f"{it['compiled_s']:.2f} s | {it['compiled_over_fused']:.2f} |")
         lines.append("")
     train = _load("train")
     if train:

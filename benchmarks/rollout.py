@@ -88,12 +88,15 @@ def main() -> None:
     for horizon in (100, 1000):
         problem = SMDPProblem(env, pop, horizon=horizon, num_starts=4)
         theta = policy.flat_parameters().to(device) + 0.01 * torch.randn(64, policy.num_parameters, device=device)
+        compiled = SMDPProblem(env, pop, horizon=horizon, num_starts=4, compile=True)
         times = {}
         for mode in ("fused", "env"):
             problem.rollout = mode
             times[mode] = median_time(lambda: problem.evaluate(theta), args.iteration_repeats, device)
-        iteration[horizon] = {"fused_s": times["fused"], "env_s": times["env"],
-                              "env_over_fused": times["env"] / times["fused"], "rows": 64 * 4}
+        times["compiled"] = median_time(lambda: compiled.evaluate(theta), args.iteration_repeats, device)
+        iteration[horizon] = {"fused_s": times["fused"], "env_s": times["env"], "compiled_s": times["compiled"],
+                              "env_over_fused": times["env"] / times["fused"],
+                              "compiled_over_fused": times["compiled"] / times["fused"], "rows": 64 * 4}
     result["bies_iteration"] = iteration
 
     print(f"machine: {result['machine']}, {result['cpus']} CPUs, torch threads {result['threads']}, {device}")
@@ -101,9 +104,10 @@ def main() -> None:
     print("(b) S-MDP step     rows/s      GFLOP/s   of peak")
     for rows, s in step.items():
         print(f"    {rows:>5} rows {s['rows_per_s']:>11,.0f} {s['gflops']:>10.1f} {100 * s['fraction_of_peak']:>7.0f} %")
-    print("(c) BiES iteration (64 candidates x 4 starts)   fused      SMDPEnv.rollout   ratio")
+    print("(c) BiES iteration (64 candidates x 4 starts): fused | SMDPEnv.rollout (ratio) | compiled (ratio)")
     for h, it in iteration.items():
-        print(f"    H={h:<5} {it['fused_s']:>30.2f} s {it['env_s']:>12.2f} s {it['env_over_fused']:>8.2f}")
+        print(f"    H={h:<5} {it['fused_s']:.2f} s | {it['env_s']:.2f} s ({it['env_over_fused']:.2f}) | "
+              f"{it['compiled_s']:.2f} s ({it['compiled_over_fused']:.2f})")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1))
 

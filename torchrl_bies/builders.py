@@ -73,7 +73,8 @@ def make_problem(cfg: DictConfig, env, policy):
     from torchrl_bies.policies import PolicyPopulation
 
     return SMDPProblem(env, PolicyPopulation(policy), horizon=cfg.horizon, num_starts=cfg.num_starts,
-                       q_average=cfg.q_average, penalty_lambda=cfg.penalty_lambda, rollout=cfg.rollout)
+                       q_average=cfg.q_average, penalty_lambda=cfg.penalty_lambda, rollout=cfg.rollout,
+                       compile=cfg.compile)
 
 
 def make_logger(cfg: DictConfig, run_dir, exp_name: str):

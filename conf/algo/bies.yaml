@@ -16,6 +16,7 @@ penalty_lambda: 1.0       # lambda of the MOPO penalty (objective=penalized)
 horizon: 1000             # H, S-MDP rollout length
 num_starts: 4             # start states per candidate (shared by each antithetic pair)
 rollout: fused            # fused (direct batched loop) | env (SMDPEnv.rollout)
+compile: false            # torch.compile the fused step (~17 % faster per step on CPU, 10-20 s to compile)
 policy:
   hidden: [64, 64]
   activation: tanh

@@ -94,3 +94,13 @@ def test_bies_learns_on_a_toy_smdp():
     # the return improves a lot; the actions settle between the two optima (0 and 0.5)
     assert end["J_r"][0] > start + 1.0 and end["J_r"][0] > -1.0, (start, end)
     assert 0.0 < info["alpha"] < 1.0
+
+
+def test_compiled_step_matches_eager_in_mean_mode():
+    problem, theta = _setup()
+    starts = problem.start_states(3)
+    eager = problem.evaluate(theta, starts)
+    compiled = SMDPProblem(problem.env, problem.population, horizon=25, num_starts=3, compile=True)
+    out = compiled.evaluate(theta, starts)
+    for k in eager:
+        torch.testing.assert_close(out[k], eager[k], atol=1e-3, rtol=1e-3)

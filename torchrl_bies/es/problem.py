@@ -62,10 +62,14 @@ class SMDPProblem:
         q_average: ``horizon`` (paper) or ``alive``.
         penalty_lambda: λ of ``J_pen``.
         rollout: ``fused`` (default) or ``env``.
+        compile: ``torch.compile`` the fused step (policy population + S-MDP transition). Measured
+            ~17 % faster per step on 2 CPU cores after a 10–20 s compile (docs/performance.md); it may
+            draw random numbers differently from eager mode.
     """
 
     def __init__(self, env: SMDPEnv, population: PolicyPopulation, horizon: int = 1000, num_starts: int = 4,
-                 q_average: str = "horizon", penalty_lambda: float = 1.0, rollout: str = "fused"):
+                 q_average: str = "horizon", penalty_lambda: float = 1.0, rollout: str = "fused",
+                 compile: bool = False):
         if q_average not in Q_AVERAGES:
             raise ValueError(f"unknown q_average {q_average!r}; valid choices: {', '.join(Q_AVERAGES)}")
         if rollout not in ROLLOUT_MODES:
@@ -73,6 +77,14 @@ class SMDPProblem:
         self.env, self.population = env, population
         self.horizon, self.num_starts = horizon, num_starts
         self.q_average, self.penalty_lambda, self.rollout = q_average, penalty_lambda, rollout
+        self.compile = compile
+        self._step = torch.compile(self._step_eager) if compile else self._step_eager
+
+    def _step_eager(self, theta: torch.Tensor, s: torch.Tensor):
+        """One fused step for ``[P, M, obs]`` states: population actions, then the S-MDP transition."""
+        P, M, obs_dim = s.shape
+        a = self.population(theta, s).reshape(P * M, -1)
+        return self.env.world(s.reshape(P * M, obs_dim), a)
 
     def start_states(self, num_pairs: int) -> torch.Tensor:
         """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates."""
@@ -108,13 +120,11 @@ class SMDPProblem:
 
     def _fused(self, theta, starts):
         P, M, _ = starts.shape
-        world = self.env.world
         s = starts.reshape(P * M, -1)
         alive = torch.ones(P * M, dtype=torch.bool, device=s.device)
         rs, qs, us, alives = [], [], [], []
         for t in range(self.horizon):
-            a = self.population(theta, s.reshape(P, M, -1)).reshape(P * M, -1)
-            out = world(s, a)
+            out = self._step(theta, s.reshape(P, M, -1))
             nxt, r, q, term = out[:4]
             u = out[4] if len(out) > 4 else torch.zeros_like(r)
             rs.append(r.squeeze(-1)); qs.append(q.squeeze(-1)); us.append(u.squeeze(-1))
