@@ -24,11 +24,12 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from torchrl_bies.builders import (make_logger, make_offline_data, make_policy, make_problem, make_searcher,
-                                   make_smdp_model)
+                                   make_smdp_model, run_config_key)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.policies import BCConfig, behavior_cloning
+from torchrl_bies.seeding import derive_seeds
 from torchrl_bies.trainers.hook import make_es_trainer
 from torchrl_bies.trainers.loop import ESLoop
 
@@ -52,11 +53,14 @@ def main(cfg: DictConfig) -> dict:
     # Create the S-MDP (trained once per dataset, seed and model config; cached)
     t0 = time.perf_counter()
     model, smdp_info = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
-    env = make_smdp_env(model, data, device=cfg.device, next_state=cfg.model.next_state, seed=cfg.seed)
+    searcher_seed, smdp_seed, policy_seed = derive_seeds(cfg.seed, "searcher", "smdp", "policy")
+    env = make_smdp_env(model, data, device=cfg.device, next_state=cfg.model.next_state, seed=smdp_seed,
+                        uncertainty_members=cfg.model.uncertainty_members)
     times["smdp_s"] = time.perf_counter() - t0
 
     # Create the policy: behaviour cloning gives theta_0 (unless resuming or ablated)
     t0 = time.perf_counter()
+    torch.manual_seed(policy_seed)  # theta_0 must not depend on whether the S-MDP came from the cache
     policy = make_policy(cfg.algo.policy, data).to(cfg.device)
     bc_report = None
     if cfg.algo.bc.enabled and not resuming:
@@ -67,7 +71,7 @@ def main(cfg: DictConfig) -> dict:
     times["bc_s"] = time.perf_counter() - t0
 
     # Create the searcher, the problem and the loop
-    searcher = make_searcher(cfg.algo, policy.flat_parameters(), cfg.seed)
+    searcher = make_searcher(cfg.algo, policy.flat_parameters(), searcher_seed)
     problem = make_problem(cfg.algo, env, policy)
     logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{cfg.algo.name}-s{cfg.seed}")
     ref = data.stats.ref_scores
@@ -78,8 +82,9 @@ def main(cfg: DictConfig) -> dict:
 
     loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
                   objective=cfg.algo.objective, eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
-                  progress=cfg.progress)
-    trainer = make_es_trainer(loop, cfg.algo.iterations, logger=logger, progress=cfg.progress,
+                  log=lambda m, step: [logger.log_scalar(k, float(v), step=step) for k, v in m.items()],
+                  progress=cfg.progress, config_key=run_config_key(cfg), extra={"bc": bc_report})
+    trainer = make_es_trainer(loop, cfg.algo.iterations, progress=cfg.progress,
                               save_trainer_file=run_dir / "trainer.pt") if cfg.algo.iterations > 0 else None
 
     # Train: the TorchRL trainer iterates populations; BiESHook tells the searcher
@@ -103,15 +108,16 @@ def main(cfg: DictConfig) -> dict:
     last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
     summary = {
         "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name, "seed": cfg.seed,
-        "dataset": data.dataset_id, "bc_score": start["score_mean"],
+        "dataset": data.dataset_id, "initial_score": start["score_mean"],
+        "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,
         "final_score": evals[-1][0], "final_score_std": evals[-1][1], "best_score": max(e[0] for e in evals),
         "model_return": last["model_return"], "model_score": last["model_score"],
         "alpha_mean": float(alphas.mean()), "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()),
-        "iterations": len(history), "smdp_cache_hit": smdp_info["cache_hit"], "bc": bc_report, "times": times,
+        "iterations": len(history), "smdp_cache_hit": smdp_info["cache_hit"], "bc": loop.extra.get("bc"), "times": times,
         "es_wall_time_s": last["wall_time_s"],
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
-    rows = [("BC score", f"{summary['bc_score']:.1f}"),
+    rows = [("BC score" if cfg.algo.bc.enabled else "initial score", f"{summary['initial_score']:.1f}"),
             ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
             ("best score", f"{summary['best_score']:.1f}"),
             ("model return (θ)", f"{summary['model_return']:.1f} (score {summary['model_score']:.1f})"),

@@ -54,7 +54,7 @@ def main(cfg: DictConfig) -> dict:
     data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress)
     model, _ = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
     smdp = make_smdp_env(model, data, batch_size=[m.rollout_batch], device=cfg.device, seed=cfg.seed,
-                         init_states=data.data["observation"][:])
+                         init_states=data.data["observation"][:], uncertainty_members=cfg.model.uncertainty_members)
     env = TransformedEnv(smdp, PenalizedReward(penalty))
     env.append_transform(StepCounter(max_steps=horizon))
 
@@ -62,7 +62,7 @@ def main(cfg: DictConfig) -> dict:
     obs_dim, act_dim = smdp.observation_spec["observation"].shape[-1], smdp.action_spec.shape[-1]
     spec = ActorSpec(obs_dim, act_dim, smdp.action_spec.space.low[0].tolist(),
                      smdp.action_spec.space.high[0].tolist(), hidden=tuple(m.hidden))
-    agent = SACAgent(spec, smdp.action_spec[0], lr=m.lr, gamma=m.gamma, tau=m.tau)
+    agent = SACAgent(spec, smdp.action_spec[0], lr=m.lr, gamma=m.gamma, tau=m.tau, device=cfg.device)
 
     # Create the collector (branched rollouts) and the model replay buffer
     collector = Collector(env, agent.actor, frames_per_batch=m.rollout_batch * horizon, total_frames=-1,
@@ -78,6 +78,7 @@ def main(cfg: DictConfig) -> dict:
     for epoch in range(1, m.epochs + 1):
         for step in range(m.steps_per_epoch):
             if step % m.rollout_every == 0:
+                collector.update_policy_weights_()  # the collector acts with the current actor
                 model_rb.extend(next(rollouts).reshape(-1).select(*SAC_KEYS).to(cfg.device))
             real = data.buffer.sample(n_real).select(*SAC_KEYS).to(cfg.device)
             fake = model_rb.sample(m.batch_size - n_real).select(*SAC_KEYS)

@@ -17,7 +17,7 @@ from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 
 __all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_searcher", "make_problem",
-           "make_logger"]
+           "make_logger", "run_config_key", "RESUMABLE_CHANGES"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True) -> OfflineData:
@@ -31,6 +31,25 @@ def ensemble_configs(cfg: DictConfig, seed: int) -> tuple[EnsembleConfig, TrainC
     ens = OmegaConf.to_container(cfg.ensemble, resolve=True)
     train = OmegaConf.to_container(cfg.train, resolve=True)
     return EnsembleConfig(**ens), TrainConfig(**train, seed=seed)
+
+
+#: config entries that may change between a run and its resumption
+RESUMABLE_CHANGES = ("algo.iterations", "progress", "resume", "device", "logger")
+
+
+def run_config_key(cfg: DictConfig) -> str:
+    """A hash of the resolved config without :data:`RESUMABLE_CHANGES`: a checkpoint only resumes its own run."""
+    import hashlib
+    import json
+
+    c = OmegaConf.to_container(cfg, resolve=True)
+    for key in RESUMABLE_CHANGES:
+        *parents, leaf = key.split(".")
+        node = c
+        for p in parents:
+            node = node.get(p, {})
+        node.pop(leaf, None)
+    return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
 def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str = "cpu",

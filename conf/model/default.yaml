@@ -18,4 +18,5 @@ train:
   patience: 5
   improvement: 0.01
 next_state: sample      # sample (a random elite's Gaussian, MOPO) | mean (elite mean)
+uncertainty_members: all  # members behind r-hat, q and u: all (the paper's ensemble, MOPO's u) | elites
 cache: true             # reuse the trained S-MDP for the same dataset, seed and config

@@ -37,15 +37,57 @@ def test_rollout_keys_shapes_and_values():
         assert key in td.keys(True), key
     assert (td["next", "q"] <= 0).all() and (td["next", "u"] > 0).all()
     assert not td["next", "reward"].requires_grad
-    # q and the reward recomputed from the ensemble on the same inputs
+    # q, r̂ and u recomputed from the ensemble (all four members by default) on the same inputs
     model = env.world.ensemble
     mean, logvar = model(td["observation"][:, 0], td["action"][:, 0])
+    q = -torch.stack([(mean[i] - mean[j]).pow(2).sum(-1) for i in range(4) for j in range(4)]).amax(0)
+    torch.testing.assert_close(td["next", "q"][:, 0, 0], q, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(td["next", "reward"][:, 0, 0], mean[..., -1].mean(0), atol=1e-5, rtol=1e-5)
+    u = torch.exp(0.5 * logvar).norm(dim=-1).amax(0)
+    torch.testing.assert_close(td["next", "u"][:, 0, 0], u, atol=1e-5, rtol=1e-5)
+
+
+def test_uncertainty_over_elites_only():
+    env = _env((6,), uncertainty_members="elites", next_state="mean")
+    td = env.rollout(2, break_when_any_done=False)
+    model = env.world.ensemble
+    mean, _ = model(td["observation"][:, 0], td["action"][:, 0])
     mu = mean[model.elites]
     q = -torch.stack([(mu[i] - mu[j]).pow(2).sum(-1) for i in range(3) for j in range(3)]).amax(0)
     torch.testing.assert_close(td["next", "q"][:, 0, 0], q, atol=1e-5, rtol=1e-5)
-    torch.testing.assert_close(td["next", "reward"][:, 0, 0], mu[..., -1].mean(0), atol=1e-5, rtol=1e-5)
-    u = torch.exp(0.5 * logvar[model.elites]).norm(dim=-1).amax(0)
-    torch.testing.assert_close(td["next", "u"][:, 0, 0], u, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="valid choices: all, elites"):
+        _env(uncertainty_members="best")
+
+
+def test_q_keeps_small_disagreements_at_large_magnitudes():
+    from torchrl_bies.envs.smdp import SMDPWorldModel
+
+    class _Fixed(torch.nn.Module):
+        elites = torch.arange(2)
+
+        def forward(self, s, a):
+            mean = torch.full((2, s.shape[0], OBS + 1), 100.0)
+            mean[1] += 2e-3  # true squared distance 12 * 4e-6 = 4.8e-5
+            return mean, torch.zeros_like(mean)
+
+    q = SMDPWorldModel(_Fixed(), halfcheetah, next_state="mean")(torch.zeros(3, OBS), torch.zeros(3, ACT))[2]
+    torch.testing.assert_close(q, torch.full((3, 1), -4.8e-5), rtol=1e-2, atol=1e-9)
+
+
+def test_nonfinite_predictions_terminate_and_stay_finite():
+    from torchrl_bies.envs.smdp import SMDPWorldModel
+
+    class _Exploding(torch.nn.Module):
+        elites = torch.arange(2)
+
+        def forward(self, s, a):
+            mean = torch.zeros(2, s.shape[0], OBS + 1)
+            mean[:, 0] = float("inf")  # row 0 explodes
+            return mean, torch.zeros_like(mean)
+
+    nxt, r, q, term, u = SMDPWorldModel(_Exploding(), halfcheetah)(torch.ones(3, OBS), torch.zeros(3, ACT))
+    assert term.squeeze(-1).tolist() == [True, False, False]
+    assert all(torch.isfinite(x).all() for x in (nxt, r, q, u))
 
 
 def test_mean_mode_is_deterministic_and_sample_mode_seeded():

@@ -38,3 +38,24 @@ def test_selection_rules(rule):
         assert front["J_q"][k] == front["J_q"].max()
     with pytest.raises(ValueError, match="valid choices: knee, max_return, max_certainty"):
         ComoConfig(select="random")
+
+
+def test_resume_is_exact():
+    cfg = ComoConfig(num_kernels=3, sigma0=0.3, popsize=4, seed=5)
+    full = ComoCMAES(torch.zeros(4), cfg)
+    for _ in range(4):
+        full.tell(*_objectives(full.ask()))
+    part = ComoCMAES(torch.zeros(4), cfg)
+    for _ in range(2):
+        part.tell(*_objectives(part.ask()))
+    import pickle
+
+    state = pickle.loads(pickle.dumps(part.state_dict()))
+    import numpy as np
+
+    np.random.seed(123)  # anything else drawing from NumPy meanwhile must not matter
+    resumed = ComoCMAES(torch.zeros(4), cfg)
+    resumed.load_state_dict(state)
+    for _ in range(2):
+        resumed.tell(*_objectives(resumed.ask()))
+    assert torch.equal(resumed.theta, full.theta)

@@ -36,6 +36,20 @@ def test_fused_and_env_rollout_agree():
     assert (fused["length"] < 25).any() and (fused["length"] > 1).any()  # terminations exercised
 
 
+def test_fused_and_env_rollout_agree_in_sample_mode():
+    """Resets draw from their own generator, so the transition noise lines up in both paths."""
+    problem, theta = _setup(next_state="sample")
+    starts = problem.start_states(3)
+    state = problem.state_dict()
+    fused = problem.evaluate(theta, starts)
+    problem.load_state_dict(state)
+    problem.rollout = "env"
+    env = problem.evaluate(theta, starts)
+    for k in fused:
+        torch.testing.assert_close(fused[k], env[k], atol=1e-4, rtol=1e-4)
+    assert (fused["length"] < 25).any()
+
+
 def test_pairs_share_starts():
     problem, _ = _setup()
     starts = problem.start_states(4)

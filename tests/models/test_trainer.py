@@ -64,5 +64,7 @@ def test_caps_and_bad_config():
     assert report.epochs == 1 and report.stopped_by == "max_time"
     with pytest.raises(ValueError, match="valid choices: bootstrap, permutation"):
         TrainConfig(bootstrap="jackknife")
+    with pytest.raises(ValueError, match="the holdout is empty"):
+        fit_ensemble(_small(), _toy_rows(600), TrainConfig(max_holdout=0), progress=False)
     with pytest.raises(ValueError, match="too few rows"):
         fit_ensemble(_small(), _toy_rows(100), TrainConfig(), progress=False)

@@ -43,21 +43,22 @@ class SACAgent:
         spec: the actor's :class:`~torchrl_bies.behavior.actor.ActorSpec` (critics use its hidden sizes).
         action_spec: the env's action spec (for the target entropy).
         lr, gamma, tau, alpha_init: SAC hyperparameters.
+        device: where the networks live (batches passed to :meth:`update` must be there too).
     """
 
     def __init__(self, spec: ActorSpec, action_spec, lr: float = 3e-4, gamma: float = 0.99, tau: float = 0.005,
-                 alpha_init: float = 1.0):
+                 alpha_init: float = 1.0, device="cpu"):
         self.spec = spec
-        self.actor = make_actor(spec)
-        self.qvalue = make_qvalue(spec.obs_dim, spec.act_dim, spec.hidden)
+        self.actor = make_actor(spec).to(device)
+        self.qvalue = make_qvalue(spec.obs_dim, spec.act_dim, spec.hidden).to(device)
         from tensordict import TensorDict
 
-        probe = TensorDict(observation=torch.zeros(1, spec.obs_dim), batch_size=[1])
+        probe = TensorDict(observation=torch.zeros(1, spec.obs_dim, device=device), batch_size=[1], device=device)
         with torch.no_grad():  # materialise lazy shapes
             self.actor(probe)
             self.qvalue(probe)
         self.loss = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, loss_function="l2", delay_qvalue=True,
-                            alpha_init=alpha_init, action_spec=action_spec)
+                            alpha_init=alpha_init, action_spec=action_spec).to(device)
         self.loss.make_value_estimator(gamma=gamma)
         self.target = SoftUpdate(self.loss, tau=tau)
         self.opt_actor = torch.optim.Adam(self.loss.actor_network_params.flatten_keys().values(), lr=lr)

@@ -149,8 +149,9 @@ def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs
     return [ep for _, ep in done_eps]
 
 
-def _shard_worker(args):
-    torch.set_num_threads(1)
+def _shard_worker(args, in_pool: bool = True):
+    if in_pool:  # one thread per worker process; never change the caller's own setting
+        torch.set_num_threads(1)
     env, behavior, steps, seed, num_envs, progress, desc, position = args
     return collect_episodes(env, behavior, steps, seed, num_envs, progress=progress,
                             desc=f"{desc} [{position + 1}]", position=position)
@@ -173,7 +174,7 @@ def collect_sharded(env: str, behavior, num_steps: int, seed: int = 0, num_envs:
     if num_steps < 20_000:  # not worth a process start
         workers = 1
     if workers <= 1:
-        parts = [_shard_worker(job) for job in jobs]
+        parts = [_shard_worker(job, in_pool=False) for job in jobs]
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:

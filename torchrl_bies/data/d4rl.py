@@ -31,13 +31,11 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from torchrl_bies.data.errors import OfflineDataError
+
 __all__ = ["read_d4rl_hdf5", "load_d4rl_replay", "D4RL_REQUIRED_KEYS", "OfflineDataError"]
 
 D4RL_REQUIRED_KEYS = ("observations", "actions", "rewards", "terminals", "timeouts")
-
-
-class OfflineDataError(ValueError):
-    """A dataset that cannot be used as it is; the message is one line and says why."""
 
 
 def _episode_index(done: torch.Tensor) -> torch.Tensor:

@@ -37,6 +37,7 @@ import torch
 from minari.data_collector import EpisodeBuffer
 from tensordict import TensorDict
 
+from torchrl_bies.data.errors import OfflineDataError
 from torchrl_bies.data.registry import gym_id
 
 __all__ = ["write_minari_dataset", "read_minari_dataset", "minari_dataset_path", "episodes_to_tensordict"]
@@ -123,7 +124,7 @@ def episodes_to_tensordict(episodes) -> TensorDict:
         obs = np.asarray(get("observations"))
         n = len(np.asarray(get("actions")))
         if obs.shape[0] != n + 1:
-            raise ValueError(f"episode {i}: {obs.shape[0]} observations for {n} actions (expected {n + 1})")
+            raise OfflineDataError(f"episode {i}: {obs.shape[0]} observations for {n} actions (expected {n + 1})")
         cols["obs"].append(obs[:-1])
         cols["next_obs"].append(obs[1:])
         cols["act"].append(np.asarray(get("actions")))
@@ -132,7 +133,7 @@ def episodes_to_tensordict(episodes) -> TensorDict:
         cols["trunc"].append(np.asarray(get("truncations")))
         cols["ep"].append(np.full(n, i, dtype=np.int64))
     if not cols["obs"]:
-        raise ValueError("dataset is empty: no episodes")
+        raise OfflineDataError("dataset is empty: no episodes")
 
     def cat(name, dtype):
         return torch.as_tensor(np.concatenate(cols[name]).astype(dtype))
@@ -167,5 +168,5 @@ def read_minari_dataset(path: str | Path) -> TensorDict:
         ds = minari.MinariDataset(data)
         episodes = list(ds.iterate_episodes())
     except Exception as err:  # noqa: BLE001 - Minari and h5py raise many types for a bad folder
-        raise ValueError(f"corrupt Minari dataset at {path}: {type(err).__name__}: {err}") from err
+        raise OfflineDataError(f"corrupt Minari dataset at {path}: {type(err).__name__}: {err}") from err
     return episodes_to_tensordict(episodes)

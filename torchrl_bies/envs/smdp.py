@@ -5,10 +5,10 @@ and writes, under ``"next"``:
 
 - ``observation``: ``s + Δs`` from one uniformly drawn elite's Gaussian per row
   (``next_state="sample"``, MOPO) or the elite mean (``next_state="mean"``);
-- ``reward``: r̂, the elite-mean predicted reward;
-- ``q``: the ensemble disagreement ``−max_{i,j} ||μ_i − μ_j||²`` over the elites'
+- ``reward``: r̂, the ensemble-mean predicted reward;
+- ``q``: the ensemble disagreement ``−max_{i,j} ||μ_i − μ_j||²`` over the members'
   predicted means of ``[Δs, r]`` (the paper's uncertainty signal, ``q ≤ 0``);
-- ``u`` (``penalty=True``): MOPO's penalty ``max_i ||σ_i||₂`` over the elites;
+- ``u`` (``penalty=True``): MOPO's penalty ``max_i ||σ_i||₂``;
 - ``terminated`` from the task's termination function (non-finite predictions
   terminate; their next observation is replaced by the current one so the
   numbers stay finite), ``truncated`` (always false: horizons are the caller's),
@@ -45,6 +45,7 @@ from torchrl_bies.models.ensemble import GaussianEnsemble
 __all__ = ["SMDPEnv", "SMDPWorldModel", "NEXT_STATE_MODES"]
 
 NEXT_STATE_MODES = ("sample", "mean")
+MEMBER_SETS = ("all", "elites")
 
 
 class SMDPWorldModel(nn.Module):
@@ -58,14 +59,18 @@ class SMDPWorldModel(nn.Module):
     """
 
     def __init__(self, ensemble: GaussianEnsemble, termination_fn: Callable, next_state: str = "sample",
-                 penalty: bool = True):
+                 penalty: bool = True, uncertainty_members: str = "all"):
         super().__init__()
         if next_state not in NEXT_STATE_MODES:
             raise ValueError(f"unknown next_state {next_state!r}; valid choices: {', '.join(NEXT_STATE_MODES)}")
+        if uncertainty_members not in MEMBER_SETS:
+            raise ValueError(f"unknown uncertainty_members {uncertainty_members!r}; valid choices: "
+                             f"{', '.join(MEMBER_SETS)}")
         self.ensemble = ensemble
         self.termination_fn = termination_fn
         self.next_state = next_state
         self.penalty = penalty
+        self.uncertainty_members = uncertainty_members
         self.generator: torch.Generator | None = None
         self.grad = False  # the S-MDP is a simulator: no autograd graph unless asked for
 
@@ -77,15 +82,16 @@ class SMDPWorldModel(nn.Module):
         batch_shape = obs.shape[:-1]
         s = obs.reshape(-1, obs.shape[-1])
         a = action.reshape(-1, action.shape[-1])
-        mean, logvar = self.ensemble(s, a)  # [E, B, D]
+        mean_all, logvar_all = self.ensemble(s, a)  # [E, B, D]
         elites = self.ensemble.elites
-        mean, logvar = mean[elites], logvar[elites]  # [K, B, D]
+        mean, logvar = mean_all[elites], logvar_all[elites]  # [K, B, D]: the next state comes from elites
         K, B, _ = mean.shape
-        reward = mean[..., -1].mean(0)
-        mu = mean.transpose(0, 1)  # [B, K, D]
-        sq = mu.pow(2).sum(-1)
-        dist = sq.unsqueeze(-1) + sq.unsqueeze(-2) - 2 * torch.bmm(mu, mu.transpose(1, 2))
-        q = -dist.flatten(1).amax(-1).clamp_min(0)
+        # r̂, q and u from the members chosen by ``uncertainty_members`` (all: the paper's ensemble, MOPO's u)
+        mean_u, logvar_u = (mean_all, logvar_all) if self.uncertainty_members == "all" else (mean, logvar)
+        reward = mean_u[..., -1].mean(0)
+        mu = mean_u.transpose(0, 1)  # [B, M, D]
+        # direct differences (not |a|²+|b|²−2ab, which loses the small disagreements to float32 rounding)
+        q = -(mu.unsqueeze(2) - mu.unsqueeze(1)).pow(2).sum(-1).flatten(1).amax(-1)
         std = torch.exp(0.5 * logvar)
         if self.next_state == "sample":
             pick = torch.randint(K, (B,), device=s.device, generator=self.generator)
@@ -96,14 +102,16 @@ class SMDPWorldModel(nn.Module):
             delta = mean.mean(0)
         next_obs = s + delta[..., :-1]
         terminated = self.termination_fn(s, a, next_obs).reshape(B, 1)
-        finite = torch.isfinite(next_obs).all(-1, keepdim=True) & torch.isfinite(reward).unsqueeze(-1)
-        next_obs = torch.where(finite, next_obs, s)
-        reward = torch.where(finite.squeeze(-1), reward, torch.zeros_like(reward))
-        terminated = terminated | ~finite
+        u = torch.exp(0.5 * logvar_u).norm(dim=-1).amax(0)
+        finite = (torch.isfinite(next_obs).all(-1) & torch.isfinite(reward) & torch.isfinite(q)
+                  & torch.isfinite(u))
+        # a non-finite prediction terminates its row; every emitted number stays finite
+        next_obs = torch.where(finite.unsqueeze(-1), next_obs, s)
+        reward, q, u = (torch.where(finite, x, torch.zeros_like(x)) for x in (reward, q, u))
+        terminated = terminated | ~finite.unsqueeze(-1)
         out = [next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1),
                q.reshape(*batch_shape, 1), terminated.reshape(*batch_shape, 1)]
         if self.penalty:
-            u = std.norm(dim=-1).amax(0)
             out.append(u.reshape(*batch_shape, 1))
         return tuple(out)
 
@@ -126,13 +134,17 @@ class SMDPEnv(ModelBasedEnvBase):
         u_key: key of the penalty (default ``"u"``).
         device: where the env and the ensemble live.
         batch_size: the env batch size (``[]`` by default; a reset tensordict may bring its own).
-        seed: seed of the env's own generator (start states, elite choice, Gaussian noise).
+        seed: seed of the env's own generators: one for start states (ρ₀ draws, resets), one for the
+            transitions (elite choice, Gaussian noise), so that resets never shift the transition noise.
+        uncertainty_members: members behind r̂, ``q`` and ``u``: ``all`` (default; the paper's ensemble,
+            MOPO's penalty) or ``elites``. The next state always comes from the elites.
     """
 
     def __init__(self, ensemble: GaussianEnsemble, init_states: torch.Tensor, termination_fn: Callable,
                  action_low, action_high, *, next_state: str = "sample", penalty: bool = True,
-                 q_key: str = "q", u_key: str = "u", device="cpu", batch_size=None, seed: int | None = None):
-        world = SMDPWorldModel(ensemble, termination_fn, next_state, penalty)
+                 q_key: str = "q", u_key: str = "u", device="cpu", batch_size=None, seed: int | None = None,
+                 uncertainty_members: str = "all"):
+        world = SMDPWorldModel(ensemble, termination_fn, next_state, penalty, uncertainty_members)
         out_keys = ["observation", "reward", q_key, "terminated"] + ([u_key] if penalty else [])
         module = TensorDictModule(world, in_keys=["observation", "action"], out_keys=out_keys)
         super().__init__(module, device=device, batch_size=torch.Size(batch_size or []))
@@ -154,8 +166,9 @@ class SMDPEnv(ModelBasedEnvBase):
         self.reward_spec = Unbounded(shape=(*bs, 1), device=self.device)
         flag = Categorical(2, shape=(*bs, 1), dtype=torch.bool, device=self.device)
         self.done_spec = Composite(done=flag.clone(), terminated=flag.clone(), truncated=flag.clone(), shape=bs)
-        self._generator = torch.Generator(device=self.device)
-        self._generator.manual_seed(seed if seed is not None else torch.seed() % (2**63))
+        self._generator = torch.Generator(device=self.device)  # transitions
+        self._reset_generator = torch.Generator(device=self.device)  # start states
+        self._set_seed(seed)
         world.generator = self._generator
 
     @property
@@ -163,7 +176,19 @@ class SMDPEnv(ModelBasedEnvBase):
         return self.world_model.module
 
     def _set_seed(self, seed: int | None) -> None:
-        self._generator.manual_seed(int(seed) if seed is not None else 0)
+        """Seeds both generators from ``seed`` (``None``: fresh OS entropy, the global RNG untouched)."""
+        import numpy as np
+
+        transition, reset = np.random.SeedSequence(seed).generate_state(2, dtype=np.uint64) % (2**63)
+        self._generator.manual_seed(int(transition))
+        self._reset_generator.manual_seed(int(reset))
+
+    def rng_state(self) -> dict:
+        return {"transition": self._generator.get_state(), "reset": self._reset_generator.get_state()}
+
+    def set_rng_state(self, state: dict) -> None:
+        self._generator.set_state(state["transition"])
+        self._reset_generator.set_state(state["reset"])
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         out = super()._step(tensordict)
@@ -178,7 +203,8 @@ class SMDPEnv(ModelBasedEnvBase):
         if given:
             obs = tensordict["observation"].to(self.device, torch.float32)
         else:
-            idx = torch.randint(self.init_states.shape[0], (n,), device=self.device, generator=self._generator)
+            idx = torch.randint(self.init_states.shape[0], (n,), device=self.device,
+                                generator=self._reset_generator)
             obs = self.init_states[idx].reshape(*batch, -1)
             if tensordict is not None and "_reset" in tensordict.keys() and "observation" in tensordict.keys():
                 mask = tensordict["_reset"].reshape(*batch, 1).to(self.device)

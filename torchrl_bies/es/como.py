@@ -32,6 +32,7 @@ Example:
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 
 import numpy as np
@@ -66,11 +67,18 @@ class ComoCMAES:
         self.cfg = cfg or ComoConfig()
         self.device = theta0.device
         x0 = theta0.detach().cpu().double().numpy()
-        opts = {"verbose": -9, "CMA_diagonal": self.cfg.diagonal, "seed": self.cfg.seed + 1}
+        # the kernels sample from one RandomState of this searcher (pickled with them, so a checkpoint
+        # restores it); what cma and Sofomore draw from NumPy's global generator comes from a second
+        # stream of ours, swapped in around every call
+        kernel_seq, global_seq = np.random.SeedSequence(self.cfg.seed).spawn(2)
+        self._kernel_rng = np.random.RandomState(kernel_seq.generate_state(4))
+        opts = {"verbose": -9, "CMA_diagonal": self.cfg.diagonal, "randn": self._kernel_rng.randn}
         if self.cfg.popsize is not None:
             opts["popsize"] = self.cfg.popsize
-        self.moes = comocma.Sofomore(comocma.get_cmas(self.cfg.num_kernels * [x0], self.cfg.sigma0, opts),
-                                     reference_point=None, opts={"verb_log": 0, "verb_disp": 0})
+        self._np_state = np.random.RandomState(global_seq.generate_state(4)).get_state()
+        with self._own_rng():
+            self.moes = comocma.Sofomore(comocma.get_cmas(self.cfg.num_kernels * [x0], self.cfg.sigma0, opts),
+                                         reference_point=None, opts={"verb_log": 0, "verb_disp": 0})
         self.iteration = 0
         self._theta0 = theta0.detach().clone()
         self._asked = None
@@ -81,8 +89,19 @@ class ComoCMAES:
         n = sum(k.popsize + 1 for k in self.moes.kernels)
         return n + n % 2
 
+    @contextlib.contextmanager
+    def _own_rng(self):
+        outer = np.random.get_state()
+        np.random.set_state(self._np_state)
+        try:
+            yield
+        finally:
+            self._np_state = np.random.get_state()
+            np.random.set_state(outer)
+
     def ask(self) -> torch.Tensor:
-        self._asked = self.moes.ask("all")
+        with self._own_rng():
+            self._asked = self.moes.ask("all")
         x = torch.as_tensor(np.asarray(self._asked), dtype=torch.float32, device=self.device)
         if x.shape[0] % 2:  # the problem evaluates pairs: pad with a copy, ignored by tell()
             x = torch.cat([x, x[-1:]])
@@ -96,7 +115,8 @@ class ComoCMAES:
         if self.moes.reference_point is None:
             span = f.max(0) - f.min(0)
             self.moes.reference_point = (f.max(0) + self.cfg.reference_margin * np.maximum(span, 1e-8)).tolist()
-        self.moes.tell(self._asked, f.tolist())
+        with self._own_rng():
+            self.moes.tell(self._asked, f.tolist())
         self._asked = None
         self.iteration += 1
         front = self.front()
@@ -136,7 +156,8 @@ class ComoCMAES:
         return front["theta"][k]
 
     def state_dict(self) -> dict:
-        return {"moes": self.moes, "iteration": self.iteration}
+        return {"moes": self.moes, "iteration": self.iteration, "numpy_rng": self._np_state}
 
     def load_state_dict(self, state: dict) -> None:
         self.moes, self.iteration = state["moes"], int(state["iteration"])
+        self._np_state = state["numpy_rng"]

@@ -14,9 +14,13 @@ Per candidate, averaged over its M starts, over the steps before termination
 - ``J_pen = Σ_t (r̂_t − λ u_t)`` (single-objective ES with penalty, Eq. 2);
 - ``length``: live steps.
 
-Two paths compute the same numbers: a fused loop over the S-MDP transition
-(``rollout="fused"``, stops as soon as every row has terminated) and TorchRL's
-``SMDPEnv.rollout`` (``rollout="env"``).
+Two paths compute the same numbers for one evaluation: a fused loop over the
+S-MDP transition (``rollout="fused"``, stops once every row has terminated)
+and TorchRL's ``SMDPEnv.rollout`` (``rollout="env"``, which keeps stepping and
+resets terminated rows). Resets draw from the env's start-state generator, so
+they never shift the transition noise; but the fused path's early stop leaves
+the transition generator at another state afterwards, so later iterations of
+the two paths differ in ``next_state="sample"`` mode.
 
 Example:
     >>> problem = SMDPProblem(env, PolicyPopulation(policy), horizon=100, num_starts=4)  # doctest: +SKIP
@@ -90,7 +94,7 @@ class SMDPProblem:
         """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates."""
         init = self.env.init_states
         idx = torch.randint(init.shape[0], (num_pairs, self.num_starts), device=init.device,
-                            generator=self.env._generator)
+                            generator=self.env._reset_generator)
         starts = init[idx]
         return torch.cat([starts, starts])
 
@@ -106,11 +110,16 @@ class SMDPProblem:
         else:
             r, q, u, alive = self._env_rollout(candidates, starts)
         M, H = self.num_starts, self.horizon
+        live = alive.bool()
         length = alive.sum(-1)
-        j_r = (r * alive).sum(-1)
-        q_sum = (q * alive).sum(-1)
+
+        def live_sum(x):  # where, not a product: whatever a dead row holds never leaks in
+            return torch.where(live, x, torch.zeros_like(x)).sum(-1)
+
+        j_r = live_sum(r)
+        q_sum = live_sum(q)
         j_q = q_sum / H if self.q_average == "horizon" else q_sum / length.clamp_min(1)
-        j_pen = ((r - self.penalty_lambda * u) * alive).sum(-1)
+        j_pen = live_sum(r - self.penalty_lambda * u)
 
         def per_candidate(x):
             return x.reshape(P, M).mean(-1)
@@ -132,7 +141,7 @@ class SMDPProblem:
             alive = alive & ~term.squeeze(-1)
             if t % 16 == 15 and not alive.any():  # a host sync: only every 16 steps
                 break
-            s = nxt
+            s = torch.where(alive.unsqueeze(-1), nxt, s)  # terminated rows stay where they fell
         pad = self.horizon - len(rs)
         stack = [torch.stack(x, -1) for x in (rs, qs, us, alives)]
         if pad:
@@ -155,7 +164,7 @@ class SMDPProblem:
         return nxt["reward"].squeeze(-1), nxt[self.env.q_key].squeeze(-1), u, alive
 
     def state_dict(self) -> dict:
-        return {"generator": self.env._generator.get_state()}
+        return {"env_rng": self.env.rng_state()}
 
     def load_state_dict(self, state: dict) -> None:
-        self.env._generator.set_state(state["generator"])
+        self.env.set_rng_state(state["env_rng"])

@@ -41,8 +41,7 @@ def _config_dict(cfg) -> dict:
 def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg: TrainConfig,
                         root=None) -> Path:
     """Where the ensemble trained on ``data`` with these configs is (or will be) saved."""
-    train = _config_dict(train_cfg)
-    train.pop("max_time_s", None)  # a wall-time cap does not define the model...
+    train = _config_dict(train_cfg)  # a wall-time cap is part of it: a capped model is another model
     key = json.dumps({"data": data.dataset_id, "fingerprint": data.fingerprint,
                       "model": _config_dict(model_cfg), "train": train}, sort_keys=True)
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]
@@ -92,12 +91,13 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
         model, info = load_ensemble(path, device)
         log.info("S-MDP cache hit: %s", path)
         return model, {**info, "cache_hit": True, "path": str(path)}
-    torch.manual_seed(train_cfg.seed)
     obs_dim = data.data["observation"].shape[-1]
     act_dim = data.data["action"].shape[-1]
-    model = GaussianEnsemble(obs_dim, act_dim, **{k: v for k, v in dataclasses.asdict(model_cfg).items()})
-    model.to(device or "cpu")
-    report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress)
+    with torch.random.fork_rng(devices=[]):  # training leaves the caller's global RNG as it found it
+        torch.manual_seed(train_cfg.seed)
+        model = GaussianEnsemble(obs_dim, act_dim, **{k: v for k, v in dataclasses.asdict(model_cfg).items()})
+        model.to(device or "cpu")
+        report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress)
     info = {k: v for k, v in dataclasses.asdict(report).items() if k != "history"}
     info["history"] = [{"epoch": h["epoch"], "train_loss": h["train_loss"],
                         "holdout_mse_mean": float(sum(h["holdout_mse"]) / len(h["holdout_mse"]))}

@@ -96,6 +96,9 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     x, y = model_inputs_targets(rows)
     n = x.shape[0]
     n_hold = int(min(cfg.holdout_ratio * n, cfg.max_holdout))
+    if n_hold < 1:
+        raise ValueError(f"the holdout is empty ({n} rows, holdout_ratio={cfg.holdout_ratio}, "
+                         f"max_holdout={cfg.max_holdout}): early stopping and elites need held-out rows")
     if n - n_hold < cfg.batch_size:
         raise ValueError(f"too few rows to train: {n} rows, {n_hold} held out, batch {cfg.batch_size}")
     perm = torch.randperm(n, generator=gen)
@@ -114,7 +117,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
 
     per_member = [p for p in model.parameters() if p.dim() >= 1 and p.shape[0] == E]
     best_state = [p.detach().clone() for p in per_member]
-    best_mse = model.mse(x_hold, y_hold) if n_hold else torch.full((E,), float("inf"), device=device)
+    best_mse = model.mse(x_hold, y_hold)
     history, epoch, since_update, stopped_by = [], 0, 0, "early_stopping"
     t0 = time.perf_counter()
     bar = tqdm(disable=not progress, desc="ensemble", unit="epoch")
@@ -159,7 +162,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     with torch.no_grad():  # every member ends with the weights of its best epoch
         for p, b in zip(per_member, best_state):
             p.copy_(b)
-    final = model.mse(x_hold, y_hold) if n_hold else best_mse
+    final = model.mse(x_hold, y_hold)
     elites = torch.argsort(final)[: model.config.num_elites]
     model.elites.copy_(elites.sort().values.to(model.elites.device))
     return TrainReport(holdout_mse=final.tolist(), elites=model.elites.tolist(), epochs=epoch,

@@ -4,9 +4,11 @@ TorchRL's trainer iterates a data source and calls hooks on every batch. Here
 the data source (:class:`ESPopulationCollector`) yields one evaluated
 population per ES iteration (a TensorDict of ``[2N]`` candidates with their
 ``J_r``, ``J_q``, ``J_pen``, ``length``), and :class:`BiESHook`, registered on
-``batch_process``, tells the searcher and returns the iteration's statistics
-to the trainer's logger (``pre_steps_log``). The trainer does no gradient
-steps (``optim_steps_per_batch=0``): the ES update is the hook. The hook's
+``batch_process``, tells the searcher; the loop's own ``log`` callback logs
+every iteration with the iteration as step (the trainer's frame-based
+interval would skip iterations), and ``pre_steps_log`` puts α and the scores
+in the trainer's progress bar. The trainer does no gradient steps
+(``optim_steps_per_batch=0``): the ES update is the hook. The hook's
 ``state_dict`` is the whole search state, so the trainer's checkpoint holds it.
 
 Example:
@@ -65,8 +67,10 @@ class BiESHook(TrainerHookBase):
         return batch
 
     def log(self, batch: TensorDict) -> dict:
-        """Scalars of the last iteration (``pre_steps_log``); α is shown in the progress bar."""
-        return {k: float(v) for k, v in self.last.items() if isinstance(v, (int, float)) and k != "iteration"}
+        """α and the scores of the last iteration, for the trainer's progress bar (``pre_steps_log``)."""
+        shown = {k: float(self.last[k]) for k in ("alpha", "model_score", "eval_score")
+                 if self.last.get(k) is not None}
+        return {**shown, "log_pbar": True}
 
     def register(self, trainer: Trainer, name: str = "bies") -> None:
         trainer.register_op("batch_process", self)
@@ -91,15 +95,20 @@ def make_es_trainer(loop: ESLoop, iterations: int, logger=None, progress: bool =
                     save_trainer_file=None) -> Trainer:
     """A TorchRL ``Trainer`` that runs ``loop`` for ``iterations`` ES iterations through :class:`BiESHook`.
 
-    With ``save_trainer_file`` the trainer also writes its own checkpoint (loop state included) every
+    ``logger`` is the trainer's own (frame-indexed, for trainer-level hooks); per-iteration metrics go
+    through the loop's ``log`` callback. With ``save_trainer_file`` the trainer also writes its own checkpoint (loop state included) every
     iteration; ``trainer.load_from_file(path)`` restores it.
     """
     population = loop.searcher.population_size
     # torchrl 0.14 announces its next checkpoint format on every save; the legacy one is what 0.14 loads
     warnings.filterwarnings("ignore", message=".*CKPT_BACKEND.*", module="torchrl.trainers")
+    # intervals are compared with ">": population - 1 acts every iteration
     trainer = Trainer(collector=ESPopulationCollector(loop, iterations), total_frames=iterations * population,
                       frame_skip=1, optim_steps_per_batch=0, loss_module=_NoLoss(), optimizer=None, logger=logger,
-                      progress_bar=progress, log_interval=population, save_trainer_interval=population,
+                      progress_bar=progress, log_interval=population - 1, save_trainer_interval=population - 1,
                       save_trainer_file=save_trainer_file, auto_log_optim_steps=False)
+    if loop.resume():  # continue the trainer's frame count too (progress bar, save schedule)
+        trainer.collected_frames = loop.searcher.iteration * population
+        trainer._last_save = trainer.collected_frames
     BiESHook(loop).register(trainer)
     return trainer

@@ -50,13 +50,17 @@ class ESLoop:
         objective: ``bi`` (BiES: tell(J_r, J_q)) or ``penalized`` (ES w/p: tell(J_pen, None)).
         eval_every: real-env evaluation period in iterations.
         cloud_every: population-cloud record period in iterations.
-        log: ``(metrics: dict, step: int) -> None`` (e.g. a TorchRL logger).
+        log: ``(metrics: dict, step: int) -> None`` (e.g. a TorchRL logger), called every iteration.
         progress: show a tqdm bar.
+        config_key: identifies the run's configuration; a checkpoint written under another key is
+            refused instead of silently continued.
+        extra: run facts to keep across resumptions (e.g. the behaviour-cloning report).
     """
 
     def __init__(self, searcher: BiES, problem: SMDPProblem, policy: MLPPolicy, evaluate: Callable,
                  run_dir: str | Path, score: Callable, objective: str = "bi", eval_every: int = 10,
-                 cloud_every: int = 10, log: Callable | None = None, progress: bool = True):
+                 cloud_every: int = 10, log: Callable | None = None, progress: bool = True,
+                 config_key: str | None = None, extra: dict | None = None):
         if objective not in OBJECTIVES:
             raise ValueError(f"unknown objective {objective!r}; valid choices: {', '.join(OBJECTIVES)}")
         self.searcher, self.problem, self.policy = searcher, problem, policy
@@ -69,18 +73,21 @@ class ESLoop:
         self.clouds: list[dict] = []
         self.initial_eval: dict | None = None
         self.elapsed = 0.0
+        self.config_key = config_key
+        self.extra = dict(extra or {})
 
     # -- checkpointing -----------------------------------------------------------------------------
     def state_dict(self) -> dict:
         return {"searcher": self.searcher.state_dict(), "problem": self.problem.state_dict(),
                 "history": self.history, "clouds": self.clouds, "initial_eval": self.initial_eval,
-                "elapsed": self.elapsed}
+                "elapsed": self.elapsed, "config_key": self.config_key, "extra": self.extra}
 
     def load_state_dict(self, state: dict) -> None:
         self.searcher.load_state_dict(state["searcher"])
         self.problem.load_state_dict(state["problem"])
         self.history, self.clouds = state["history"], state["clouds"]
         self.initial_eval, self.elapsed = state["initial_eval"], state["elapsed"]
+        self.extra = state.get("extra", {})
 
     def save(self) -> None:
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -92,7 +99,11 @@ class ESLoop:
         """Loads ``checkpoint.pt`` if present; returns whether it did."""
         if not self.ckpt_path.is_file():
             return False
-        self.load_state_dict(torch.load(self.ckpt_path, map_location="cpu", weights_only=False))
+        state = torch.load(self.ckpt_path, map_location="cpu", weights_only=False)
+        if self.config_key is not None and state.get("config_key") != self.config_key:
+            raise RuntimeError(f"{self.ckpt_path} belongs to a run with another configuration; pass resume=false "
+                               f"to start over or choose another run directory (hydra.run.dir=...)")
+        self.load_state_dict(state)
         return True
 
     # -- the loop ----------------------------------------------------------------------------------
