@@ -43,13 +43,14 @@ def main(cfg: DictConfig) -> None:
                                 num_steps=min(cfg.data.num_steps, 100_000), progress=cfg.progress) \
         if cfg.data.source == "generated" else data
     quality = {}
-    for horizon in (1, 10, 100):
+    for horizon in (100, 10):  # the longest windows the held-out episodes allow
         try:
-            seg = real_segments(heldout.data[:], horizon=100 if horizon == 100 else horizon, max_segments=512)
+            segments = real_segments(heldout.data[:], horizon=horizon, max_segments=512, seed=cfg.seed)
         except ValueError as err:
             log.warning("%s", err)
             continue
-        quality[horizon] = open_loop_report(model, seg, horizons=(1, 10, 100))
+        quality = open_loop_report(model, segments, horizons=(1, 10, 100))
+        break
     report = {"dataset": data.dataset_id, "transitions": len(data), "data_s": t_data, "smdp_s": t_model,
               "cache_hit": info["cache_hit"], "epochs": info["epochs"], "train_wall_s": info["wall_time_s"],
               "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],

@@ -35,7 +35,7 @@ def test_train_smdp_script(root, tmp_path):
           "model=tiny", "progress=false", f"hydra.run.dir={run_dir}"], root, tmp_path)
     report = json.loads((run_dir / "smdp_report.json").read_text())
     assert report["epochs"] == 2 and len(report["holdout_mse"]) == 3 and not report["cache_hit"]
-    assert report["open_loop"]["1"]["mse"]["1"] > 0
+    assert report["open_loop"]["mse"]["1"] > 0 and report["open_loop"]["horizon"] == 10  # random: short episodes
     _run([str(REPO / "examples" / "train_smdp.py"), "env=hopper", "data=random", "data.num_steps=3000",
           "model=tiny", "progress=false", f"hydra.run.dir={run_dir}"], root, tmp_path)
     assert json.loads((run_dir / "smdp_report.json").read_text())["cache_hit"]
