@@ -29,10 +29,14 @@ def main() -> None:
                   "bmm peak at `[7, B, 200] x [7, 200, 200]`: " +
                   ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in roll["bmm_gflops"].items()) +
                   f" (peak {peak:.1f}).", "",
-                  "| rows | S-MDP step rows/s | GFLOP/s | fraction of peak | ms/step |", "|---:|---:|---:|---:|---:|"]
+                  "S-MDP step = policy population + ensemble + termination + q + u; the ensemble forward alone "
+                  "on the right.", "",
+                  "| rows | S-MDP step rows/s | GFLOP/s | fraction of peak | ms/step | ensemble: ms | MFLOP | GFLOP/s |",
+                  "|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for rows, s in roll["smdp_step"].items():
             lines.append(f"| {rows} | {s['rows_per_s']:,.0f} | {s['gflops']:.1f} | {100 * s['fraction_of_peak']:.0f} % "
-                         f"| {s['ms']:.2f} |")
+                         f"| {s['ms']:.2f} | {s['ensemble_ms']:.2f} | {s['ensemble_mflop']:.0f} | "
+                         f"{s['ensemble_gflops']:.1f} |")
         lines += ["", "BiES iteration (64 candidates x 4 start states), first run of the compiled path excluded:", "",
                   "| horizon | fused | `SMDPEnv.rollout` | env / fused | fused + `torch.compile` | compiled / fused |",
                   "|---:|---:|---:|---:|---:|---:|"]

@@ -79,8 +79,12 @@ def main() -> None:
 
             dt = median_time(one_step, args.repeats, device)
             flops = ensemble_flops(model, rows) + policy_flops(policy, rows)
+            a = torch.zeros(rows, ACT, device=device)
+            dt_ens = median_time(lambda: model(s.reshape(rows, OBS), a), args.repeats, device)
             step[rows] = {"rows_per_s": rows / dt, "gflops": flops / dt / 1e9,
-                          "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms": dt * 1e3}
+                          "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms": dt * 1e3,
+                          "ensemble_ms": dt_ens * 1e3, "ensemble_mflop": ensemble_flops(model, rows) / 1e6,
+                          "ensemble_gflops": ensemble_flops(model, rows) / dt_ens / 1e9}
     result["smdp_step"] = step
 
     # (c) a whole BiES iteration: SMDPEnv.rollout vs the fused loop
@@ -101,9 +105,10 @@ def main() -> None:
 
     print(f"machine: {result['machine']}, {result['cpus']} CPUs, torch threads {result['threads']}, {device}")
     print("(a) bmm [7,B,200]x[7,200,200]: " + ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in peak.items()))
-    print("(b) S-MDP step     rows/s      GFLOP/s   of peak")
+    print("(b) S-MDP step     rows/s      GFLOP/s   of peak | ensemble forward alone: ms, MFLOP, GFLOP/s")
     for rows, s in step.items():
-        print(f"    {rows:>5} rows {s['rows_per_s']:>11,.0f} {s['gflops']:>10.1f} {100 * s['fraction_of_peak']:>7.0f} %")
+        print(f"    {rows:>5} rows {s['rows_per_s']:>11,.0f} {s['gflops']:>10.1f} {100 * s['fraction_of_peak']:>7.0f} % | "
+              f"{s['ensemble_ms']:.2f} ms, {s['ensemble_mflop']:.0f} MFLOP, {s['ensemble_gflops']:.1f}")
     print("(c) BiES iteration (64 candidates x 4 starts): fused | SMDPEnv.rollout (ratio) | compiled (ratio)")
     for h, it in iteration.items():
         print(f"    H={h:<5} {it['fused_s']:.2f} s | {it['env_s']:.2f} s ({it['env_over_fused']:.2f}) | "

@@ -160,3 +160,17 @@ def test_penalized_reward_transform():
     ref = raw.rollout(3, policy, break_when_any_done=False)
     torch.testing.assert_close(td["next", "reward"], ref["next", "reward"] - 2.0 * ref["next", "u"])
     assert td["next", "truncated"][:, -1].all()
+
+
+def test_chunked_ensemble_forward_equals_one_block():
+    from torchrl_bies.envs.smdp import SMDPWorldModel
+
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0.0, 0.0))
+    world = SMDPWorldModel(model, halfcheetah, next_state="mean")
+    s, a = torch.randn(1000, OBS), torch.rand(1000, ACT)
+    world.chunk_rows = 10_000
+    whole = world(s, a)
+    world.chunk_rows = 96
+    for x, y in zip(whole, world(s, a)):
+        torch.testing.assert_close(x, y)

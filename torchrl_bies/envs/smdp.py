@@ -73,6 +73,7 @@ class SMDPWorldModel(nn.Module):
         self.uncertainty_members = uncertainty_members
         self.generator: torch.Generator | None = None
         self.grad = False  # the S-MDP is a simulator: no autograd graph unless asked for
+        self.chunk_rows = 512  # rows per ensemble forward (benchmarks/rollout.py: best rate at ~512)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor):
         with torch.set_grad_enabled(self.grad and torch.is_grad_enabled()):
@@ -82,7 +83,11 @@ class SMDPWorldModel(nn.Module):
         batch_shape = obs.shape[:-1]
         s = obs.reshape(-1, obs.shape[-1])
         a = action.reshape(-1, action.shape[-1])
-        mean_all, logvar_all = self.ensemble(s, a)  # [E, B, D]
+        if s.shape[0] > self.chunk_rows:  # cache-sized blocks: large batches run ~1.5x faster on CPU
+            parts = [self.ensemble(sc, ac) for sc, ac in zip(s.split(self.chunk_rows), a.split(self.chunk_rows))]
+            mean_all, logvar_all = (torch.cat(x, dim=1) for x in zip(*parts))
+        else:
+            mean_all, logvar_all = self.ensemble(s, a)  # [E, B, D]
         elites = self.ensemble.elites
         mean, logvar = mean_all[elites], logvar_all[elites]  # [K, B, D]: the next state comes from elites
         K, B, _ = mean.shape
