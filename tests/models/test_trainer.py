@@ -68,3 +68,34 @@ def test_caps_and_bad_config():
         fit_ensemble(_small(), _toy_rows(600), TrainConfig(max_holdout=0), progress=False)
     with pytest.raises(ValueError, match="too few rows"):
         fit_ensemble(_small(), _toy_rows(100), TrainConfig(), progress=False)
+
+
+def test_killed_training_resumes_to_the_same_model(tmp_path, monkeypatch):
+    rows = _toy_rows(800)
+    cfg = TrainConfig(max_epochs=6, max_holdout=100)
+    torch.manual_seed(0)
+    full = _small()
+    fit_ensemble(full, rows, cfg, progress=False)
+
+    torch.manual_seed(0)
+    killed = _small()
+    ckpt = tmp_path / "partial.pt"
+    calls = {"n": 0}
+    real_mse = killed.mse
+
+    def dies_after_three_epochs(x, y, chunk=8192):
+        calls["n"] += 1
+        if calls["n"] == 5:  # initial + 3 epochs done, the 4th epoch's evaluation "crashes"
+            raise KeyboardInterrupt
+        return real_mse(x, y, chunk)
+
+    monkeypatch.setattr(killed, "mse", dies_after_three_epochs)
+    with pytest.raises(KeyboardInterrupt):
+        fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt)
+    assert ckpt.is_file()
+    torch.manual_seed(0)
+    resumed = _small()
+    report = fit_ensemble(resumed, rows, cfg, progress=False, checkpoint=ckpt)
+    assert report.epochs == 6 and not ckpt.exists()
+    for (k, v), (_, w) in zip(full.state_dict().items(), resumed.state_dict().items()):
+        torch.testing.assert_close(v, w, msg=k)

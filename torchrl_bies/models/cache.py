@@ -97,7 +97,9 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
         torch.manual_seed(train_cfg.seed)
         model = GaussianEnsemble(obs_dim, act_dim, **{k: v for k, v in dataclasses.asdict(model_cfg).items()})
         model.to(device or "cpu")
-        report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress)
+        # a killed training resumes from its per-epoch checkpoint next to the final file
+        report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress,
+                              checkpoint=path.with_name("partial.pt") if cache else None)
     info = {k: v for k, v in dataclasses.asdict(report).items() if k != "history"}
     info["history"] = [{"epoch": h["epoch"], "train_loss": h["train_loss"],
                         "holdout_mse_mean": float(sum(h["holdout_mse"]) / len(h["holdout_mse"]))}

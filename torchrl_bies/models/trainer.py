@@ -23,7 +23,9 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
+from pathlib import Path
 
 import torch
 from tensordict import TensorDict
@@ -68,6 +70,14 @@ class TrainReport:
     num_holdout: int
 
 
+def _save_checkpoint(path, state: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
 def model_inputs_targets(rows: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
     """``x = [s, a]``, ``y = [s' − s, r]`` from TorchRL-layout transitions."""
     obs = rows["observation"].float()
@@ -78,7 +88,8 @@ def model_inputs_targets(rows: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | None = None,
-                 device: str | torch.device | None = None, progress: bool = True) -> TrainReport:
+                 device: str | torch.device | None = None, progress: bool = True,
+                 checkpoint: str | Path | None = None) -> TrainReport:
     """Trains ``model`` in place on ``rows``; returns a :class:`TrainReport`.
 
     Args:
@@ -87,7 +98,9 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             ``("next", "observation")``, ``("next", "reward")``).
         cfg: training settings.
         device: where to train (default: the model's device).
-        progress: show a tqdm bar with train loss and holdout MSE.
+        progress: show a tqdm bar (minibatches) with the epoch, train loss and holdout MSE.
+        checkpoint: a file written after every epoch (atomically); if it exists, training resumes
+            from it and ends as an uninterrupted run would. Removed when training ends.
     """
     cfg = cfg or TrainConfig()
     device = torch.device(device) if device is not None else next(model.parameters()).device
@@ -119,8 +132,18 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     best_state = [p.detach().clone() for p in per_member]
     best_mse = model.mse(x_hold, y_hold)
     history, epoch, since_update, stopped_by = [], 0, 0, "early_stopping"
-    t0 = time.perf_counter()
-    bar = tqdm(disable=not progress, desc="ensemble", unit="epoch")
+    elapsed = 0.0
+    if checkpoint is not None and Path(checkpoint).is_file():
+        state = torch.load(checkpoint, map_location=device, weights_only=False)
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["opt"])
+        best_state, best_mse = state["best_state"], state["best_mse"]
+        history, epoch, since_update, elapsed = state["history"], state["epoch"], state["since_update"], \
+            state["elapsed"]
+        gen.set_state(state["generator"])
+    t0 = time.perf_counter() - elapsed
+    batches = -(-n_train // cfg.batch_size)
+    bar = tqdm(disable=not progress, desc="ensemble", unit="batch", smoothing=0.05)
     while True:
         order = torch.argsort(torch.rand(E, n_train, generator=gen), dim=1).to(device)
         idx = torch.gather(member_rows, 1, order)
@@ -133,6 +156,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             loss.backward()
             opt.step()
             losses.append(loss.detach())
+            bar.update(1)
         epoch += 1
         model.eval()
         mse = model.mse(x_hold, y_hold)
@@ -148,8 +172,13 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         train_loss = float(torch.stack(losses).mean())
         history.append({"epoch": epoch, "train_loss": train_loss, "holdout_mse": mse.tolist(),
                         "time_s": time.perf_counter() - t0})
-        bar.update(1)
+        bar.set_description(f"ensemble epoch {epoch} ({batches} batches each)")
         bar.set_postfix(train_loss=f"{train_loss:.4f}", holdout_mse=f"{float(mse.mean()):.5f}")
+        if checkpoint is not None:
+            _save_checkpoint(checkpoint, {"model": model.state_dict(), "opt": opt.state_dict(),
+                                          "best_state": best_state, "best_mse": best_mse, "history": history,
+                                          "epoch": epoch, "since_update": since_update,
+                                          "elapsed": time.perf_counter() - t0, "generator": gen.get_state()})
         if since_update >= cfg.patience:
             break
         if cfg.max_epochs is not None and epoch >= cfg.max_epochs:
@@ -159,6 +188,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             stopped_by = "max_time"
             break
     bar.close()
+    if checkpoint is not None:
+        Path(checkpoint).unlink(missing_ok=True)
     with torch.no_grad():  # every member ends with the weights of its best epoch
         for p, b in zip(per_member, best_state):
             p.copy_(b)
