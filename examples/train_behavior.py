@@ -30,13 +30,15 @@ def main() -> None:
         parser.add_argument("--" + field.name.replace("_", "-"), type=type(field.default), default=field.default)
     parser.add_argument("--run-dir", default=None, help="default: <data root>/behavior/<env>/seed<seed>")
     parser.add_argument("--export", action="store_true", help="only export the run's snapshots into the package")
+    parser.add_argument("--expert-rule", default="best_recent", choices=["best_recent", "final"],
+                        help="expert = best of the last 5 snapshots on 20 episodes (default) or the last one")
     args = parser.parse_args()
     logging.basicConfig(level=logging.INFO)
     cfg = SACConfig(**{f.name: getattr(args, f.name) for f in dataclasses.fields(SACConfig) if f.name != "hidden"})
     run_dir = args.run_dir or data_root() / "behavior" / cfg.env / f"seed{cfg.seed}"
     if not args.export:
         train_sac(cfg, run_dir)
-    print(export_snapshots(run_dir, cfg.env) if args.export else f"done: {run_dir}")
+    print(export_snapshots(run_dir, cfg.env, expert_rule=args.expert_rule) if args.export else f"done: {run_dir}")
 
 
 if __name__ == "__main__":

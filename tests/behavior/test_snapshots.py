@@ -59,7 +59,7 @@ def fake_run(tmp_path):
                            for i, r in enumerate([10.0, 50.0, 90.0])]}
     (run / "snapshots" / "index.json").write_text(json.dumps(index))
     dest = tmp_path / "package_snapshots"
-    export_snapshots(run, "hopper", dest)
+    export_snapshots(run, "hopper", dest, expert_rule="final")
     return dest
 
 
@@ -92,3 +92,20 @@ def test_policy_generation_deterministic(fake_run, tmp_path):
     c = read_minari_dataset(generate_dataset("hopper", "medium", seed=2, root=tmp_path / "c", **kw))
     assert (a == b).all()
     assert not np.array_equal(a["action"].numpy(), c["action"].numpy())
+
+
+def test_best_recent_expert_rule(tmp_path):
+    from torchrl_bies.behavior.snapshots import choose_expert
+
+    snaps = _snaps([5, 100, 290, 900, 700, 300])
+    fake = {"s3.pt": 880.0, "s4.pt": 990.0, "s5.pt": 310.0, "s2.pt": 280.0, "s1.pt": 95.0}
+    evaluate = lambda env, path, episodes: {"return_mean": fake[path.name], "return_std": 1.0,  # noqa: E731
+                                            "episodes": episodes}
+    best = choose_expert(tmp_path, "hopper", snaps, "best_recent", recent=3, episodes=20, evaluate=evaluate)
+    assert best["file"] == "s4.pt" and best["return_mean"] == 990.0
+    assert [c["step"] for c in best["candidates"]] == [300, 400, 500]
+    sel = select_levels(snaps, init_random_frames=0, expert=best)
+    assert sel["medium"]["file"] == "s3.pt"  # first >= 990 / 3 = 330 in the learner's own evaluations
+    assert choose_expert(tmp_path, "hopper", snaps, "final")["file"] == "s5.pt"
+    with pytest.raises(ValueError, match="valid choices: final, best_recent"):
+        choose_expert(tmp_path, "hopper", snaps, "luckiest")

@@ -3,7 +3,8 @@
 ``torchrl_bies/behavior/snapshots/<env>/index.json`` records, for one trained
 behaviour learner:
 
-- ``expert``: the final snapshot (the last one the learner wrote);
+- ``expert``: the best of the learner's last five snapshots, each re-evaluated on
+  20 episodes (``expert_rule="best_recent"``; ``"final"`` takes the last one);
 - ``medium``: the first snapshot whose (stochastic-policy) evaluation return
   reaches ``medium_fraction`` (1/3) of the expert's, as D4RL's protocol has it;
 - ``replay_segments``: what the learner collected before it reached medium, in
@@ -31,7 +32,8 @@ from pathlib import Path
 from torchrl_bies.behavior.actor import write_json
 from torchrl_bies.data.registry import check_env
 
-__all__ = ["select_levels", "export_snapshots", "package_snapshot_dir", "read_package_index"]
+__all__ = ["select_levels", "choose_expert", "reevaluate", "export_snapshots", "package_snapshot_dir",
+           "read_package_index"]
 
 
 def package_snapshot_dir(env: str) -> Path:
@@ -39,7 +41,8 @@ def package_snapshot_dir(env: str) -> Path:
     return Path(str(resources.files("torchrl_bies.behavior"))) / "snapshots" / check_env(env)
 
 
-def select_levels(snapshots: list[dict], init_random_frames: int, medium_fraction: float = 1 / 3) -> dict:
+def select_levels(snapshots: list[dict], init_random_frames: int, medium_fraction: float = 1 / 3,
+                  expert: dict | None = None) -> dict:
     """Chooses the medium and expert snapshots and the medium-replay segments.
 
     Args:
@@ -47,10 +50,11 @@ def select_levels(snapshots: list[dict], init_random_frames: int, medium_fractio
             ``return_mean``, ``frames``).
         init_random_frames: the uniform-random warm-up frames at the start of training.
         medium_fraction: medium's return as a fraction of the expert's.
+        expert: the expert record (default: the last snapshot); its ``return_mean`` sets medium's target.
     """
     if not snapshots:
         raise ValueError("no snapshots to choose from")
-    expert = snapshots[-1]
+    expert = expert if expert is not None else snapshots[-1]
     target = medium_fraction * expert["return_mean"]
     medium = next(s for s in snapshots if s["return_mean"] >= target)
     segments = []
@@ -69,15 +73,51 @@ def select_levels(snapshots: list[dict], init_random_frames: int, medium_fractio
             "medium_fraction": medium_fraction}
 
 
-def export_snapshots(run_dir: str | Path, env: str, dest: str | Path | None = None) -> Path:
+def reevaluate(env: str, path: str | Path, episodes: int = 20, seed: int = 777) -> dict:
+    """Mean and std of the undiscounted return of a snapshot over ``episodes`` complete episodes,
+    acting as in the datasets (TanhNormal sampled)."""
+    import numpy as np
+
+    from torchrl_bies.behavior.actor import load_snapshot
+    from torchrl_bies.data.collect import PolicyBehavior, collect_episodes
+
+    actor, _ = load_snapshot(path)
+    eps = collect_episodes(env, PolicyBehavior(actor), episodes * 1000, seed=seed, num_envs=episodes,
+                           progress=False)
+    full = [float(e["rewards"].sum()) for e in eps if e["terminations"][-1] or len(e["rewards"]) == 1000]
+    return {"return_mean": float(np.mean(full)), "return_std": float(np.std(full)), "episodes": len(full)}
+
+
+def choose_expert(run_dir: Path, env: str, snapshots: list[dict], rule: str = "best_recent", recent: int = 5,
+                  episodes: int = 20, evaluate=reevaluate) -> dict:
+    """The expert snapshot: the last one (``final``) or the best of the last ``recent`` re-evaluated
+    on ``episodes`` episodes (``best_recent``, as RL Zoo keeps its best evaluated checkpoint: SAC's
+    last policy can sit in a dip, and 5 evaluation episodes are noisy)."""
+    if rule == "final":
+        return snapshots[-1]
+    if rule != "best_recent":
+        raise ValueError(f"unknown expert rule {rule!r}; valid choices: final, best_recent")
+    scored = []
+    for snap in snapshots[-recent:]:
+        ev = evaluate(env, run_dir / "snapshots" / snap["file"], episodes)
+        scored.append({**snap, "return_mean": ev["return_mean"], "return_std": ev["return_std"],
+                       "reevaluated_episodes": ev["episodes"]})
+    best = max(scored, key=lambda s: s["return_mean"])
+    best["candidates"] = [{"step": s["step"], "return_mean": s["return_mean"]} for s in scored]
+    return best
+
+
+def export_snapshots(run_dir: str | Path, env: str, dest: str | Path | None = None,
+                     expert_rule: str = "best_recent", recent: int = 5, episodes: int = 20) -> Path:
     """Copies the snapshots the levels need from a behaviour run into the package.
 
     Returns the written ``index.json``. Snapshots that the new selection no
-    longer needs are removed from ``dest``.
+    longer needs are removed from ``dest``. See :func:`choose_expert` for ``expert_rule``.
     """
     run_dir = Path(run_dir)
     index = json.loads((run_dir / "snapshots" / "index.json").read_text())
-    sel = select_levels(index["snapshots"], index["init_random_frames"])
+    expert = choose_expert(run_dir, env, index["snapshots"], expert_rule, recent, episodes)
+    sel = select_levels(index["snapshots"], index["init_random_frames"], expert=expert)
     dest = Path(dest) if dest is not None else package_snapshot_dir(env)
     dest.mkdir(parents=True, exist_ok=True)
     needed = {sel["medium"]["file"], sel["expert"]["file"]}
@@ -92,6 +132,7 @@ def export_snapshots(run_dir: str | Path, env: str, dest: str | Path | None = No
         "gym_id": index["gym_id"],
         "trained_frames": index["snapshots"][-1]["step"],
         "sac_config": index["config"],
+        "expert_rule": expert_rule,
         **sel,
         "history": [{k: s[k] for k in ("step", "return_mean", "return_std",
                                         "deterministic_return_mean")}
