@@ -29,8 +29,8 @@ def main() -> None:
                   "bmm peak at `[7, B, 200] x [7, 200, 200]`: " +
                   ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in roll["bmm_gflops"].items()) +
                   f" (peak {peak:.1f}).", "",
-                  "S-MDP step = policy population + ensemble + termination + q + u; the ensemble forward alone "
-                  "on the right.", "",
+                  "S-MDP step = policy population + ensemble (in 512-row blocks) + termination + q + u; on the "
+                  "right the ensemble forward alone in one block (no 512-row blocking, hence slower at 4096 rows).", "",
                   "| rows | S-MDP step rows/s | GFLOP/s | fraction of peak | ms/step | ensemble: ms | MFLOP | GFLOP/s |",
                   "|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for rows, s in roll["smdp_step"].items():
