@@ -16,6 +16,12 @@ def _load(name):
     return json.loads(path.read_text()) if path.is_file() else None
 
 
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    """Markdown table lines; the first column left-aligned, the others right-aligned."""
+    return ["| " + " | ".join(header) + " |", "|---|" + "---:|" * (len(header) - 1),
+            *("| " + " | ".join(r) + " |" for r in rows)]
+
+
 def main() -> None:
     lines = ["# Performance", "", "Produced by `python benchmarks/report.py` from `benchmarks/results/*.json` "
              "(do not edit by hand). Medians over repeats; the machine is shared, so compare ratios measured "
@@ -37,24 +43,22 @@ def main() -> None:
             lines.append(f"| {rows} | {s['rows_per_s']:,.0f} | {s['gflops']:.1f} | {100 * s['fraction_of_peak']:.0f} % "
                          f"| {s['ms']:.2f} | {s['ensemble_ms']:.2f} | {s['ensemble_mflop']:.0f} | "
                          f"{s['ensemble_gflops']:.1f} |")
-        lines += ["", "BiES iteration (64 candidates x 4 start states), first run of the compiled path excluded:", "",
-                  "| horizon | fused | `SMDPEnv.rollout` | env / fused | fused + `torch.compile` | compiled / fused |",
-                  "|---:|---:|---:|---:|---:|---:|"]
-        for h, it in roll["bies_iteration"].items():
-            lines.append(f"| {h} | {it['fused_s']:.2f} s | {it['env_s']:.2f} s | {it['env_over_fused']:.2f} | "
-                         f"{it['compiled_s']:.2f} s | {it['compiled_over_fused']:.2f} |")
+        lines += ["", "BiES iteration (64 candidates x 4 start states), first run of the compiled path excluded:", ""]
+        lines += _table(["horizon", "fused", "`SMDPEnv.rollout`", "env / fused", "fused + `torch.compile`",
+                         "compiled / fused"],
+                        [[h, f"{it['fused_s']:.2f} s", f"{it['env_s']:.2f} s", f"{it['env_over_fused']:.2f}",
+                          f"{it['compiled_s']:.2f} s", f"{it['compiled_over_fused']:.2f}"]
+                         for h, it in roll["bies_iteration"].items()])
         lines.append("")
     train = _load("train")
     if train:
         peak = max(train["bmm_gflops"].values())
         lines += ["## Ensemble training (`benchmarks/train.py`)", "",
                   f"Machine: {train['machine']}, {train['cpus']} CPUs, torch threads {train['threads']}, "
-                  f"device {train['device']}; bmm peak {peak:.1f} GFLOP/s.", "",
-                  "| batch | samples/s (rows x members) | GFLOP/s | fraction of peak | epoch on 1M rows |",
-                  "|---:|---:|---:|---:|---:|"]
-        for b, r in train["train_step"].items():
-            lines.append(f"| {b} | {r['samples_per_s']:,.0f} | {r['gflops']:.1f} | {100 * r['fraction_of_peak']:.0f} % "
-                         f"| {r['epoch_s_1M']:.0f} s |")
+                  f"device {train['device']}; bmm peak {peak:.1f} GFLOP/s.", ""]
+        lines += _table(["batch", "samples/s (rows x members)", "GFLOP/s", "fraction of peak", "epoch on 1M rows"],
+                        [[b, f"{r['samples_per_s']:,.0f}", f"{r['gflops']:.1f}", f"{100 * r['fraction_of_peak']:.0f} %",
+                          f"{r['epoch_s_1M']:.0f} s"] for b, r in train["train_step"].items()])
         lines.append("")
     e2e = _load("end_to_end")
     if e2e:
