@@ -52,3 +52,19 @@ def machine_info(device: torch.device) -> dict:
         name = torch.cuda.get_device_name(device)
     return {"machine": name, "cpus": os.cpu_count(), "threads": torch.get_num_threads(), "device": str(device),
             "torch": torch.__version__}
+
+
+def print_header(result: dict, peak: dict[int, float]) -> None:
+    """The machine line and the bmm peak, as every benchmark prints them first."""
+    print(f"machine: {result['machine']}, {result['cpus']} CPUs, torch threads {result['threads']}, "
+          f"{result['device']}")
+    print("bmm peak [7,B,200]x[7,200,200]: " + ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in peak.items()))
+
+
+def write_result(result: dict, out: str) -> None:
+    """Writes a benchmark's JSON (``benchmarks/report.py`` renders it)."""
+    import json
+    from pathlib import Path
+
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(result, indent=1))

@@ -14,14 +14,13 @@ for the whole horizon (the worst case).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import bmm_peak_gflops, machine_info, median_time  # noqa: E402
+from common import bmm_peak_gflops, machine_info, median_time, print_header, write_result  # noqa: E402
 
 from torchrl_bies.envs.smdp import SMDPEnv
 from torchrl_bies.es.problem import SMDPProblem
@@ -103,8 +102,7 @@ def main() -> None:
                               "compiled_over_fused": times["compiled"] / times["fused"], "rows": 64 * 4}
     result["bies_iteration"] = iteration
 
-    print(f"machine: {result['machine']}, {result['cpus']} CPUs, torch threads {result['threads']}, {device}")
-    print("(a) bmm [7,B,200]x[7,200,200]: " + ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in peak.items()))
+    print_header(result, peak)
     print("(b) S-MDP step     rows/s      GFLOP/s   of peak | ensemble forward alone: ms, MFLOP, GFLOP/s")
     for rows, s in step.items():
         print(f"    {rows:>5} rows {s['rows_per_s']:>11,.0f} {s['gflops']:>10.1f} {100 * s['fraction_of_peak']:>7.0f} % | "
@@ -113,8 +111,7 @@ def main() -> None:
     for h, it in iteration.items():
         print(f"    H={h:<5} {it['fused_s']:.2f} s | {it['env_s']:.2f} s ({it['env_over_fused']:.2f}) | "
               f"{it['compiled_s']:.2f} s ({it['compiled_over_fused']:.2f})")
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1))
+    write_result(result, args.out)
 
 
 if __name__ == "__main__":

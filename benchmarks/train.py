@@ -11,14 +11,13 @@ epoch time on 1M transitions (800k training rows after the holdout). A real mini
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import bmm_peak_gflops, machine_info, median_time  # noqa: E402
+from common import bmm_peak_gflops, machine_info, median_time, print_header, write_result  # noqa: E402
 from rollout import ensemble_flops  # noqa: E402
 
 from torchrl_bies.models.ensemble import GaussianEnsemble  # noqa: E402
@@ -61,14 +60,12 @@ def main() -> None:
                       "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms_per_step": dt * 1e3,
                       "epoch_s_1M": 800_000 / batch * dt}
     result["train_step"] = out
-    print(f"machine: {result['machine']}, {result['cpus']} CPUs, torch threads {result['threads']}, {device}")
-    print("bmm peak: " + ", ".join(f"B={k}: {v:.1f} GFLOP/s" for k, v in peak.items()))
+    print_header(result, peak)
     print("batch   samples/s (x members)   GFLOP/s   of peak   epoch on 1M")
     for b, r in out.items():
         print(f"{b:>5} {r['samples_per_s']:>22,.0f} {r['gflops']:>10.1f} {100 * r['fraction_of_peak']:>8.0f} % "
               f"{r['epoch_s_1M']:>10.0f} s")
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=1))
+    write_result(result, args.out)
 
 
 if __name__ == "__main__":
