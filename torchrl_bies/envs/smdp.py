@@ -89,25 +89,27 @@ class SMDPWorldModel(nn.Module):
         else:
             mean_all, logvar_all = self.ensemble(s, a)  # [E, B, D]
         elites = self.ensemble.elites
-        mean, logvar = mean_all[elites], logvar_all[elites]  # [K, B, D]: the next state comes from elites
-        K, B, _ = mean.shape
+        K, B = elites.numel(), s.shape[0]
         # r̂, q and u from the members chosen by ``uncertainty_members`` (all: the paper's ensemble, MOPO's u)
-        mean_u, logvar_u = (mean_all, logvar_all) if self.uncertainty_members == "all" else (mean, logvar)
+        if self.uncertainty_members == "all":
+            mean_u, logvar_u = mean_all, logvar_all
+        else:
+            mean_u, logvar_u = mean_all[elites], logvar_all[elites]
         reward = mean_u[..., -1].mean(0)
         mu = mean_u.transpose(0, 1)  # [B, M, D]
         # direct differences (not |a|²+|b|²−2ab, which loses the small disagreements to float32 rounding)
         q = -(mu.unsqueeze(2) - mu.unsqueeze(1)).pow(2).sum(-1).flatten(1).amax(-1)
-        std = torch.exp(0.5 * logvar)
+        # the next state comes from the elites; only the picked member's row is read (no [K, B, D] copies)
         if self.next_state == "sample":
-            pick = torch.randint(K, (B,), device=s.device, generator=self.generator)
+            pick = elites[torch.randint(K, (B,), device=s.device, generator=self.generator)]
             rows = torch.arange(B, device=s.device)
-            noise = torch.randn(B, mean.shape[-1], device=s.device, generator=self.generator)
-            delta = mean[pick, rows] + std[pick, rows] * noise
+            noise = torch.randn(B, mean_all.shape[-1], device=s.device, generator=self.generator)
+            delta = mean_all[pick, rows] + torch.exp(0.5 * logvar_all[pick, rows]) * noise
         else:
-            delta = mean.mean(0)
+            delta = mean_all[elites].mean(0)
         next_obs = s + delta[..., :-1]
         terminated = self.termination_fn(s, a, next_obs).reshape(B, 1)
-        u = torch.exp(0.5 * logvar_u).norm(dim=-1).amax(0)
+        u = torch.exp(0.5 * logvar_u).norm(dim=-1).amax(0)  # MOPO: max over members of the std norm
         finite = (torch.isfinite(next_obs).all(-1) & torch.isfinite(reward) & torch.isfinite(q)
                   & torch.isfinite(u))
         # a non-finite prediction terminates its row; every emitted number stays finite

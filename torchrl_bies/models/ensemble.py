@@ -119,9 +119,13 @@ class GaussianEnsemble(nn.Module):
 
     def forward_normalized(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Forward on already-joined inputs ``[E, B, in]`` (raw units); returns mean, bounded logvar."""
-        h = (x - self.input_mean) / self.input_std
+        return self._trunk((x - self.input_mean) / self.input_std)
+
+    def _trunk(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # without autograd the activations are overwritten in place: one [E, B, 200] buffer less per layer
+        inplace = not torch.is_grad_enabled()
         for layer in self.layers:
-            h = F.silu(layer(h))
+            h = F.silu(layer(h), inplace=inplace)
         mean, logvar = self.head(h).chunk(2, dim=-1)
         logvar = self.max_logvar - F.softplus(self.max_logvar - logvar)
         logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
@@ -138,8 +142,9 @@ class GaussianEnsemble(nn.Module):
             ``(mean, logvar)``, each ``[E, B, obs_dim + 1]``.
         """
         x = torch.cat([obs, action], dim=-1)
-        if x.dim() == 2:
-            x = x.unsqueeze(0).expand(self.num_members, *x.shape)
+        if x.dim() == 2:  # shared rows: standardise once, then view them E times (no copy)
+            h = (x - self.input_mean) / self.input_std
+            return self._trunk(h.unsqueeze(0).expand(self.num_members, *h.shape))
         return self.forward_normalized(x)
 
     def weight_decay_loss(self) -> torch.Tensor:
