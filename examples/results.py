@@ -2,7 +2,10 @@
 
     python examples/results.py multirun/2026-12-12_10-00-00 outputs/ --out docs/results
 
-Writes ``<out>.md`` (table), ``<out>.csv`` and ``<out>_curves/<env>-<level>.png``.
+    python examples/results.py outputs/ --out docs/results --preamble docs/results_preamble.md
+
+Writes ``<out>.md`` (the score table and a per-method details table: start/final/best score, model
+return, α, stage wall times), ``<out>.csv`` and ``<out>_curves/<env>-<level>.png``.
 """
 from __future__ import annotations
 
@@ -10,20 +13,26 @@ import argparse
 import csv
 from pathlib import Path
 
-from torchrl_bies.evaluation.results import collect_runs, plot_task_curves, results_table
+from torchrl_bies.evaluation.results import collect_runs, details_table, plot_task_curves, results_table
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively)")
     parser.add_argument("--out", default="results", help="output prefix")
+    parser.add_argument("--preamble", default=None,
+                        help="a Markdown file put before the tables (title, commands, budgets)")
     args = parser.parse_args()
     runs = collect_runs(args.dirs)
     md, rows = results_table(runs)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".md").write_text(
-        "Normalised score of the final policy, mean ± std over seeds (number of seeds).\n\n" + md + "\n")
+    preamble = Path(args.preamble).read_text().rstrip() + "\n\n" if args.preamble else ""
+    out.with_suffix(".md").write_text(preamble +
+        "Normalised score of the final policy, mean ± std over seeds (number of seeds).\n\n" + md + "\n\n"
+        "Per method, mean ± std over seeds: the score it starts from (BC for the BC-initialised methods), "
+        "final and best evaluated scores, the S-MDP return of the final θ, α, and the wall time of each stage.\n\n"
+        + details_table(runs) + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:
         csv.writer(f).writerows(rows)
     curves = plot_task_curves(runs, out.parent / f"{out.name}_curves")

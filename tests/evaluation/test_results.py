@@ -7,21 +7,23 @@ from pathlib import Path
 
 import pytest
 
-from torchrl_bies.evaluation.results import collect_runs, results_table
+from torchrl_bies.evaluation.results import collect_runs, details_table, results_table
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _fake_run(folder, algo, seed, score, env="hopper", level="medium"):
+def _fake_run(folder, algo, seed, score, env="hopper", level="medium", **extra):
     folder.mkdir(parents=True)
     (folder / "summary.json").write_text(json.dumps({"env": env, "level": level, "algo": algo, "seed": seed,
-                                                     "final_score": score}))
+                                                     "final_score": score, **extra}))
     (folder / "metrics.csv").write_text("iteration,eval_score\n1,10\n2,\n3,%s\n" % score)
 
 
 def test_table_from_known_runs(tmp_path):
-    _fake_run(tmp_path / "a" / "bies" / "s0", "bies", 0, 50.0)
-    _fake_run(tmp_path / "a" / "bies" / "s1", "bies", 1, 60.0)
+    times = {"data_s": 1.0, "smdp_s": 10.0, "bc_s": 2.0, "es_s": 30.0}
+    _fake_run(tmp_path / "a" / "bies" / "s0", "bies", 0, 50.0, initial_score=20.0, best_score=70.0, times=times)
+    _fake_run(tmp_path / "a" / "bies" / "s1", "bies", 1, 60.0, initial_score=30.0, best_score=80.0,
+              times={**times, "es_s": 50.0})
     _fake_run(tmp_path / "b" / "bc" / "s0", "bc", 0, 40.0)
     _fake_run(tmp_path / "b" / "mopo" / "s0", "mopo", 0, 30.0, level="random")
     runs = collect_runs([tmp_path / "a", tmp_path / "b"])
@@ -30,12 +32,21 @@ def test_table_from_known_runs(tmp_path):
     assert "| medium | hopper | 40.0 ± 0.0 (1) | 55.0 ± 5.0 (2) | – |" in md
     assert "| random | hopper | – | – | 30.0 ± 0.0 (1) |" in md
     assert rows[0][:5] == ["dataset", "env", "bc_mean", "bc_std", "bc_n"]
+    details = details_table(runs)
+    # start 25 ± 5, final 55 ± 5, best 75 ± 5, no model return / alpha, stages, total 43 and 63 -> 53 ± 10
+    assert ("| medium | hopper | bies | 2 | 25.0 ± 5.0 | 55.0 ± 5.0 | 75.0 ± 5.0 | – | – | 1.0 ± 0.0 | "
+            "10.0 ± 0.0 | 2.0 ± 0.0 | 40.0 ± 10.0 | 53.0 ± 10.0 |") in details
+    assert details.index("| medium | hopper | bc |") < details.index("| medium | hopper | bies |")
+    preamble = tmp_path / "pre.md"
+    preamble.write_text("# Results\n\n    python examples/bies.py env=hopper data=medium\n")
     out = tmp_path / "out" / "results"
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path / "a"),
-                           str(tmp_path / "b"), "--out", str(out)], capture_output=True, text=True, timeout=300,
+                           str(tmp_path / "b"), "--out", str(out), "--preamble", str(preamble)], capture_output=True, text=True, timeout=300,
                           env={**os.environ, "MPLBACKEND": "Agg"})
     assert proc.returncode == 0, proc.stderr
-    assert (out.parent / "results.md").is_file() and (out.parent / "results.csv").is_file()
+    text = (out.parent / "results.md").read_text()
+    assert text.startswith("# Results") and "| medium | hopper | bies | 2 |" in text
+    assert (out.parent / "results.csv").is_file()
     assert (out.parent / "results_curves" / "hopper-medium.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -18,7 +18,7 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-__all__ = ["collect_runs", "results_table", "plot_task_curves", "METHOD_ORDER"]
+__all__ = ["collect_runs", "results_table", "details_table", "plot_task_curves", "METHOD_ORDER"]
 
 #: column order (methods not listed come after, alphabetically)
 METHOD_ORDER = ["bc", "bies", "es_wp", "bies_no_bc", "bies_fixed_alpha", "como_cma_es", "mopo", "mbpo"]
@@ -85,6 +85,41 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
         md.append(f"| {level} | {env} | " + " | ".join(line) + " |")
         rows.append(row)
     return "\n".join(md), rows
+
+
+#: stage wall times of ``summary.json["times"]`` shown by :func:`details_table` (seconds)
+STAGES = ("data_s", "smdp_s", "bc_s", "es_s")
+
+
+def _cell(values: list) -> str:
+    vals = [float(v) for v in values if v is not None and not math.isnan(float(v))]
+    if not vals:
+        return "–"
+    mean, std = _mean_std(vals)
+    return f"{mean:.1f} ± {std:.1f}" if len(vals) > 1 else f"{mean:.1f}"
+
+
+def details_table(runs: list[dict]) -> str:
+    """Markdown: one row per task × method, mean ± std over seeds of the starting score (BC for the
+    BC-initialised methods), final and best scores, model return of the final θ, the MGDA weight α and
+    the wall time of each stage (``data``, ``smdp``, ``bc``, ``es``; a MOPO run reports its total)."""
+    groups = defaultdict(list)
+    for r in runs:
+        groups[(r["level"], r["env"], r["algo"])].append(r)
+    order = {m: i for i, m in enumerate(_methods(runs))}
+    md = ["| dataset | env | method | seeds | start score | final score | best score | model return | α mean | "
+          + " | ".join(f"{st[:-2]} [s]" for st in STAGES) + " | total [s] |",
+          "|---|---|---|---:|" + "---:|" * (6 + len(STAGES))]
+    for (level, env, algo), rs in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], order[kv[0][2]])):
+        times = [r.get("times") or {} for r in rs]
+        totals = [sum(t.values()) if t else r.get("wall_time_s") for t, r in zip(times, rs)]
+        line = [level, env, algo, str(len(rs)), _cell([r.get("initial_score") for r in rs]),
+                _cell([r["final_score"] for r in rs]), _cell([r.get("best_score") for r in rs]),
+                _cell([r.get("model_return") for r in rs]),
+                _cell([r.get("alpha_mean") for r in rs]) if algo != "como_cma_es" else "–",
+                *(_cell([t.get(st) for t in times]) for st in STAGES), _cell(totals)]
+        md.append("| " + " | ".join(line) + " |")
+    return "\n".join(md)
 
 
 def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
