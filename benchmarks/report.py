@@ -63,12 +63,16 @@ def main() -> None:
     e2e = _load("end_to_end")
     if e2e:
         lines += ["## End to end (`benchmarks/end_to_end.py`)", "",
-                  "| command | S-MDP cached | data | S-MDP | BC | ES | total | peak RSS |",
-                  "|---|---|---:|---:|---:|---:|---:|---:|"]
+                  "A fresh data root (`TORCHRL_BIES_DATA` set to an empty folder) is a cold run: the dataset is "
+                  "generated and the S-MDP trained. Peak RSS is the largest process of the run.", "",
+                  "| command | data root | threads | S-MDP cached | data | S-MDP | BC | ES | total | peak RSS | "
+                  "final score |", "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
         for r in e2e:
             st = r["stages_s"]
-            lines.append(f"| `{r['command']}` | {r['smdp_cache_hit']} | {st['data_s']:.0f} s | {st['smdp_s']:.0f} s | "
-                         f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB |")
+            lines.append(f"| `{r['command']}` | {r.get('data_root', 'default')} | {r.get('threads', 'default')} | "
+                         f"{r['smdp_cache_hit']} | {st['data_s']:.0f} s | {st['smdp_s']:.0f} s | "
+                         f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB | "
+                         f"{r['final_score']:.1f} |")
         lines.append("")
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
