@@ -11,7 +11,7 @@ from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
 OBS, ACT = 11, 3
 
 
-def _setup(next_state="mean", **kw):
+def _setup(next_state="mean", horizon=25, **kw):
     torch.manual_seed(0)
     model = GaussianEnsemble(OBS, ACT, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0.0, 0.0))
     with torch.no_grad():
@@ -20,7 +20,7 @@ def _setup(next_state="mean", **kw):
     init[:, 0] = 0.7 + torch.rand(30) * 0.2  # near the height limit: some rows fall within the horizon
     env = SMDPEnv(model, init, hopper, -1.0, 1.0, next_state=next_state, seed=0)
     policy = MLPPolicy(OBS, ACT, hidden=(8,))
-    problem = SMDPProblem(env, PolicyPopulation(policy), horizon=25, num_starts=3, **kw)
+    problem = SMDPProblem(env, PolicyPopulation(policy), horizon=horizon, num_starts=3, **kw)
     theta = policy.flat_parameters() + 0.3 * torch.randn(6, policy.num_parameters)
     return problem, theta
 
@@ -48,6 +48,33 @@ def test_fused_and_env_rollout_agree_in_sample_mode():
     for k in fused:
         torch.testing.assert_close(fused[k], env[k], atol=1e-4, rtol=1e-4)
     assert (fused["length"] < 25).any()
+
+
+@pytest.mark.parametrize("next_state", ["mean", "sample"])
+def test_compaction_skips_dead_rows_and_keeps_the_objectives(next_state):
+    problem, theta = _setup(next_state=next_state, horizon=80)
+    with torch.no_grad():  # small predicted noise: sampled rows live a while too
+        problem.env.world.ensemble.max_logvar.fill_(-8.0)
+    starts = problem.start_states(3)
+    state = problem.state_dict()
+    computed = []
+    world = problem.env.world
+    original = world.forward
+
+    def spy(obs, action, rows=None):
+        computed.append(obs.shape[0] if rows is None else rows.numel())
+        return original(obs, action, rows)
+
+    world.forward = spy
+    compact = problem.evaluate(theta, starts)
+    assert min(computed) < theta.shape[0] * 3 and computed[0] == theta.shape[0] * 3
+    problem.load_state_dict(state)
+    problem.compact = False
+    computed.clear()
+    full = problem.evaluate(theta, starts)
+    assert set(computed) == {theta.shape[0] * 3}
+    for k in full:
+        torch.testing.assert_close(compact[k], full[k], atol=1e-5, rtol=1e-5)
 
 
 def test_pairs_share_starts():

@@ -75,21 +75,30 @@ class SMDPWorldModel(nn.Module):
         self.grad = False  # the S-MDP is a simulator: no autograd graph unless asked for
         self.chunk_rows = 512  # rows per ensemble forward (benchmarks/rollout.py: best rate at ~512)
 
-    def forward(self, obs: torch.Tensor, action: torch.Tensor):
+    def forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None):
+        """One transition for every row; ``rows`` (indices into the flattened batch) restricts the
+        ensemble to those rows (the others are reported terminated, with zero reward, ``q`` and ``u``
+        and their observation unchanged). The random draws are made for every row either way, so a
+        row's transition never depends on which other rows were computed."""
         with torch.set_grad_enabled(self.grad and torch.is_grad_enabled()):
-            return self._forward(obs, action)
+            return self._forward(obs, action, rows)
 
-    def _forward(self, obs: torch.Tensor, action: torch.Tensor):
+    def _forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None):
         batch_shape = obs.shape[:-1]
-        s = obs.reshape(-1, obs.shape[-1])
-        a = action.reshape(-1, action.shape[-1])
-        if s.shape[0] > self.chunk_rows:  # cache-sized blocks: large batches run ~1.5x faster on CPU
+        s_all = obs.reshape(-1, obs.shape[-1])
+        a_all = action.reshape(-1, action.shape[-1])
+        elites = self.ensemble.elites
+        K, B_all = elites.numel(), s_all.shape[0]
+        if self.next_state == "sample":  # the elite and the Gaussian noise of every row
+            pick_all = elites[torch.randint(K, (B_all,), device=s_all.device, generator=self.generator)]
+            noise_all = torch.randn(B_all, s_all.shape[-1] + 1, device=s_all.device, generator=self.generator)
+        s, a = (s_all, a_all) if rows is None else (s_all[rows], a_all[rows])
+        B = s.shape[0]
+        if B > self.chunk_rows:  # cache-sized blocks: large batches run ~1.5x faster on CPU
             parts = [self.ensemble(sc, ac) for sc, ac in zip(s.split(self.chunk_rows), a.split(self.chunk_rows))]
             mean_all, logvar_all = (torch.cat(x, dim=1) for x in zip(*parts))
         else:
             mean_all, logvar_all = self.ensemble(s, a)  # [E, B, D]
-        elites = self.ensemble.elites
-        K, B = elites.numel(), s.shape[0]
         # r̂, q and u from the members chosen by ``uncertainty_members`` (all: the paper's ensemble, MOPO's u)
         if self.uncertainty_members == "all":
             mean_u, logvar_u = mean_all, logvar_all
@@ -101,10 +110,9 @@ class SMDPWorldModel(nn.Module):
         q = -(mu.unsqueeze(2) - mu.unsqueeze(1)).pow(2).sum(-1).flatten(1).amax(-1)
         # the next state comes from the elites; only the picked member's row is read (no [K, B, D] copies)
         if self.next_state == "sample":
-            pick = elites[torch.randint(K, (B,), device=s.device, generator=self.generator)]
-            rows = torch.arange(B, device=s.device)
-            noise = torch.randn(B, mean_all.shape[-1], device=s.device, generator=self.generator)
-            delta = mean_all[pick, rows] + torch.exp(0.5 * logvar_all[pick, rows]) * noise
+            pick, noise = (pick_all, noise_all) if rows is None else (pick_all[rows], noise_all[rows])
+            idx = torch.arange(B, device=s.device)
+            delta = mean_all[pick, idx] + torch.exp(0.5 * logvar_all[pick, idx]) * noise
         else:
             delta = mean_all[elites].mean(0)
         next_obs = s + delta[..., :-1]
@@ -116,6 +124,10 @@ class SMDPWorldModel(nn.Module):
         next_obs = torch.where(finite.unsqueeze(-1), next_obs, s)
         reward, q, u = (torch.where(finite, x, torch.zeros_like(x)) for x in (reward, q, u))
         terminated = terminated | ~finite.unsqueeze(-1)
+        if rows is not None:  # back to the full batch: the rows not computed stay put, terminated
+            next_obs = s_all.index_copy(0, rows, next_obs)
+            reward, q, u = (x.new_zeros(B_all).index_copy_(0, rows, x) for x in (reward, q, u))
+            terminated = terminated.new_ones(B_all, 1).index_copy_(0, rows, terminated)
         out = [next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1),
                q.reshape(*batch_shape, 1), terminated.reshape(*batch_shape, 1)]
         if self.penalty:

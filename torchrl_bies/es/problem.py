@@ -69,11 +69,15 @@ class SMDPProblem:
         compile: ``torch.compile`` the fused step (policy population + S-MDP transition). Measured
             ~17 % faster per step on 2 CPU cores after a 10–20 s compile (docs/performance.md); it may
             draw random numbers differently from eager mode.
+        compact: in the fused path, run the ensemble only on the rows still alive (the set is
+            refreshed every 16 steps, at the loop's one host sync). Terminated rows cost nothing
+            after that; every row's random draws are unchanged, so the objectives are those of the
+            full computation (up to float rounding). Off with ``compile``.
     """
 
     def __init__(self, env: SMDPEnv, population: PolicyPopulation, horizon: int = 1000, num_starts: int = 4,
                  q_average: str = "horizon", penalty_lambda: float = 1.0, rollout: str = "fused",
-                 compile: bool = False):
+                 compile: bool = False, compact: bool = True):
         if q_average not in Q_AVERAGES:
             raise ValueError(f"unknown q_average {q_average!r}; valid choices: {', '.join(Q_AVERAGES)}")
         if rollout not in ROLLOUT_MODES:
@@ -82,13 +86,17 @@ class SMDPProblem:
         self.horizon, self.num_starts = horizon, num_starts
         self.q_average, self.penalty_lambda, self.rollout = q_average, penalty_lambda, rollout
         self.compile = compile
+        self.compact = compact and not compile  # row subsets would recompile the graph at every size
         self._step = torch.compile(self._step_eager) if compile else self._step_eager
 
-    def _step_eager(self, theta: torch.Tensor, s: torch.Tensor):
-        """One fused step for ``[P, M, obs]`` states: population actions, then the S-MDP transition."""
+    def _step_eager(self, theta: torch.Tensor, s: torch.Tensor, rows: torch.Tensor | None = None):
+        """One fused step for ``[P, M, obs]`` states: population actions (every row: they cost ~1 % of
+        the ensemble), then the S-MDP transition of ``rows`` (all rows if ``None``)."""
         P, M, obs_dim = s.shape
         a = self.population(theta, s).reshape(P * M, -1)
-        return self.env.world(s.reshape(P * M, obs_dim), a)
+        s = s.reshape(P * M, obs_dim)
+        # a world model that never terminates is never asked for a subset (``rows``)
+        return self.env.world(s, a) if rows is None else self.env.world(s, a, rows)
 
     def start_states(self, num_pairs: int) -> torch.Tensor:
         """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates."""
@@ -131,16 +139,20 @@ class SMDPProblem:
         P, M, _ = starts.shape
         s = starts.reshape(P * M, -1)
         alive = torch.ones(P * M, dtype=torch.bool, device=s.device)
+        rows = None
         rs, qs, us, alives = [], [], [], []
         for t in range(self.horizon):
-            out = self._step(theta, s.reshape(P, M, -1))
+            out = self._step(theta, s.reshape(P, M, -1), rows)
             nxt, r, q, term = out[:4]
             u = out[4] if len(out) > 4 else torch.zeros_like(r)
             rs.append(r.squeeze(-1)); qs.append(q.squeeze(-1)); us.append(u.squeeze(-1))
             alives.append(alive)
             alive = alive & ~term.squeeze(-1)
-            if t % 16 == 15 and not alive.any():  # a host sync: only every 16 steps
-                break
+            if t % 16 == 15:  # a host sync: only every 16 steps
+                if not alive.any():
+                    break
+                if self.compact:  # from now on the ensemble only runs on the rows still alive
+                    rows = None if alive.all() else alive.nonzero().squeeze(-1)
             s = torch.where(alive.unsqueeze(-1), nxt, s)  # terminated rows stay where they fell
         pad = self.horizon - len(rs)
         stack = [torch.stack(x, -1) for x in (rs, qs, us, alives)]
