@@ -49,6 +49,13 @@ def main() -> None:
                         [[h, f"{it['fused_s']:.2f} s", f"{it['env_s']:.2f} s", f"{it['env_over_fused']:.2f}",
                           f"{it['compiled_s']:.2f} s", f"{it['compiled_over_fused']:.2f}"]
                          for h, it in roll["bies_iteration"].items()])
+        if roll.get("compaction"):
+            lines += ["", "BiES iteration on the trained hopper-medium S-MDP (64 candidates x 4 starts, H = 1000), "
+                      "where rows terminate: the ensemble on every row until all have fallen vs only on the rows "
+                      "still alive (`SMDPProblem(compact=True)`, the default):", ""]
+            lines += _table(["policy", "mean rollout length", "all rows", "live rows", "live / all"],
+                            [[label, f"{c['mean_length']:.0f}", f"{c['full_s']:.2f} s", f"{c['compact_s']:.2f} s",
+                              f"{c['compact_over_full']:.2f}"] for label, c in roll["compaction"].items()])
         lines.append("")
     train = _load("train")
     if train:

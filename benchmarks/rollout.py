@@ -8,8 +8,12 @@
     rows/s, achieved GFLOP/s and its fraction of (a);
 (c) one full BiES iteration (2N candidates x M starts x H steps) through ``SMDPEnv.rollout`` and through
     the fused loop, and their ratio, at H = 100 and at the paper's H = 1000.
-Medians over repeats; an untrained ensemble with termination disabled (halfcheetah), so every row lives
-for the whole horizon (the worst case).
+(d) with ``--trained``: the fused iteration on the trained hopper-medium S-MDP (seed 0, from the cache:
+    run ``python examples/train_smdp.py env=hopper data=medium`` first), where rows terminate: the
+    ensemble on every row vs only on the rows still alive (``SMDPProblem(compact=True)``, the default),
+    from a briefly behaviour-cloned policy and from a random one.
+Medians over repeats; (a)-(c) use an untrained ensemble with termination disabled (halfcheetah), so every
+row lives for the whole horizon (the worst case).
 """
 from __future__ import annotations
 
@@ -46,6 +50,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: leave torch's default)")
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--iteration-repeats", type=int, default=3)
+    parser.add_argument("--trained", action="store_true", help="also (d): compaction on the trained S-MDP")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "rollout.json"))
     args = parser.parse_args()
     if args.threads:
@@ -101,6 +106,8 @@ def main() -> None:
                               "env_over_fused": times["env"] / times["fused"],
                               "compiled_over_fused": times["compiled"] / times["fused"], "rows": 64 * 4}
     result["bies_iteration"] = iteration
+    if args.trained:
+        result["compaction"] = compaction(device, args.iteration_repeats)
 
     print_header(result, peak)
     print("(b) S-MDP step     rows/s      GFLOP/s   of peak | ensemble forward alone: ms, MFLOP, GFLOP/s")
@@ -111,7 +118,49 @@ def main() -> None:
     for h, it in iteration.items():
         print(f"    H={h:<5} {it['fused_s']:.2f} s | {it['env_s']:.2f} s ({it['env_over_fused']:.2f}) | "
               f"{it['compiled_s']:.2f} s ({it['compiled_over_fused']:.2f})")
+    for label, c in result.get("compaction", {}).items():
+        print(f"(d) trained hopper-medium S-MDP, {label}: mean length {c['mean_length']:.0f} of 1000, "
+              f"all rows {c['full_s']:.2f} s | live rows {c['compact_s']:.2f} s ({c['compact_over_full']:.2f})")
     write_result(result, args.out)
+
+
+def compaction(device, repeats: int) -> dict:
+    """(d): one BiES iteration (64 candidates x 4 starts, H = 1000) on the trained hopper-medium S-MDP."""
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_bies.builders import make_offline_data, make_policy, make_problem, make_smdp_model
+    from torchrl_bies.envs import make_smdp_env
+    from torchrl_bies.policies import BCConfig, behavior_cloning
+
+    with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["env=hopper", "data=medium", "seed=0"])
+    data = make_offline_data(cfg.env.name, cfg.data, progress=False)
+    model, info = make_smdp_model(cfg.model, data, 0, str(device), progress=False)
+    if not info["cache_hit"]:
+        raise SystemExit("--trained needs the cached hopper-medium S-MDP: python examples/train_smdp.py env=hopper data=medium")
+    env = make_smdp_env(model, data, device=device, seed=1)
+    policy = make_policy(cfg.algo.policy, data).to(device)
+    problem = make_problem(cfg.algo, env, policy)
+    out = {}
+    for label in ("random policy", "BC policy (2000 steps)"):
+        if label.startswith("BC"):
+            behavior_cloning(policy, data, BCConfig(steps=2000), device=device, progress=False)
+        theta = policy.flat_parameters().to(device) + 0.02 * torch.randn(64, policy.num_parameters, device=device)
+        starts = problem.start_states(32)
+        times, length = {}, None
+        for compact in (False, True):
+            problem.compact = compact
+            state = problem.state_dict()
+
+            def run():
+                problem.load_state_dict(state)
+                return problem.evaluate(theta, starts)
+
+            times[compact] = median_time(run, repeats, device)
+            length = float(run()["length"].mean())
+        out[label] = {"mean_length": length, "full_s": times[False], "compact_s": times[True],
+                      "compact_over_full": times[True] / times[False]}
+    return out
 
 
 if __name__ == "__main__":

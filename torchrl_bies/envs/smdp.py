@@ -107,7 +107,7 @@ class SMDPWorldModel(nn.Module):
         reward = mean_u[..., -1].mean(0)
         mu = mean_u.transpose(0, 1)  # [B, M, D]
         # direct differences (not |a|²+|b|²−2ab, which loses the small disagreements to float32 rounding)
-        q = -(mu.unsqueeze(2) - mu.unsqueeze(1)).pow(2).sum(-1).flatten(1).amax(-1)
+        q = -torch.cdist(mu, mu, compute_mode="donot_use_mm_for_euclid_dist").flatten(1).amax(-1).square()
         # the next state comes from the elites; only the picked member's row is read (no [K, B, D] copies)
         if self.next_state == "sample":
             pick, noise = (pick_all, noise_all) if rows is None else (pick_all[rows], noise_all[rows])
@@ -117,17 +117,18 @@ class SMDPWorldModel(nn.Module):
             delta = mean_all[elites].mean(0)
         next_obs = s + delta[..., :-1]
         terminated = self.termination_fn(s, a, next_obs).reshape(B, 1)
-        u = torch.exp(0.5 * logvar_u).norm(dim=-1).amax(0)  # MOPO: max over members of the std norm
-        finite = (torch.isfinite(next_obs).all(-1) & torch.isfinite(reward) & torch.isfinite(q)
-                  & torch.isfinite(u))
+        u = logvar_u.exp().sum(-1).amax(0).sqrt()  # MOPO: max over members of ||σ||₂
+        signals = torch.stack([reward, q, u], -1)  # [B, 3]: one finiteness check, one mask
+        finite = torch.isfinite(next_obs).all(-1, keepdim=True) & torch.isfinite(signals).all(-1, keepdim=True)
         # a non-finite prediction terminates its row; every emitted number stays finite
-        next_obs = torch.where(finite.unsqueeze(-1), next_obs, s)
-        reward, q, u = (torch.where(finite, x, torch.zeros_like(x)) for x in (reward, q, u))
-        terminated = terminated | ~finite.unsqueeze(-1)
+        next_obs = torch.where(finite, next_obs, s)
+        signals = signals.masked_fill(~finite, 0.0)
+        terminated = terminated | ~finite
         if rows is not None:  # back to the full batch: the rows not computed stay put, terminated
             next_obs = s_all.index_copy(0, rows, next_obs)
-            reward, q, u = (x.new_zeros(B_all).index_copy_(0, rows, x) for x in (reward, q, u))
+            signals = signals.new_zeros(B_all, 3).index_copy_(0, rows, signals)
             terminated = terminated.new_ones(B_all, 1).index_copy_(0, rows, terminated)
+        reward, q, u = signals.unbind(-1)
         out = [next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1),
                q.reshape(*batch_shape, 1), terminated.reshape(*batch_shape, 1)]
         if self.penalty:

@@ -2,7 +2,7 @@
 
 Each member maps a standardised ``(s, a)`` to a diagonal Gaussian over
 ``[Δs, r]``. Members are stacked along a leading dimension: a layer holds
-weights ``[E, in, out]`` and runs as ``torch.baddbmm`` on inputs ``[E, B, in]``;
+weights ``[E, in, out]`` and runs as one batched matmul (``torch.bmm``) on inputs ``[E, B, in]``;
 no Python loop over members. The log-variance is softly bounded by learned
 ``max_logvar`` / ``min_logvar`` (PETS/MOPO), regularised by
 ``0.01 (Σ max_logvar − Σ min_logvar)``.
@@ -67,7 +67,9 @@ class EnsembleLinear(nn.Module):
         nn.init.trunc_normal_(self.weight, std=1 / (2 * math.sqrt(in_features)))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.baddbmm(self.bias, x, self.weight)
+        # bmm then an in-place bias add: faster on CPU than baddbmm, which first copies the broadcast
+        # bias into the output (benchmarks/rollout.py; bmm's backward does not need its output)
+        return torch.bmm(x, self.weight).add_(self.bias)
 
 
 class GaussianEnsemble(nn.Module):
