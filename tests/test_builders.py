@@ -1,5 +1,6 @@
 """Config factories: loggers of every backend log a scalar; unknown choices name the valid ones."""
 import os
+from pathlib import Path
 
 import pytest
 from omegaconf import OmegaConf
@@ -25,3 +26,21 @@ def test_unknown_choices():
 
     with pytest.raises(ValueError, match="valid choices: bies, como_cma_es"):
         make_searcher(OmegaConf.create({"searcher": "nes"}), torch.zeros(3), 0)
+
+
+CONF = Path(__file__).parents[1] / "conf"
+ALGOS = sorted(p.stem for p in (CONF / "algo").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_algo_config_composes_and_builds_its_searcher(algo):
+    """Each ``conf/algo/*.yaml`` composes under ``conf/config.yaml``, is named after its file, and its
+    searcher is built and asked for one population."""
+    import torch
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"algo={algo}"])
+    assert cfg.algo.name == algo
+    searcher = make_searcher(cfg.algo, torch.zeros(10), seed=0)
+    assert searcher.ask().shape[-1] == 10
