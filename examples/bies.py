@@ -99,7 +99,7 @@ def main(cfg: DictConfig) -> dict:
     # Report
     title = f"{cfg.env.name}-{cfg.data.level} {cfg.algo.name} seed {cfg.seed}"
     if history:
-        plot_learning_curves(history, run_dir / "plots" / "learning_curves.png", title)
+        plot_learning_curves(history, run_dir / "plots" / "learning_curves.png", title, initial=loop.initial_eval)
         plot_population_cloud(loop.clouds, run_dir / "plots" / "population_cloud.png", title)
     start = loop.initial_eval
     evals = [(h["eval_score"], h["eval_score_std"]) for h in history if h["eval_score"] is not None] \

@@ -24,13 +24,19 @@ def _save(fig, path: str | Path) -> Path:
     return path
 
 
-def plot_learning_curves(history: list[dict], path: str | Path, title: str = "") -> Path:
-    """E (real-env normalised score) and M (model return of θ, normalised) per iteration, and α."""
+def plot_learning_curves(history: list[dict], path: str | Path, title: str = "",
+                         initial: dict | None = None) -> Path:
+    """E (real-env normalised score) and M (model return of θ, normalised) per iteration, and α.
+
+    ``initial`` (``{"score_mean", "score_std"}``, the evaluation of θ₀, e.g. the BC policy) is drawn
+    at iteration 0, so a run that ends below its starting point shows it."""
     it = [h["iteration"] for h in history]
     fig, (ax, ax_a) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     ax.plot(it, [h["model_score"] for h in history], label="M: model return of θ (normalised)", color="tab:blue")
     ev = [(h["iteration"], h["eval_score"], h.get("eval_score_std", 0.0)) for h in history
           if h.get("eval_score") is not None]
+    if initial is not None:
+        ev.insert(0, (0, initial["score_mean"], initial.get("score_std", 0.0)))
     if ev:
         x, y, s = zip(*ev)
         ax.errorbar(x, y, yerr=s, label="E: real return (normalised)", color="tab:red", marker="o", capsize=3)

@@ -39,6 +39,8 @@ def collect_runs(dirs) -> list[dict]:
                 raise ValueError(f"corrupt summary file {path}: {err}") from err
             metrics = path.parent / "metrics.csv"
             summary["curve"] = _curve(metrics) if metrics.is_file() else []
+            if summary.get("initial_score") is not None:  # θ₀'s evaluation (BC) starts the curve
+                summary["curve"].insert(0, (0.0, float(summary["initial_score"])))
             summary["path"] = str(path.parent)
             runs.append(summary)
     if not runs:
