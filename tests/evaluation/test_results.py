@@ -12,11 +12,12 @@ from torchrl_bies.evaluation.results import collect_runs, details_table, results
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _fake_run(folder, algo, seed, score, env="hopper", level="medium", **extra):
+def _fake_run(folder, algo, seed, score, env="hopper", level="medium", metrics=True, **extra):
     folder.mkdir(parents=True)
     (folder / "summary.json").write_text(json.dumps({"env": env, "level": level, "algo": algo, "seed": seed,
                                                      "final_score": score, **extra}))
-    (folder / "metrics.csv").write_text("iteration,eval_score\n1,10\n2,\n3,%s\n" % score)
+    if metrics:
+        (folder / "metrics.csv").write_text("iteration,eval_score\n1,10\n2,\n3,%s\n" % score)
 
 
 def test_table_from_known_runs(tmp_path):
@@ -24,7 +25,7 @@ def test_table_from_known_runs(tmp_path):
     _fake_run(tmp_path / "a" / "bies" / "s0", "bies", 0, 50.0, initial_score=20.0, best_score=70.0, times=times)
     _fake_run(tmp_path / "a" / "bies" / "s1", "bies", 1, 60.0, initial_score=30.0, best_score=80.0,
               times={**times, "es_s": 50.0})
-    _fake_run(tmp_path / "b" / "bc" / "s0", "bc", 0, 40.0)
+    _fake_run(tmp_path / "b" / "bc" / "s0", "bc", 0, 40.0, metrics=False, initial_score=40.0)  # no iterations: a level
     _fake_run(tmp_path / "b" / "mopo" / "s0", "mopo", 0, 30.0, level="random")
     runs = collect_runs([tmp_path / "a", tmp_path / "b"])
     md, rows = results_table(runs)
@@ -32,6 +33,9 @@ def test_table_from_known_runs(tmp_path):
     assert "| medium | hopper | 40.0 ± 0.0 (1) | 55.0 ± 5.0 (2) | – |" in md
     assert "| random | hopper | – | – | 30.0 ± 0.0 (1) |" in md
     assert rows[0][:5] == ["dataset", "env", "bc_mean", "bc_std", "bc_n"]
+    assert [r["curve"] for r in runs if r["algo"] == "bc"] == [[(0.0, 40.0)]]
+    assert [r["curve"] for r in runs if r["seed"] == 0 and r["algo"] == "bies"] == [[(0.0, 20.0), (1.0, 10.0),
+                                                                                     (3.0, 50.0)]]
     details = details_table(runs)
     # start 25 ± 5, final 55 ± 5, best 75 ± 5, no model return / alpha, stages, total 43 and 63 -> 53 ± 10
     assert ("| medium | hopper | bies | 2 | 25.0 ± 5.0 | 55.0 ± 5.0 | 75.0 ± 5.0 | – | – | 1.0 ± 0.0 | "

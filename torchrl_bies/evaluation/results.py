@@ -144,6 +144,12 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
             if not curves:
                 continue
             grid = np.linspace(0, 1, 50)
+            if all(max(c[0] for c in cv) == 0 for cv in curves):  # no iterations (bc): a reference level
+                level_ = np.array([cv[-1][1] for cv in curves])
+                ax.axhline(level_.mean(), linestyle="--", color="gray", label=f"{m} ({len(curves)})")
+                ax.axhspan(level_.mean() - level_.std(), level_.mean() + level_.std(), color="gray", alpha=0.1)
+                continue
+            curves = [cv for cv in curves if max(c[0] for c in cv) > 0]
             ys = np.stack([np.interp(grid, np.array([c[0] for c in cv]) / max(c[0] for c in cv),
                                      [c[1] for c in cv]) for cv in curves])
             mean, std = ys.mean(0), ys.std(0)
