@@ -10,6 +10,7 @@ defaults:
 seed: 0
 device: cpu
 progress: true
+resume: true     # continue from checkpoint.pt in the run directory if there is one
 
 mopo:
   horizon: null          # h; null: MOPO's published choice for the task (table below)

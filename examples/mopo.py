@@ -9,11 +9,18 @@
 rollouts at h, a TorchRL ``Collector`` runs the SAC actor in it, and SAC trains
 on a mix of real and model transitions drawn from two replay buffers. Writes
 ``metrics.csv`` and ``summary.json`` in the run directory.
+
+A ``checkpoint.pt`` is written after every epoch (the SAC networks, optimisers,
+model replay buffer, random states and history): restarting the same command
+continues from the last finished epoch (``resume=false`` starts over; raising
+``mopo.epochs`` extends a finished run). The branched rollouts in flight when
+the run stopped are not saved: the resumed collector starts new ones.
 """
 from __future__ import annotations
 
 import csv
 import json
+import os
 import time
 from pathlib import Path
 
@@ -28,7 +35,7 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.agents import DeterministicPolicy, SACAgent
 from torchrl_bies.behavior.actor import ActorSpec
-from torchrl_bies.builders import make_offline_data, make_smdp_model
+from torchrl_bies.builders import make_offline_data, make_smdp_model, run_config_key
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
 
@@ -71,11 +78,36 @@ def main(cfg: DictConfig) -> dict:
     model_rb = TensorDictReplayBuffer(storage=LazyTensorStorage(m.model_buffer, device=cfg.device))
     n_real = max(1, int(round(m.real_ratio * m.batch_size)))
 
+    # Resume from the last finished epoch
+    ckpt_path, config_key = run_dir / "checkpoint.pt", run_config_key(cfg)
+    history, elapsed = [], 0.0
+    if not cfg.resume:
+        ckpt_path.unlink(missing_ok=True)
+    elif ckpt_path.is_file():
+        state = torch.load(ckpt_path, map_location=cfg.device, weights_only=False)
+        if state["config_key"] != config_key:
+            raise SystemExit(f"{ckpt_path} belongs to a run with another configuration; pass resume=false "
+                             f"to start over, or use another hydra.run.dir")
+        agent.load_state_dict(state["agent"])
+        if state["model_rb"] is not None:
+            model_rb.extend(state["model_rb"].to(cfg.device))
+        smdp.set_rng_state(state["env_rng"])
+        torch.set_rng_state(state["torch_rng"])
+        history, elapsed = state["history"], state["elapsed"]
+
+    def checkpoint(epoch: int) -> None:
+        tmp = ckpt_path.with_name("checkpoint.pt.tmp")
+        torch.save({"agent": agent.state_dict(), "model_rb": model_rb[:len(model_rb)] if len(model_rb) else None,
+                    "env_rng": smdp.rng_state(), "torch_rng": torch.get_rng_state(), "history": history,
+                    "epoch": epoch, "elapsed": time.perf_counter() - t0, "config_key": config_key}, tmp)
+        os.replace(tmp, ckpt_path)
+
     # Train
-    history, t0 = [], time.perf_counter()
+    t0 = time.perf_counter() - elapsed
     policy = DeterministicPolicy(agent.actor)
-    bar = tqdm(total=m.epochs * m.steps_per_epoch, disable=not cfg.progress, desc="MOPO", unit="step")
-    for epoch in range(1, m.epochs + 1):
+    bar = tqdm(total=m.epochs * m.steps_per_epoch, initial=len(history) * m.steps_per_epoch,
+               disable=not cfg.progress, desc="MOPO", unit="step")
+    for epoch in range(len(history) + 1, m.epochs + 1):
         for step in range(m.steps_per_epoch):
             if step % m.rollout_every == 0:
                 collector.update_policy_weights_()  # the collector acts with the current actor
@@ -92,6 +124,7 @@ def main(cfg: DictConfig) -> dict:
             row.update(eval_score=ev["score_mean"], eval_score_std=ev["score_std"])
             bar.set_postfix(score=f"{ev['score_mean']:.1f}", alpha=f"{losses['alpha']:.3f}")
         history.append(row)
+        checkpoint(epoch)
     bar.close()
     collector.shutdown()
 

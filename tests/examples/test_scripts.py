@@ -83,15 +83,21 @@ def test_bies_multirun_two_jobs(root, tmp_path):
     assert {json.loads(p.read_text())["seed"] for p in summaries} == {0, 1}
 
 
-def test_mopo_script_tiny(root, tmp_path):
+def test_mopo_script_tiny_and_resumed(root, tmp_path):
+    """A tiny MOPO run end to end; the same command with more epochs continues the finished run."""
     run_dir = tmp_path / "mopo"
-    _run([str(REPO / "examples" / "mopo.py"), "env=hopper", "data=random", "data.num_steps=5000", "model=tiny",
-          "progress=false", "mopo.epochs=2", "mopo.steps_per_epoch=20", "mopo.rollout_every=10",
-          "mopo.rollout_batch=50", "mopo.eval_every=1", "mopo.eval_episodes=2", "mopo.hidden=[32,32]",
-          f"hydra.run.dir={run_dir}"], root, tmp_path)
+    args = [str(REPO / "examples" / "mopo.py"), "env=hopper", "data=random", "data.num_steps=5000", "model=tiny",
+            "progress=false", "mopo.steps_per_epoch=20", "mopo.rollout_every=10",
+            "mopo.rollout_batch=50", "mopo.eval_every=1", "mopo.eval_episodes=2", "mopo.hidden=[32,32]",
+            f"hydra.run.dir={run_dir}"]
+    _run([*args, "mopo.epochs=1"], root, tmp_path)
+    first = (run_dir / "metrics.csv").read_text().strip().splitlines()
+    assert len(first) == 2 and (run_dir / "checkpoint.pt").is_file()
+    _run([*args, "mopo.epochs=2"], root, tmp_path)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["algo"] == "mopo" and (summary["horizon"], summary["penalty"]) == (5, 1.0)  # MOPO: hopper-random
-    assert len((run_dir / "metrics.csv").read_text().strip().splitlines()) == 3
+    lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
+    assert len(lines) == 3 and lines[:2] == first  # epoch 1 was not redone: its row (wall time included) is kept
 
 
 def test_bies_script_baselines_como_and_bc(root, tmp_path):
