@@ -31,6 +31,7 @@ from torchrl_bies.es.problem import SMDPProblem
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.models.termination import halfcheetah
 from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
+from torchrl_bies.runtime import flush_denormals
 
 OBS, ACT = 11, 3  # hopper
 
@@ -56,6 +57,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
+    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(0)
     model = GaussianEnsemble(OBS, ACT).to(device).eval()
     policy = MLPPolicy(OBS, ACT, hidden=(64, 64)).to(device)

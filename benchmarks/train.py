@@ -20,7 +20,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import bmm_peak_gflops, machine_info, median_time, print_header, write_result  # noqa: E402
 from rollout import ensemble_flops  # noqa: E402
 
-from torchrl_bies.models.ensemble import GaussianEnsemble  # noqa: E402
+from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.runtime import flush_denormals  # noqa: E402
 
 
 def main() -> None:
@@ -33,6 +34,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
+    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(0)
     result = machine_info(device)
     peak = bmm_peak_gflops(device, repeats=args.repeats)

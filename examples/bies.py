@@ -29,6 +29,7 @@ from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.policies import BCConfig, behavior_cloning
+from torchrl_bies.runtime import flush_denormals
 from torchrl_bies.seeding import derive_seeds
 from torchrl_bies.trainers.hook import make_es_trainer
 from torchrl_bies.trainers.loop import ESLoop
@@ -39,6 +40,7 @@ log = logging.getLogger(__name__)
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(cfg.seed)
     times = {}
     if not cfg.resume:

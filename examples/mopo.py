@@ -38,6 +38,7 @@ from torchrl_bies.behavior.actor import ActorSpec
 from torchrl_bies.builders import make_offline_data, make_smdp_model, run_config_key
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
+from torchrl_bies.runtime import flush_denormals
 
 SAC_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
             ("next", "terminated")]
@@ -53,6 +54,7 @@ def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]
 @hydra.main(config_path="../conf", config_name="mopo", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(cfg.seed)
     m = cfg.mopo
     horizon, penalty = mopo_task_choice(cfg, cfg.env.name, cfg.data.level)

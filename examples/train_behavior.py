@@ -20,9 +20,11 @@ import logging
 from torchrl_bies.behavior.sac import SACConfig, train_sac
 from torchrl_bies.behavior.snapshots import export_snapshots
 from torchrl_bies.data.root import data_root
+from torchrl_bies.runtime import flush_denormals
 
 
 def main() -> None:
+    flush_denormals()  # long-trained networks hold denormal floats, slow on CPU
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     for field in dataclasses.fields(SACConfig):
         if field.name == "hidden":

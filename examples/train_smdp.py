@@ -23,12 +23,14 @@ from omegaconf import DictConfig
 from torchrl_bies.builders import make_offline_data, make_smdp_model
 from torchrl_bies.data import load_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
+from torchrl_bies.runtime import flush_denormals
 
 log = logging.getLogger(__name__)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(cfg.seed)
     # Create the dataset
     t0 = time.perf_counter()
