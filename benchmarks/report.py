@@ -66,6 +66,12 @@ def main() -> None:
         lines += _table(["batch", "samples/s (rows x members)", "GFLOP/s", "fraction of peak", "epoch on 1M rows"],
                         [[b, f"{r['samples_per_s']:,.0f}", f"{r['gflops']:.1f}", f"{100 * r['fraction_of_peak']:.0f} %",
                           f"{r['epoch_s_1M']:.0f} s"] for b, r in train["train_step"].items()])
+        if train.get("trained"):
+            lines += ["", "The table above uses a fresh ensemble. Continuing the trained hopper-medium S-MDP "
+                      "(batch 256), whose weights include denormal floats:", ""]
+            lines += _table(["setting", "ms per step", "epoch on 1M rows"],
+                            [[label, f"{ms:.1f}", f"{800_000 / 256 * ms / 1e3:.0f} s"]
+                             for label, ms in train["trained"].items()])
         lines.append("")
     e2e = _load("end_to_end")
     if e2e:

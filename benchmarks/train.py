@@ -29,6 +29,9 @@ def main() -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=0)
     parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--trained", default=None, metavar="ENSEMBLE_PT",
+                        help="also time the default-batch step from a trained ensemble (a cached ensemble.pt), "
+                             "with denormal floats flushed to zero and without")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "train.json"))
     args = parser.parse_args()
     if args.threads:
@@ -62,12 +65,40 @@ def main() -> None:
                       "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms_per_step": dt * 1e3,
                       "epoch_s_1M": 800_000 / batch * dt}
     result["train_step"] = out
+    if args.trained:
+        result["trained"] = trained_step(args.trained, x, y, args.repeats, device)
     print_header(result, peak)
     print("batch   samples/s (x members)   GFLOP/s   of peak   epoch on 1M")
     for b, r in out.items():
         print(f"{b:>5} {r['samples_per_s']:>22,.0f} {r['gflops']:>10.1f} {100 * r['fraction_of_peak']:>8.0f} % "
               f"{r['epoch_s_1M']:>10.0f} s")
+    for label, ms in result.get("trained", {}).items():
+        print(f"trained ensemble, batch 256, {label}: {ms:.1f} ms/step (fresh: {out[256]['ms_per_step']:.1f})")
     write_result(result, args.out)
+
+
+def trained_step(path: str, x, y, repeats: int, device) -> dict:
+    """ms per batch-256 training step continuing a trained ensemble, denormals flushed vs not."""
+    from torchrl_bies.models.cache import load_ensemble
+
+    model, _ = load_ensemble(path, device)
+    model.train()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-4)
+    x = x * model.input_std + model.input_mean  # inputs on the scale the model was trained on
+    y = y * 0.05
+    idx = torch.randint(x.shape[0], (model.num_members, 256), device=device)
+
+    def step():
+        loss, _ = model.nll_loss(x[idx], y[idx])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    times = {}
+    for flush in (False, True):
+        torch.set_flush_denormal(flush)
+        times["denormals flushed" if flush else "denormals kept"] = median_time(step, repeats, device) * 1e3
+    return times
 
 
 if __name__ == "__main__":
