@@ -90,6 +90,9 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
     return "\n".join(md), rows
 
 
+#: methods whose summaries carry no meaningful MGDA weight (single objective, or not an ES on (J^r, J^q))
+WITHOUT_ALPHA = {"bc", "es_wp", "como_cma_es", "mopo", "mbpo"}
+
 #: stage wall times of ``summary.json["times"]`` shown by :func:`details_table` (seconds)
 STAGES = ("data_s", "smdp_s", "bc_s", "es_s")
 
@@ -119,7 +122,7 @@ def details_table(runs: list[dict]) -> str:
         line = [level, env, algo, str(len(rs)), _cell([r.get("initial_score") for r in rs]),
                 _cell([r["final_score"] for r in rs]), _cell([r.get("best_score") for r in rs]),
                 _cell([r.get("model_return") for r in rs]),
-                _cell([r.get("alpha_mean") for r in rs]) if algo != "como_cma_es" else "–",
+                _cell([r.get("alpha_mean") for r in rs]) if algo not in WITHOUT_ALPHA else "–",
                 *(_cell([t.get(st) for t in times]) for st in STAGES), _cell(totals)]
         md.append("| " + " | ".join(line) + " |")
     return "\n".join(md)
