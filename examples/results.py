@@ -28,14 +28,17 @@ def main() -> None:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     preamble = Path(args.preamble).read_text().rstrip() + "\n\n" if args.preamble else ""
+    curves = plot_task_curves(runs, out.parent / f"{out.name}_curves")
+    images = "\n".join(f"![{p.stem}]({p.relative_to(out.parent).as_posix()})" for p in curves)
     out.with_suffix(".md").write_text(preamble +
         "Normalised score of the final policy, mean ± std over seeds (number of seeds).\n\n" + md + "\n\n"
         "Per method, mean ± std over seeds: the score it starts from (BC for the BC-initialised methods), "
         "final and best evaluated scores, the S-MDP return of the final θ, α, and the wall time of each stage.\n\n"
-        + details_table(runs) + "\n")
+        + details_table(runs) + "\n\n"
+        "Learning curves: real-environment score against training progress, mean ± std over seeds "
+        "(BC as its level).\n\n" + images + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:
         csv.writer(f).writerows(rows)
-    curves = plot_task_curves(runs, out.parent / f"{out.name}_curves")
     print(md)
     print(f"{len(runs)} runs -> {out.with_suffix('.md')}, {out.with_suffix('.csv')}, {len(curves)} plots")
 

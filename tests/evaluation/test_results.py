@@ -50,6 +50,7 @@ def test_table_from_known_runs(tmp_path):
     assert proc.returncode == 0, proc.stderr
     text = (out.parent / "results.md").read_text()
     assert text.startswith("# Results") and "| medium | hopper | bies | 2 |" in text
+    assert "![hopper-medium](results_curves/hopper-medium.png)" in text
     assert (out.parent / "results.csv").is_file()
     assert (out.parent / "results_curves" / "hopper-medium.png").read_bytes()[:4] == b"\x89PNG"
 
