@@ -52,14 +52,7 @@ def main() -> None:
     out = {}
     for batch in (256, 1024, 4096):
         idx = torch.randint(n_rows, (E, batch), device=device)
-
-        def step():
-            loss, _ = model.nll_loss(x[idx], y[idx])
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-
-        dt = median_time(step, args.repeats, device)
+        dt = median_time(lambda: train_step(model, opt, x[idx], y[idx]), args.repeats, device)
         flops = 3 * ensemble_flops(model, batch)
         out[batch] = {"samples_per_s": E * batch / dt, "gflops": flops / dt / 1e9,
                       "fraction_of_peak": flops / dt / 1e9 / peak_rate, "ms_per_step": dt * 1e3,
@@ -77,6 +70,14 @@ def main() -> None:
     write_result(result, args.out)
 
 
+def train_step(model: GaussianEnsemble, opt, x, y) -> None:
+    """One minibatch step of ``fit_ensemble``: NLL + bounds + weight decay, backward, Adam."""
+    loss, _ = model.nll_loss(x, y)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+
+
 def trained_step(path: str, x, y, repeats: int, device) -> dict:
     """ms per batch-256 training step continuing a trained ensemble, denormals flushed vs not."""
     from torchrl_bies.models.cache import load_ensemble
@@ -87,17 +88,11 @@ def trained_step(path: str, x, y, repeats: int, device) -> dict:
     x = x * model.input_std + model.input_mean  # inputs on the scale the model was trained on
     y = y * 0.05
     idx = torch.randint(x.shape[0], (model.num_members, 256), device=device)
-
-    def step():
-        loss, _ = model.nll_loss(x[idx], y[idx])
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-
     times = {}
     for flush in (False, True):
         torch.set_flush_denormal(flush)
-        times["denormals flushed" if flush else "denormals kept"] = median_time(step, repeats, device) * 1e3
+        times["denormals flushed" if flush else "denormals kept"] = median_time(
+            lambda: train_step(model, opt, x[idx], y[idx]), repeats, device) * 1e3
     return times
 
 
