@@ -1,4 +1,6 @@
 """Generated datasets: exact round trip episodes -> Minari -> replay buffer, determinism, atomicity."""
+import shutil
+
 import minari
 import numpy as np
 import pytest
@@ -82,15 +84,25 @@ def test_generation_deterministic(tmp_path):
     assert not torch.equal(a["observation"], c["observation"])
 
 
-def test_cache_reused_and_invalidated(root):
-    load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
-    folder = next((root / "buffers" / "generated").iterdir())
+def test_cache_reused_and_invalidated(root, tmp_path):
+    first = load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
+    folder = next(p for p in (root / "buffers" / "generated").iterdir() if p.is_dir())
     stamp = (folder / "fingerprint.txt").stat().st_mtime_ns
     load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
     assert (folder / "fingerprint.txt").stat().st_mtime_ns == stamp  # hit: not rebuilt
-    generate_dataset("hopper", "random", num_steps=1000, root=root, overwrite=True, progress=False)
-    load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
-    assert (folder / "fingerprint.txt").stat().st_mtime_ns != stamp  # source changed: rebuilt
+    # a byte-identical regeneration (new files, new mtimes) keeps the cache and the fingerprint that
+    # keys the S-MDP cache
+    source = generate_dataset("hopper", "random", num_steps=1000, root=root, overwrite=True, progress=False)
+    again = load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
+    assert (folder / "fingerprint.txt").stat().st_mtime_ns == stamp
+    assert again.fingerprint == first.fingerprint
+    # other content under the same name: rebuilt, with another fingerprint
+    other = generate_dataset("hopper", "random", seed=1, num_steps=1000, root=tmp_path, progress=False)
+    shutil.copy2(other / "data" / "main_data.hdf5", source / "data" / "main_data.hdf5")  # keeps its id
+    changed = load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
+    assert (folder / "fingerprint.txt").stat().st_mtime_ns != stamp
+    assert changed.fingerprint != first.fingerprint
+    assert not torch.equal(changed.data["observation"][:100], first.data["observation"][:100])
 
 
 def test_killed_generation_leaves_no_dataset(root, monkeypatch):
