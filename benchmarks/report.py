@@ -70,8 +70,14 @@ def main() -> None:
             lines += ["", "The table above uses a fresh ensemble. Continuing the trained hopper-medium S-MDP "
                       "(batch 256), whose weights include denormal floats:", ""]
             lines += _table(["setting", "ms per step", "epoch on 1M rows"],
-                            [[label, f"{ms:.1f}", f"{800_000 / 256 * ms / 1e3:.0f} s"]
+                            [[label, f"{ms:.1f}", f"{train.get('train_rows_1M', 800_000) / 256 * ms / 1e3:.0f} s"]
                              for label, ms in train["trained"].items()])
+        fe = train.get("fit_ensemble_epoch")
+        if fe:
+            lines += ["", f"One epoch of `fit_ensemble` itself (the whole loop: shuffling, gathers from the full "
+                      f"tensor, progress bar, holdout evaluation) on {fe['rows']:,} synthetic rows: "
+                      f"{fe['ms_per_batch']:.1f} ms per batch-256 step, **{fe['epoch_s_1M']:.0f} s per epoch on 1M "
+                      f"transitions**."]
         lines.append("")
     e2e = _load("end_to_end")
     if e2e:
