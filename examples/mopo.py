@@ -60,7 +60,8 @@ def main(cfg: DictConfig) -> dict:
     horizon, penalty = mopo_task_choice(cfg, cfg.env.name, cfg.data.level)
 
     # Create the dataset and the S-MDP (shared cache with BiES)
-    data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress)
+    n_real = max(1, int(round(m.real_ratio * m.batch_size)))  # real rows per SAC batch, the rest from the model
+    data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress, batch_size=n_real)
     model, _ = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
     smdp = make_smdp_env(model, data, batch_size=[m.rollout_batch], device=cfg.device, seed=cfg.seed,
                          init_states=data.data["observation"][:], uncertainty_members=cfg.model.uncertainty_members)
@@ -77,8 +78,8 @@ def main(cfg: DictConfig) -> dict:
     collector = Collector(env, agent.actor, frames_per_batch=m.rollout_batch * horizon, total_frames=-1,
                           device=cfg.device, auto_register_policy_transforms=False)
     rollouts = iter(collector)
-    model_rb = TensorDictReplayBuffer(storage=LazyTensorStorage(m.model_buffer, device=cfg.device))
-    n_real = max(1, int(round(m.real_ratio * m.batch_size)))
+    model_rb = TensorDictReplayBuffer(storage=LazyTensorStorage(m.model_buffer, device=cfg.device),
+                                      batch_size=m.batch_size - n_real)
 
     # Resume from the last finished epoch
     ckpt_path, config_key = run_dir / "checkpoint.pt", run_config_key(cfg)
@@ -114,8 +115,8 @@ def main(cfg: DictConfig) -> dict:
             if step % m.rollout_every == 0:
                 collector.update_policy_weights_()  # the collector acts with the current actor
                 model_rb.extend(next(rollouts).reshape(-1).select(*SAC_KEYS).to(cfg.device))
-            real = data.buffer.sample(n_real).select(*SAC_KEYS).to(cfg.device)
-            fake = model_rb.sample(m.batch_size - n_real).select(*SAC_KEYS)
+            real = data.buffer.sample().select(*SAC_KEYS).to(cfg.device)
+            fake = model_rb.sample().select(*SAC_KEYS)
             losses = agent.update(torch.cat([real, fake]))
             bar.update(1)
         row = {"epoch": epoch, **losses, "model_transitions": len(model_rb), "wall_time_s": time.perf_counter() - t0,

@@ -20,10 +20,11 @@ __all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_pol
            "make_logger", "run_config_key", "RESUMABLE_CHANGES"]
 
 
-def make_offline_data(env: str, cfg: DictConfig, progress: bool = True) -> OfflineData:
-    """The offline dataset of ``cfg.data`` for ``env``."""
+def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
+    """The offline dataset of ``cfg.data`` for ``env``; ``batch_size`` is its buffer's ``sample()`` size."""
     return load_offline_data(env, cfg.level, cfg.source, dataset_id=cfg.dataset_id, path=cfg.path,
-                             seed=cfg.seed, num_steps=cfg.num_steps, nonfinite=cfg.nonfinite, progress=progress)
+                             seed=cfg.seed, num_steps=cfg.num_steps, nonfinite=cfg.nonfinite, progress=progress,
+                             batch_size=batch_size)
 
 
 def ensemble_configs(cfg: DictConfig, seed: int) -> tuple[EnsembleConfig, TrainConfig]:

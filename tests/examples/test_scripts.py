@@ -90,7 +90,8 @@ def test_mopo_script_tiny_and_resumed(root, tmp_path):
             "progress=false", "mopo.steps_per_epoch=20", "mopo.rollout_every=10",
             "mopo.rollout_batch=50", "mopo.eval_every=1", "mopo.eval_episodes=2", "mopo.hidden=[32,32]",
             f"hydra.run.dir={run_dir}"]
-    _run([*args, "mopo.epochs=1"], root, tmp_path)
+    proc = _run([*args, "mopo.epochs=1"], root, tmp_path)
+    assert "conflicting batch_sizes" not in proc.stderr  # each buffer samples its own share of the batch
     first = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(first) == 2 and (run_dir / "checkpoint.pt").is_file()
     _run([*args, "mopo.epochs=2"], root, tmp_path)
