@@ -12,7 +12,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ["plot_learning_curves", "plot_population_cloud"]
+__all__ = ["plot_learning_curves", "plot_population_cloud", "q_axis_linthresh"]
 
 
 def _save(fig, path: str | Path) -> Path:
@@ -67,8 +67,36 @@ def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "")
         ax.scatter([c["theta_J_r"]], [c["theta_J_q"]], s=60, color=colour, marker="*", edgecolor="k",
                    linewidth=0.5, label=f"θ at iteration {c['iteration']}" if k in (0, len(clouds) - 1) else None)
     ax.set_xlabel("J^r (model return)")
-    ax.set_ylabel("J^q (uncertainty, higher is more certain)")
+    linthresh = q_axis_linthresh([v for c in clouds for v in (*c["J_q"], *c.get("front_J_q", ()), c["theta_J_q"])])
+    if linthresh is None:
+        ax.set_ylabel("J^q (uncertainty, higher is more certain)")
+    else:  # a few off-data candidates would squash the cloud and the front into a line at 0
+        ax.set_yscale("symlog", linthresh=linthresh)
+        ax.set_ylabel("J^q (uncertainty, higher is more certain; symlog)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
     return _save(fig, path)
+
+
+def q_axis_linthresh(values, spread: float = 20.0) -> float | None:
+    """The linear range of a symlog J^q axis, or ``None`` for a linear axis.
+
+    J^q is heavy-tailed: candidates that leave the data have disagreements orders of magnitude
+    larger than the rest. When the largest |J^q| exceeds ``spread`` × the median |J^q|, the axis
+    is symlog, linear up to the median.
+
+    Example:
+        >>> q_axis_linthresh([-1e-3, -2e-3, -3e-3, -5.0])
+        0.0025
+        >>> q_axis_linthresh([-1.0, -2.0, -3.0]) is None
+        True
+    """
+    mags = sorted(abs(float(v)) for v in values if v == v)  # NaN-free
+    if not mags:
+        return None
+    mid = len(mags) // 2
+    median = mags[mid] if len(mags) % 2 else (mags[mid - 1] + mags[mid]) / 2
+    if median <= 0 or mags[-1] <= spread * median:
+        return None
+    return median
