@@ -111,10 +111,10 @@ def _source_files(path: Path) -> list[Path]:
     return [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
 
 
-def _stat_signature(path: Path) -> str:
+def _stat_signature(path: Path, files: list[Path]) -> str:
     """Cheap: names, sizes and modification times of the source's files."""
     h = hashlib.sha1()
-    for f in _source_files(path):
+    for f in files:
         st = f.stat()
         h.update(f"{f.relative_to(path.parent)}:{st.st_size}:{st.st_mtime_ns}".encode())
     return h.hexdigest()
@@ -128,7 +128,8 @@ def _fingerprint(path: Path, memo: Path | None = None) -> str:
     second per GB); ``memo`` (a JSON file) remembers the digest under the files' names, sizes and
     modification times, so an untouched source is not read again.
     """
-    signature = _stat_signature(path)
+    files = _source_files(path)
+    signature = _stat_signature(path, files)
     if memo is not None and memo.is_file():
         try:
             saved = json.loads(memo.read_text())
@@ -137,7 +138,7 @@ def _fingerprint(path: Path, memo: Path | None = None) -> str:
         except (ValueError, KeyError):  # a torn memo: recompute
             pass
     h = hashlib.sha1()
-    for f in _source_files(path):
+    for f in files:
         h.update(f"{f.relative_to(path)}:{f.stat().st_size}:".encode() if path.is_dir() else b"file:")
         with open(f, "rb") as fh:
             for block in iter(lambda: fh.read(1 << 22), b""):

@@ -5,6 +5,7 @@ Example:
 """
 from __future__ import annotations
 
+import statistics
 from pathlib import Path
 
 import matplotlib
@@ -92,11 +93,10 @@ def q_axis_linthresh(values, spread: float = 20.0) -> float | None:
         >>> q_axis_linthresh([-1.0, -2.0, -3.0]) is None
         True
     """
-    mags = sorted(abs(float(v)) for v in values if v == v)  # NaN-free
+    mags = [abs(float(v)) for v in values if v == v]  # NaN-free
     if not mags:
         return None
-    mid = len(mags) // 2
-    median = mags[mid] if len(mags) % 2 else (mags[mid - 1] + mags[mid]) / 2
-    if median <= 0 or mags[-1] <= spread * median:
+    median = statistics.median(mags)
+    if median <= 0 or max(mags) <= spread * median:
         return None
     return median
