@@ -50,3 +50,10 @@ def test_oracle_has_no_error_and_bias_grows_with_horizon():
     assert max(exact["mse"].values()) < 1e-10 and abs(exact["return_gap_mean"]) < 1e-4
     biased = open_loop_report(_Oracle(bias=0.01), seg, horizons=(1, 5, 10))
     assert 0 < biased["mse"][1] < biased["mse"][5] < biased["mse"][10]
+
+
+def test_median_error_ignores_one_diverging_segment():
+    seg = real_segments(_trajectories(), horizon=10)
+    seg["action"][0] = 1e3  # one segment's actions drive the oracle far off the recorded states
+    report = open_loop_report(_Oracle(), seg, horizons=(10,))
+    assert report["mse"][10] > 1.0 and report["mse_median"][10] < 1e-10

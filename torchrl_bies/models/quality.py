@@ -7,7 +7,9 @@ actions the behaviour policy took):
   ``s_0``, feed it the recorded actions ``a_0 … a_{h−1}`` (no feedback from the
   real states), predict with the elite mean (``next_state="mean"``), and
   measure ``mean_n ||ŝ_h − s_h||² / obs_dim`` — the per-dimension MSE of the
-  predicted state after ``h`` steps, averaged over segments;
+  predicted state after ``h`` steps, averaged over segments (``mse``), and its
+  median over segments (``mse_median``: the mean is dominated by the few
+  segments whose prediction diverges, the median by the typical one);
 - **model-vs-real return gap** over the ``H`` steps: ``Σ_h r̂_h − Σ_h r_h`` per
   segment (r̂ the elite-mean reward along the open-loop prediction); reported
   as its mean, and as ``mean |gap| / mean |Σ r|`` (relative gap).
@@ -19,7 +21,7 @@ inside one episode.
 Example:
     >>> seg = real_segments(data.data[:], horizon=100, max_segments=256)  # doctest: +SKIP
     >>> open_loop_report(model, seg, horizons=(1, 10, 100))  # doctest: +SKIP
-    {'mse': {1: ..., 10: ..., 100: ...}, 'return_gap_mean': ..., 'return_gap_relative': ...}
+    {'mse': {1: ..., 10: ..., 100: ...}, 'mse_median': {...}, 'return_gap_mean': ..., 'return_gap_relative': ...}
 """
 from __future__ import annotations
 
@@ -67,16 +69,17 @@ def open_loop_report(model: GaussianEnsemble, segments: TensorDict, horizons=(1,
     actions = segments["action"].to(device)
     real_next = segments["next", "observation"].to(device)
     pred_return = torch.zeros(N, device=device)
-    mse = {}
+    mse, mse_median = {}, {}
     for t in range(H):
         mean, _ = model(s, actions[:, t])
         mean = mean[model.elites].mean(0)
         pred_return += mean[:, -1]
         s = s + mean[:, :-1]
         if t + 1 in horizons:
-            mse[t + 1] = float((s - real_next[:, t]).pow(2).mean())
+            err = (s - real_next[:, t]).pow(2).mean(-1)  # per segment
+            mse[t + 1], mse_median[t + 1] = float(err.mean()), float(err.median())
     real_return = segments["next", "reward"].to(device).reshape(N, H).sum(-1)
     gap = pred_return - real_return
-    return {"mse": mse, "return_gap_mean": float(gap.mean()),
+    return {"mse": mse, "mse_median": mse_median, "return_gap_mean": float(gap.mean()),
             "return_gap_relative": float(gap.abs().mean() / real_return.abs().mean().clamp_min(1e-8)),
             "num_segments": N, "horizon": H}
