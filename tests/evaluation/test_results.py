@@ -61,3 +61,18 @@ def test_refuses_directory_without_runs(tmp_path):
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode != 0 and "error: no runs found under" in proc.stderr
+
+
+def test_curve_starts_at_its_first_evaluation():
+    """A curve whose first evaluation is at epoch 5 of 30 (MOPO) has no value before 5/30,
+    and the seed mean follows the evaluations in between."""
+    import numpy as np
+
+    from torchrl_bies.evaluation.results import curve_mean_std
+
+    grid = np.linspace(0, 1, 31)
+    curves = [[(5, 10.0), (30, 35.0)], [(5, 20.0), (30, 45.0)]]
+    mean, std = curve_mean_std(curves, grid)
+    assert np.isnan(mean[:5]).all()
+    np.testing.assert_allclose(mean[5:], 15.0 + (grid[5:] * 30 - 5), atol=1e-9)
+    np.testing.assert_allclose(std[5:], 5.0, atol=1e-9)

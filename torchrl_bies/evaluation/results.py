@@ -18,7 +18,7 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-__all__ = ["collect_runs", "results_table", "details_table", "plot_task_curves", "METHOD_ORDER"]
+__all__ = ["collect_runs", "results_table", "details_table", "plot_task_curves", "curve_mean_std", "METHOD_ORDER"]
 
 #: column order (methods not listed come after, alphabetically)
 METHOD_ORDER = ["bc", "bies", "es_wp", "bies_no_bc", "bies_fixed_alpha", "bies_l2_alive", "como_cma_es", "mopo",
@@ -128,6 +128,27 @@ def details_table(runs: list[dict]) -> str:
     return "\n".join(md)
 
 
+def curve_mean_std(curves: list[list[tuple[float, float]]], grid):
+    """Mean and std over seeds of ``(step, score)`` curves on ``grid`` (progress in [0, 1]).
+
+    Each curve is scaled by its last step and interpolated linearly; before a curve's first
+    evaluation it is NaN, not its first score held backwards (MOPO has no evaluation at 0),
+    so a plot shows no segment that was never measured.
+
+    >>> import numpy as np
+    >>> mean, _ = curve_mean_std([[(5, 1.0), (10, 3.0)]], np.array([0.0, 0.5, 0.75, 1.0]))
+    >>> mean.tolist()[1:]
+    [1.0, 2.0, 3.0]
+    >>> bool(np.isnan(mean[0]))
+    True
+    """
+    import numpy as np
+
+    ys = np.stack([np.interp(grid, np.array([c[0] for c in cv]) / max(c[0] for c in cv),
+                             [c[1] for c in cv], left=np.nan) for cv in curves])
+    return ys.mean(0), ys.std(0)
+
+
 def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
     """One PNG per task: evaluation score against training progress (0–1), one line per method
     (mean over seeds, shaded ± std)."""
@@ -153,9 +174,7 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
                 ax.axhspan(level_.mean() - level_.std(), level_.mean() + level_.std(), color="gray", alpha=0.1)
                 continue
             curves = [cv for cv in curves if max(c[0] for c in cv) > 0]
-            ys = np.stack([np.interp(grid, np.array([c[0] for c in cv]) / max(c[0] for c in cv),
-                                     [c[1] for c in cv]) for cv in curves])
-            mean, std = ys.mean(0), ys.std(0)
+            mean, std = curve_mean_std(curves, grid)
             ax.plot(grid, mean, label=f"{m} ({len(curves)})")
             ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
         ax.set_xlabel("training progress (fraction of iterations / epochs)")
