@@ -70,7 +70,7 @@ def test_caps_and_bad_config():
         fit_ensemble(_small(), _toy_rows(100), TrainConfig(), progress=False)
 
 
-def test_killed_training_resumes_to_the_same_model(tmp_path, monkeypatch):
+def test_killed_training_resumes_to_the_same_model(tmp_path, monkeypatch, caplog):
     rows = _toy_rows(800)
     cfg = TrainConfig(max_epochs=6, max_holdout=100)
     torch.manual_seed(0)
@@ -95,7 +95,9 @@ def test_killed_training_resumes_to_the_same_model(tmp_path, monkeypatch):
     assert ckpt.is_file()
     torch.manual_seed(0)
     resumed = _small()
-    report = fit_ensemble(resumed, rows, cfg, progress=False, checkpoint=ckpt)
+    with caplog.at_level("INFO", logger="torchrl_bies.models.trainer"):
+        report = fit_ensemble(resumed, rows, cfg, progress=False, checkpoint=ckpt)
     assert report.epochs == 6 and not ckpt.exists()
+    assert "resumes after epoch 3" in caplog.text  # the user is told the run continues
     for (k, v), (_, w) in zip(full.state_dict().items(), resumed.state_dict().items()):
         torch.testing.assert_close(v, w, msg=k)

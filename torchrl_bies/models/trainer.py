@@ -23,6 +23,7 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import time
 from pathlib import Path
@@ -34,6 +35,8 @@ from tqdm.auto import tqdm
 from torchrl_bies.models.ensemble import GaussianEnsemble
 
 __all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "model_inputs_targets"]
+
+log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass
@@ -141,9 +144,11 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         history, epoch, since_update, elapsed = state["history"], state["epoch"], state["since_update"], \
             state["elapsed"]
         gen.set_state(state["generator"])
+        log.info("S-MDP training resumes after epoch %d from %s", epoch, checkpoint)
     t0 = time.perf_counter() - elapsed
     batches = -(-n_train // cfg.batch_size)
-    bar = tqdm(disable=not progress, desc="ensemble", unit="batch", smoothing=0.05)
+    bar = tqdm(disable=not progress, desc=f"ensemble (resumed after epoch {epoch})" if epoch else "ensemble",
+               unit="batch", smoothing=0.05)
     while True:
         order = torch.argsort(torch.rand(E, n_train, generator=gen), dim=1).to(device)
         idx = torch.gather(member_rows, 1, order)
