@@ -45,16 +45,18 @@ def test_trainer_checkpoint_restores_search_state(tmp_path):
     assert other.searcher.iteration == 2 and torch.equal(other.searcher.theta, loop.searcher.theta)
 
 
-def test_every_iteration_is_logged_and_resume_continues(tmp_path):
+def test_every_iteration_is_logged_and_resume_continues(tmp_path, caplog):
     steps = []
     loop = _loop(tmp_path / "r", log=lambda m, step: steps.append((step, m["alpha"])))
     make_es_trainer(loop, iterations=3, progress=False).train()
     assert [s for s, _ in steps] == [1, 2, 3]
     again = _loop(tmp_path / "r", log=lambda m, step: steps.append((step, m["alpha"])))
-    trainer = make_es_trainer(again, iterations=5, progress=False)
-    assert trainer.collected_frames == 3 * again.searcher.population_size
-    trainer.train()
+    with caplog.at_level("INFO", logger="torchrl_bies.trainers.loop"):
+        trainer = make_es_trainer(again, iterations=5, progress=False)
+        assert trainer.collected_frames == 3 * again.searcher.population_size
+        trainer.train()
     assert [s for s, _ in steps] == [1, 2, 3, 4, 5]
+    assert caplog.text.count("ES run resumes after iteration 3") == 1  # told once, though resume() runs twice
 
 
 def test_checkpoint_of_another_config_is_refused(tmp_path):

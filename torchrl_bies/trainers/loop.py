@@ -17,6 +17,7 @@ Example:
 from __future__ import annotations
 
 import csv
+import logging
 import os
 import time
 from pathlib import Path
@@ -28,6 +29,8 @@ from tqdm.auto import tqdm
 from torchrl_bies.es.core import BiES
 from torchrl_bies.es.problem import SMDPProblem
 from torchrl_bies.policies.mlp import MLPPolicy
+
+log = logging.getLogger(__name__)
 
 __all__ = ["ESLoop", "OBJECTIVES", "CSV_FIELDS"]
 
@@ -75,6 +78,7 @@ class ESLoop:
         self.elapsed = 0.0
         self.config_key = config_key
         self.extra = dict(extra or {})
+        self._resumed: bool | None = None  # resume()'s answer, once the checkpoint has been looked at
 
     # -- checkpointing -----------------------------------------------------------------------------
     def state_dict(self) -> dict:
@@ -96,7 +100,13 @@ class ESLoop:
         os.replace(tmp, self.ckpt_path)
 
     def resume(self) -> bool:
-        """Loads ``checkpoint.pt`` if present; returns whether it did."""
+        """Loads ``checkpoint.pt`` if present (once per loop; later calls return the same answer).
+
+        Returns whether a checkpoint was loaded.
+        """
+        if self._resumed is not None:
+            return self._resumed
+        self._resumed = False
         if not self.ckpt_path.is_file():
             return False
         state = torch.load(self.ckpt_path, map_location="cpu", weights_only=False)
@@ -104,6 +114,8 @@ class ESLoop:
             raise RuntimeError(f"{self.ckpt_path} belongs to a run with another configuration; pass resume=false "
                                f"to start over or choose another run directory (hydra.run.dir=...)")
         self.load_state_dict(state)
+        log.info("ES run resumes after iteration %d from %s", self.searcher.iteration, self.ckpt_path)
+        self._resumed = True
         return True
 
     # -- the loop ----------------------------------------------------------------------------------
