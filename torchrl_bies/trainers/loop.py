@@ -106,8 +106,8 @@ class ESLoop:
         """
         if self._resumed is not None:
             return self._resumed
-        self._resumed = False
         if not self.ckpt_path.is_file():
+            self._resumed = False
             return False
         state = torch.load(self.ckpt_path, map_location="cpu", weights_only=False)
         if self.config_key is not None and state.get("config_key") != self.config_key:
