@@ -63,5 +63,7 @@ def test_checkpoint_of_another_config_is_refused(tmp_path):
     import pytest
 
     _loop(tmp_path / "c", config_key="aaa").run(1)
-    with pytest.raises(RuntimeError, match="another configuration; pass resume=false"):
-        _loop(tmp_path / "c", config_key="bbb").run(2)
+    other = _loop(tmp_path / "c", config_key="bbb")
+    for _ in range(2):  # a retry on the same loop is refused too, not taken for a fresh start
+        with pytest.raises(RuntimeError, match="another configuration; pass resume=false"):
+            other.run(2)
