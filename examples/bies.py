@@ -106,7 +106,8 @@ def main(cfg: DictConfig) -> dict:
     start = loop.initial_eval
     evals = [(h["eval_score"], h["eval_score_std"]) for h in history if h["eval_score"] is not None] \
         or [(start["score_mean"], start["score_std"])]
-    alphas = torch.tensor([h["alpha"] for h in history] or [float("nan")])
+    alphas = torch.tensor([h["alpha"] for h in history] or [float("nan")], dtype=torch.float64)
+    alpha_q = torch.quantile(alphas, torch.tensor([0.25, 0.75], dtype=torch.float64)).tolist()
     last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
     summary = {
         "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name, "seed": cfg.seed,
@@ -115,6 +116,7 @@ def main(cfg: DictConfig) -> dict:
         "final_score": evals[-1][0], "final_score_std": evals[-1][1], "best_score": max(e[0] for e in evals),
         "model_return": last["model_return"], "model_score": last["model_score"],
         "alpha_mean": float(alphas.mean()), "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()),
+        "alpha_q25": alpha_q[0], "alpha_q75": alpha_q[1], "alpha_iqr": alpha_q[1] - alpha_q[0],
         "iterations": len(history), "smdp_cache_hit": smdp_info["cache_hit"], "bc": loop.extra.get("bc"), "times": times,
         "es_wall_time_s": last["wall_time_s"],
     }
@@ -123,8 +125,8 @@ def main(cfg: DictConfig) -> dict:
             ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
             ("best score", f"{summary['best_score']:.1f}"),
             ("model return (θ)", f"{summary['model_return']:.1f} (score {summary['model_score']:.1f})"),
-            ("alpha mean [min, max]", f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, "
-                                      f"{summary['alpha_max']:.2f}]"),
+            ("alpha mean [min, max] (IQR)", f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, "
+                                            f"{summary['alpha_max']:.2f}] ({summary['alpha_iqr']:.2f})"),
             ("wall time", ", ".join(f"{k[:-2]} {v:.0f}s" for k, v in times.items()))]
     width = max(len(k) for k, _ in rows)
     print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))

@@ -3,7 +3,7 @@
 # step follows g^q alone), and J^q is the mean disagreement over the steps a rollout is alive (with the
 # paper's 1/H, a rollout that falls early collects fewer negative q terms, so J^q rewards falling).
 defaults:
-  - bies
+  - bies_paper
   - _self_
 name: bies_l2_alive
 grad_normalization: l2

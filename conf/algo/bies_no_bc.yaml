@@ -1,4 +1,4 @@
-# Ablation: BiES from a random initialisation (no behaviour cloning)
+# Ablation: the default BiES from a random initialisation (no behaviour cloning; Table 4)
 defaults:
   - bies
   - _self_

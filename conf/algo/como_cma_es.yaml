@@ -1,7 +1,7 @@
 # Baseline: COMO-CMA-ES (comocma's Sofomore over separable CMA-ES kernels) on (-J^r, -J^q),
 # same policy, BC start and S-MDP rollouts as BiES
 defaults:
-  - bies
+  - bies_paper
   - _self_
 name: como_cma_es
 searcher: como_cma_es

@@ -1,6 +1,6 @@
 # Ablation: single-objective ES on the penalised model return sum(r - lambda*u) (Eq. 2), same machinery
 defaults:
-  - bies
+  - bies_paper
   - _self_
 name: es_wp
 objective: penalized

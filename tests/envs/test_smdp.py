@@ -74,7 +74,7 @@ def test_q_keeps_small_disagreements_at_large_magnitudes():
     torch.testing.assert_close(q, torch.full((3, 1), -4.8e-5), rtol=1e-2, atol=1e-9)
 
 
-def test_nonfinite_predictions_terminate_and_stay_finite():
+def test_nonfinite_predictions_terminate_with_the_worst_q():
     from torchrl_bies.envs.smdp import SMDPWorldModel
 
     class _Exploding(torch.nn.Module):
@@ -87,7 +87,13 @@ def test_nonfinite_predictions_terminate_and_stay_finite():
 
     nxt, r, q, term, u = SMDPWorldModel(_Exploding(), halfcheetah)(torch.ones(3, OBS), torch.zeros(3, ACT))
     assert term.squeeze(-1).tolist() == [True, False, False]
-    assert all(torch.isfinite(x).all() for x in (nxt, r, q, u))
+    assert all(torch.isfinite(x).all() for x in (nxt, r, u))
+    # q = 0 would be the best disagreement: a diverging row must get the worst one
+    assert q.squeeze(-1).tolist() == [-float("inf"), 0.0, 0.0]
+    # the same with the row subset of the compacted rollout
+    _, _, q_rows, term_rows, _ = SMDPWorldModel(_Exploding(), halfcheetah)(torch.ones(3, OBS), torch.zeros(3, ACT),
+                                                                         torch.tensor([0, 2]))
+    assert q_rows.squeeze(-1).tolist() == [-float("inf"), 0.0, 0.0] and term_rows.squeeze(-1).tolist()[0]
 
 
 def test_mean_mode_is_deterministic_and_sample_mode_seeded():

@@ -145,3 +145,55 @@ def test_compiled_step_matches_eager_in_mean_mode():
     out = compiled.evaluate(theta, starts)
     for k in eager:
         torch.testing.assert_close(out[k], eager[k], atol=1e-3, rtol=1e-3)
+
+
+class _CountdownWorld(torch.nn.Module):
+    """s[0] counts steps; a row terminates on its ``L``-th step (L = 4 + 3·s[1]); r = 1, q = −2 per step.
+    Rows whose s[1] is negative diverge (q = −inf) on their first step."""
+
+    def forward(self, s, a):
+        nxt = s.clone()
+        nxt[:, 0] += 1
+        r = torch.ones(s.shape[0], 1)
+        q = torch.full((s.shape[0], 1), -2.0)
+        q[s[:, 1] < 0] = -float("inf")
+        term = (nxt[:, :1] >= 4 + 3 * s[:, 1:2]) | (s[:, 1:2] < 0)
+        return torch.where(term, s, nxt), r, q, term, torch.zeros_like(r)
+
+
+def _countdown_problem(q_average, lengths_code, horizon=10):
+    model = GaussianEnsemble(2, 1, num_members=2, num_elites=2, hidden=(4,), weight_decay=(0.0, 0.0))
+    env = SMDPEnv(model, torch.zeros(4, 2), hopper, -1.0, 1.0, seed=0)
+    env.world_model.module = _CountdownWorld()
+    policy = MLPPolicy(2, 1, hidden=(4,))
+    problem = SMDPProblem(env, PolicyPopulation(policy), horizon=horizon, num_starts=1, q_average=q_average)
+    starts = torch.zeros(len(lengths_code), 1, 2)
+    starts[:, 0, 1] = torch.tensor(lengths_code, dtype=torch.float32)
+    theta = policy.flat_parameters().expand(len(lengths_code), -1)
+    return problem, theta, starts
+
+
+@pytest.mark.parametrize("rollout", ["fused", "env"])
+def test_jq_of_a_truncated_rollout_under_each_q_average(rollout):
+    """Lengths 4, 7, 10 (full) of H = 10 with q = −2 per step: ``horizon`` gives Σq/H = −2L/10 (falling
+    early looks better), ``alive`` gives −2 whatever the length."""
+    out = {}
+    for q_average in ("horizon", "alive"):
+        problem, theta, starts = _countdown_problem(q_average, [0.0, 1.0, 2.0, 5.0])
+        problem.rollout = rollout
+        out[q_average] = problem.evaluate(theta, starts)
+    lengths = torch.tensor([4.0, 7.0, 10.0, 10.0])
+    torch.testing.assert_close(out["horizon"]["length"], lengths)
+    torch.testing.assert_close(out["horizon"]["J_q"], -2 * lengths / 10)
+    torch.testing.assert_close(out["alive"]["J_q"], torch.full((4,), -2.0))
+    torch.testing.assert_close(out["alive"]["J_r"], lengths)
+
+
+@pytest.mark.parametrize("rollout", ["fused", "env"])
+def test_a_diverged_rollout_makes_its_candidate_worst_on_every_objective(rollout):
+    problem, theta, starts = _countdown_problem("alive", [0.0, -1.0, 2.0, 1.0])
+    problem.rollout = rollout
+    out = problem.evaluate(theta, starts)
+    for key in ("J_r", "J_q", "J_pen"):
+        assert torch.isneginf(out[key][1]) and torch.isfinite(out[key][[0, 2, 3]]).all(), key
+    assert out["diverged"].tolist() == [0.0, 1.0, 0.0, 0.0]

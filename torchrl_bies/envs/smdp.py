@@ -9,10 +9,13 @@ and writes, under ``"next"``:
 - ``q``: the ensemble disagreement ``−max_{i,j} ||μ_i − μ_j||²`` over the members'
   predicted means of ``[Δs, r]`` (the paper's uncertainty signal, ``q ≤ 0``);
 - ``u`` (``penalty=True``): MOPO's penalty ``max_i ||σ_i||₂``;
-- ``terminated`` from the task's termination function (non-finite predictions
-  terminate; their next observation is replaced by the current one so the
-  numbers stay finite), ``truncated`` (always false: horizons are the caller's),
-  ``done``.
+- ``terminated`` from the task's termination function, ``truncated`` (always
+  false: horizons are the caller's), ``done``.
+
+A row whose prediction is non-finite (a diverging member) terminates, keeps its
+current observation and gets ``reward = u = 0`` and ``q = −inf``: the members
+disagree without bound, so it is the worst disagreement there is, never the best
+(``q = 0``). Everything else stays finite.
 
 Reset draws start states from ρ₀ (``init_states``, e.g. the dataset's episode
 starts) for the rows being reset, or keeps the ``observation`` of a tensordict
@@ -120,9 +123,10 @@ class SMDPWorldModel(nn.Module):
         u = logvar_u.exp().sum(-1).amax(0).sqrt()  # MOPO: max over members of ||σ||₂
         signals = torch.stack([reward, q, u], -1)  # [B, 3]: one finiteness check, one mask
         finite = torch.isfinite(next_obs).all(-1, keepdim=True) & torch.isfinite(signals).all(-1, keepdim=True)
-        # a non-finite prediction terminates its row; every emitted number stays finite
+        # a non-finite prediction terminates its row with q = -inf (worst, never best); r̂, u and s' stay finite
         next_obs = torch.where(finite, next_obs, s)
         signals = signals.masked_fill(~finite, 0.0)
+        signals[:, 1:2].masked_fill_(~finite, -float("inf"))
         terminated = terminated | ~finite
         if rows is not None:  # back to the full batch: the rows not computed stay put, terminated
             next_obs = s_all.index_copy(0, rows, next_obs)

@@ -1,7 +1,9 @@
 """Evolution strategies on the S-MDP: BiES (ask/tell), COMO-CMA-ES, and the population problem."""
 from torchrl_bies.es.como import ComoCMAES, ComoConfig
-from torchrl_bies.es.core import BiES, BiESConfig, elite_gradient, elite_indices, mgda_alpha
+from torchrl_bies.es.core import (BiES, BiESConfig, elite_gradient, elite_indices, elite_statistics, mgda_alpha,
+                                   objective_gradient)
 from torchrl_bies.es.problem import SMDPProblem
 
 __all__ = ["BiES", "BiESConfig", "ComoCMAES", "ComoConfig", "SMDPProblem", "mgda_alpha", "elite_gradient",
+           "elite_statistics", "objective_gradient",
            "elite_indices"]

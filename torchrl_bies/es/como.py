@@ -38,6 +38,8 @@ import dataclasses
 import numpy as np
 import torch
 
+from torchrl_bies.es.core import worst_for_nonfinite
+
 __all__ = ["ComoConfig", "ComoCMAES", "SELECTION_RULES"]
 
 SELECTION_RULES = ("knee", "max_return", "max_certainty")
@@ -111,6 +113,9 @@ class ComoCMAES:
         if self._asked is None:
             raise RuntimeError("tell() before ask()")
         n = len(self._asked)
+        # a diverged candidate (-inf) gets the worst finite value: dominated, and CMA's ranks stay finite
+        j_r, _ = worst_for_nonfinite(j_r[:n], "J_r")
+        j_q, _ = worst_for_nonfinite(j_q[:n], "J_q")
         f = -torch.stack([j_r[:n], j_q[:n]], -1).double().cpu().numpy()
         if self.moes.reference_point is None:
             span = f.max(0) - f.min(0)

@@ -5,11 +5,24 @@ Per iteration:
 1. ``ask()``: ε₁…ε_N ~ N(0, I_d); candidates ``[θ + σε_1 … θ + σε_N, θ − σε_1 … θ − σε_N]``;
 2. (the caller evaluates them: J^r, J^q per candidate; see :mod:`torchrl_bies.es.problem`);
 3. ``tell(J_r, J_q)``: for each objective separately, rank pairs by
-   ``max(J_{k,+}, J_{k,−})``, keep the top b (:func:`elite_indices`) and form
-   ``g = 1/(2bσ) Σ_{k∈top b} (J_{k,+} − J_{k,−}) ε_k`` (:func:`elite_gradient`);
+   ``max(J_{k,+}, J_{k,−})``, keep the top b (:func:`elite_indices`) and form its
+   gradient (:func:`objective_gradient`):
+
+   - ``grad_normalization="none"`` (Algorithm 2 as printed):
+     ``g = 1/(2bσ) Σ_{k∈top b} (J_{k,+} − J_{k,−}) ε_k``;
+   - ``"ars"`` (ARS V2-t, Mania et al. 2018, whose elites and normalisation the paper
+     uses): ``g = 1/(b σ_R) Σ_{k∈top b} (J_{k,+} − J_{k,−}) ε_k`` with σ_R the standard
+     deviation of the 2b elite values of *this* objective, so each g^m is unit-free;
+   - ``"l2"``: the ``none`` gradient divided by its norm (both objectives then weigh the
+     same in α: α = 0.5 by symmetry for orthogonal directions);
+
    combine with the MGDA weight ``α = ((g^q − g^r)ᵀ g^q) / ||g^r − g^q||²`` clipped
    to [0, 1] (:func:`mgda_alpha`, Eq. 7) into ``g = α g^r + (1 − α) g^q``, and take
-   an ascent step with Adam (or SGD).
+   an ascent step with Adam or plain SGD (``θ ← θ + γ g``, Eq. 5, for which MGDA's
+   common-ascent property ``g·g^r = g·g^q = ||g||²`` holds).
+
+A candidate whose objective is ``−inf`` (a diverged S-MDP rollout) ranks worst; in the
+gradient it takes the worst finite value of its population. NaN or ``+inf`` is an error.
 
 ``alpha`` fixed in the config gives the ``bies_fixed_alpha`` ablation; passing
 ``J_q=None`` gives single-objective ES (``es_wp`` passes J = Σ(r̂ − λu) as J_r).
@@ -29,7 +42,10 @@ import dataclasses
 
 import torch
 
-__all__ = ["BiESConfig", "BiES", "mgda_alpha", "elite_indices", "elite_gradient"]
+__all__ = ["BiESConfig", "BiES", "mgda_alpha", "elite_indices", "elite_gradient", "elite_statistics",
+           "objective_gradient", "worst_for_nonfinite", "GRAD_NORMALIZATIONS"]
+
+GRAD_NORMALIZATIONS = ("none", "ars", "l2")
 
 
 def mgda_alpha(g_r: torch.Tensor, g_q: torch.Tensor) -> torch.Tensor:
@@ -58,6 +74,83 @@ def elite_gradient(j_plus: torch.Tensor, j_minus: torch.Tensor, eps: torch.Tenso
     return g, top
 
 
+def elite_statistics(j_plus: torch.Tensor, j_minus: torch.Tensor, top: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Signal statistics of one objective over its elite pairs ``top``.
+
+    - ``sigma_R``: standard deviation of the 2b elite values ``{J_{k,+}, J_{k,−}}`` (ARS's σ_R);
+    - ``kappa``: ``4 Var(m_k) / mean(Δ_k²)`` with ``m_k`` the pair mean and ``Δ_k = J_{k,+} − J_{k,−}``.
+      ``σ_R² = Var(m_k) + mean(Δ_k²)/4``, so with near-orthogonal ε_k the ``ars`` gradient has
+      ``||g||² ≈ (4d/b) / (1 + κ)``: κ is how much of the elite spread the antithetic differences
+      do not explain (0: all of it is signal). ``inf`` when every Δ_k is 0.
+
+    Example:
+        >>> s = elite_statistics(torch.tensor([3., 1.]), torch.tensor([1., 1.]), torch.tensor([0, 1]))
+        >>> round(float(s["sigma_R"]), 4), round(float(s["kappa"]), 4)
+        (0.866, 0.5)
+    """
+    jp, jm = j_plus[top], j_minus[top]
+    delta, mean = jp - jm, 0.5 * (jp + jm)
+    sigma_r = torch.cat([jp, jm]).std(unbiased=False)
+    kappa = 4 * mean.var(unbiased=False) / delta.pow(2).mean()
+    return {"sigma_R": sigma_r, "kappa": kappa}
+
+
+def objective_gradient(j_plus: torch.Tensor, j_minus: torch.Tensor, eps: torch.Tensor, num_elites: int,
+                       sigma: float, normalization: str = "none") -> tuple[torch.Tensor, torch.Tensor, dict]:
+    """One objective's ES gradient from its top-b pairs, scaled by ``normalization``.
+
+    Returns ``(g, elite indices, stats)`` with ``stats``: ``raw_norm`` (norm of the ``none``
+    gradient), ``sigma_R`` and ``kappa`` (:func:`elite_statistics`).
+
+    ``ars``: ``g = 1/(b σ_R) Σ_top Δ_k ε_k`` (ARS V2-t); σ_R = 0 (every elite value equal, so every
+    Δ_k = 0) gives g = 0.
+
+    Example:
+        >>> eps = torch.eye(2)
+        >>> g, top, _ = objective_gradient(torch.tensor([3., 1.]), torch.tensor([1., 1.]), eps, 2, 0.5, "ars")
+        >>> [round(x, 4) for x in g.tolist()]  # Δ = (2, 0), σ_R = √0.75
+        [1.1547, 0.0]
+    """
+    if normalization not in GRAD_NORMALIZATIONS:
+        raise ValueError(f"unknown grad_normalization {normalization!r}; valid choices: "
+                         f"{', '.join(GRAD_NORMALIZATIONS)}")
+    g, top = elite_gradient(j_plus, j_minus, eps, num_elites, sigma)
+    stats = elite_statistics(j_plus, j_minus, top)
+    stats["raw_norm"] = g.norm()
+    if normalization == "ars":
+        sigma_r = stats["sigma_R"]
+        if sigma_r > torch.finfo(sigma_r.dtype).tiny:
+            g = (j_plus[top] - j_minus[top]) @ eps[top] / (num_elites * sigma_r)
+        else:
+            g = torch.zeros_like(g)
+    elif normalization == "l2" and stats["raw_norm"] > 0:
+        g = g / stats["raw_norm"]
+    return g, top, stats
+
+
+def worst_for_nonfinite(j: torch.Tensor, name: str = "J") -> tuple[torch.Tensor, int]:
+    """``j`` with every ``−inf`` (a diverged candidate) replaced by the worst finite value, so it ranks
+    last and its antithetic difference stays finite; returns ``(j, number replaced)``.
+
+    Raises:
+        ValueError: on NaN or ``+inf`` (never a valid objective), or when no value is finite.
+
+    Example:
+        >>> worst_for_nonfinite(torch.tensor([1.0, -float("inf"), 3.0]))
+        (tensor([1., 1., 3.]), 1)
+    """
+    if torch.isnan(j).any() or torch.isposinf(j).any():
+        raise ValueError(f"{name} holds NaN or +inf: a candidate's objective must be finite, or -inf when its "
+                         f"rollout diverged")
+    bad = torch.isneginf(j)
+    n_bad = int(bad.sum())
+    if n_bad == 0:
+        return j, 0
+    if n_bad == j.numel():
+        raise ValueError(f"every candidate's {name} is -inf: every S-MDP rollout of the population diverged")
+    return torch.where(bad, j[~bad].min(), j), n_bad
+
+
 @dataclasses.dataclass
 class BiESConfig:
     """BiES hyperparameters (one set for all tasks; see conf/algo/bies.yaml)."""
@@ -68,7 +161,7 @@ class BiESConfig:
     lr: float = 0.005  # γ
     optimizer: str = "adam"  # adam | sgd
     alpha: float | None = None  # None: MGDA (Eq. 7); a number: fixed weight on J^r
-    grad_normalization: str = "none"  # none (paper) | l2: each g^m / ||g^m|| before α
+    grad_normalization: str = "none"  # none (Algorithm 2 as printed) | ars (÷ b σ_R, ARS V2-t) | l2 (÷ ||g^m||)
     seed: int = 0
 
     def __post_init__(self):
@@ -76,8 +169,13 @@ class BiESConfig:
             raise ValueError(f"num_elites must be in 1..num_pairs={self.num_pairs}, got {self.num_elites}")
         if self.optimizer not in ("adam", "sgd"):
             raise ValueError(f"unknown optimizer {self.optimizer!r}; valid choices: adam, sgd")
-        if self.grad_normalization not in ("none", "l2"):
-            raise ValueError(f"unknown grad_normalization {self.grad_normalization!r}; valid choices: none, l2")
+        if self.grad_normalization not in GRAD_NORMALIZATIONS:
+            raise ValueError(f"unknown grad_normalization {self.grad_normalization!r}; valid choices: "
+                             f"{', '.join(GRAD_NORMALIZATIONS)}")
+        if not self.sigma > 0:
+            raise ValueError(f"sigma must be > 0, got {self.sigma}")
+        if not self.lr > 0:
+            raise ValueError(f"lr must be > 0, got {self.lr}")
         if self.alpha is not None and not 0.0 <= self.alpha <= 1.0:
             raise ValueError(f"alpha must be in [0, 1] or null, got {self.alpha}")
 
@@ -119,35 +217,40 @@ class BiES:
 
     def _objective_gradient(self, j: torch.Tensor):
         n = self.cfg.num_pairs
-        g, top = elite_gradient(j[:n], j[n:], self._eps, self.cfg.num_elites, self.cfg.sigma)
-        norm = g.norm()
-        if self.cfg.grad_normalization == "l2" and norm > 0:
-            g = g / norm
-        return g, top, norm
+        return objective_gradient(j[:n], j[n:], self._eps, self.cfg.num_elites, self.cfg.sigma,
+                                  self.cfg.grad_normalization)
 
     def tell(self, j_r: torch.Tensor, j_q: torch.Tensor | None) -> dict:
-        """Updates θ from the candidates' objectives (order of :meth:`ask`); returns iteration statistics."""
+        """Updates θ from the candidates' objectives (order of :meth:`ask`); returns iteration statistics.
+
+        ``−inf`` marks a diverged candidate (worst rank); NaN or ``+inf`` raise ``ValueError``.
+        """
         if self._eps is None:
             raise RuntimeError("tell() before ask()")
-        j_r = j_r.to(self._theta.device, torch.float32)
-        if not torch.isfinite(j_r).all() or (j_q is not None and not torch.isfinite(j_q).all()):
-            raise ValueError("non-finite objective values passed to tell()")
-        g_r, top_r, norm_r = self._objective_gradient(j_r)
+        j_r, diverged_r = worst_for_nonfinite(j_r.to(self._theta.device, torch.float32), "J_r")
+        g_r, top_r, st_r = self._objective_gradient(j_r)
         info = {"iteration": self.iteration, "J_r_mean": float(j_r.mean()), "J_r_max": float(j_r.max()),
-                "grad_r_norm": float(norm_r), "elites_r": top_r.tolist()}
+                "grad_r_norm": float(st_r["raw_norm"]), "g_r_norm": float(g_r.norm()),
+                "sigma_R_r": float(st_r["sigma_R"]), "kappa_r": float(st_r["kappa"]), "diverged": diverged_r,
+                "elites_r": top_r.tolist()}
         if j_q is None:
             g, alpha = g_r, torch.tensor(1.0)
         else:
-            j_q = j_q.to(self._theta.device, torch.float32)
-            g_q, top_q, norm_q = self._objective_gradient(j_q)
+            j_q, diverged_q = worst_for_nonfinite(j_q.to(self._theta.device, torch.float32), "J_q")
+            g_q, top_q, st_q = self._objective_gradient(j_q)
             alpha = torch.tensor(self.cfg.alpha) if self.cfg.alpha is not None else mgda_alpha(g_r, g_q)
             g = alpha * g_r + (1 - alpha) * g_q
             cos = (g_r @ g_q / (g_r.norm() * g_q.norm()).clamp_min(1e-12))
-            info.update(J_q_mean=float(j_q.mean()), J_q_max=float(j_q.max()), grad_q_norm=float(norm_q),
-                        grad_cos=float(cos), elites_q=top_q.tolist())
+            info.update(J_q_mean=float(j_q.mean()), J_q_max=float(j_q.max()), grad_q_norm=float(st_q["raw_norm"]),
+                        g_q_norm=float(g_q.norm()), sigma_R_q=float(st_q["sigma_R"]), kappa_q=float(st_q["kappa"]),
+                        grad_cos=float(cos), elites_q=top_q.tolist(), diverged=max(diverged_r, diverged_q))
+        if not torch.isfinite(g).all():
+            raise FloatingPointError(f"non-finite search direction at iteration {self.iteration + 1}")
         self.opt.zero_grad(set_to_none=True)
         self._theta.grad = -g  # ascent
         self.opt.step()
+        if not torch.isfinite(self._theta).all():
+            raise FloatingPointError(f"θ became non-finite at iteration {self.iteration + 1}")
         self.iteration += 1
         self._eps = None
         info.update(alpha=float(alpha), grad_norm=float(g.norm()))

@@ -14,6 +14,15 @@ Per candidate, averaged over its M starts, over the steps before termination
 - ``J_pen = Σ_t (r̂_t − λ u_t)`` (single-objective ES with penalty, Eq. 2);
 - ``length``: live steps.
 
+A candidate with a diverged rollout (a live step with ``q = −inf``, see
+:class:`~torchrl_bies.envs.smdp.SMDPWorldModel`) gets ``−inf`` on every objective:
+it ranks worst on each, never best; ``diverged`` counts such rows per candidate.
+
+For a rollout that terminates after L < H live steps, ``q_average="horizon"`` divides
+its Σq by H: the missing H − L terms count as q = 0, the best value, so falling
+early improves J^q. ``"alive"`` divides by L (Algorithm 2's mean, over the steps the
+rollout has).
+
 Two paths compute the same numbers for one evaluation: a fused loop over the
 S-MDP transition (``rollout="fused"``, stops once every row has terminated)
 and TorchRL's ``SMDPEnv.rollout`` (``rollout="env"``, which keeps stepping and
@@ -132,8 +141,12 @@ class SMDPProblem:
         def per_candidate(x):
             return x.reshape(P, M).mean(-1)
 
-        return {"J_r": per_candidate(j_r), "J_q": per_candidate(j_q), "J_pen": per_candidate(j_pen),
-                "length": per_candidate(length.float())}
+        diverged = per_candidate((live & torch.isneginf(q)).any(-1).float()) * M
+        worst = torch.full_like(diverged, -float("inf"))
+        bad = diverged > 0
+        return {"J_r": torch.where(bad, worst, per_candidate(j_r)), "J_q": torch.where(bad, worst, per_candidate(j_q)),
+                "J_pen": torch.where(bad, worst, per_candidate(j_pen)), "length": per_candidate(length.float()),
+                "diverged": diverged}
 
     def _fused(self, theta, starts):
         P, M, _ = starts.shape

@@ -21,8 +21,8 @@ from pathlib import Path
 __all__ = ["collect_runs", "results_table", "details_table", "plot_task_curves", "curve_mean_std", "METHOD_ORDER"]
 
 #: column order (methods not listed come after, alphabetically)
-METHOD_ORDER = ["bc", "bies", "es_wp", "bies_no_bc", "bies_fixed_alpha", "bies_l2_alive", "como_cma_es", "mopo",
-                "mbpo"]
+METHOD_ORDER = ["bc", "bies", "bies_paper", "es_wp", "bies_no_bc", "bies_paper_no_bc", "bies_fixed_alpha",
+                "bies_l2_alive", "como_cma_es", "mopo", "mbpo"]
 
 
 def collect_runs(dirs) -> list[dict]:

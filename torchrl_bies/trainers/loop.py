@@ -36,7 +36,8 @@ __all__ = ["ESLoop", "OBJECTIVES", "CSV_FIELDS"]
 
 OBJECTIVES = ("bi", "penalized")
 CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "grad_r_norm", "grad_q_norm",
-              "grad_cos", "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
+              "grad_cos", "g_r_norm", "g_q_norm", "sigma_R_r", "sigma_R_q", "kappa_r", "kappa_q", "diverged",
+              "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
               "eval_score_std", "front_size", "hypervolume", "wall_time_s"]
 
 

@@ -1,0 +1,33 @@
+# BiES read literally (Algorithm 2 as printed): bi-objective ES on (J^r, J^q) with per-objective elites and the
+# MGDA weight alpha, unscaled objective gradients, J^q = sum(q)/H, Adam. One set of hyperparameters for all tasks.
+# The baselines (es_wp, como_cma_es, bc, bies_l2_alive, bies_fixed_alpha) share its machinery.
+name: bies_paper
+searcher: bies            # bies | como_cma_es
+objective: bi             # bi: tell(J_r, J_q) | penalized: single objective sum(r - lambda*u) (ES w/p, Eq. 2)
+iterations: 100
+num_pairs: 32             # N antithetic pairs -> 2N candidates per iteration
+num_elites: 16            # b, per objective
+sigma: 0.02               # perturbation scale
+lr: 0.005                 # gamma (Adam step size)
+optimizer: adam           # adam | sgd
+alpha: null               # null: MGDA (Eq. 7); a number in [0, 1]: fixed weight on J^r
+grad_normalization: none  # none (paper) | ars: / (b sigma_R) per objective (ARS V2-t) | l2: / ||g^m||
+q_average: horizon        # horizon (paper: J^q = sum(q)/H) | alive (mean over live steps)
+penalty_lambda: 1.0       # lambda of the MOPO penalty (objective=penalized)
+horizon: 1000             # H, S-MDP rollout length
+num_starts: 4             # start states per candidate (shared by each antithetic pair)
+rollout: fused            # fused (direct batched loop) | env (SMDPEnv.rollout)
+compile: false            # torch.compile the fused step (~17 % faster per step on CPU, 10-20 s to compile)
+policy:
+  hidden: [64, 64]
+  activation: tanh
+bc:
+  enabled: true           # false: random initialisation (ablation bies_no_bc)
+  steps: 20000
+  batch_size: 256
+  lr: 1.0e-3
+  holdout: 5000
+eval:
+  every: 10               # real-env evaluation period (iterations)
+  episodes: 10
+cloud_every: 10           # population-cloud record period (iterations)

@@ -1,0 +1,72 @@
+"""The adaptive-α study of issue #8 (protocol and selection rule: docs/results_preamble.md, "Study: an adaptive α").
+
+    python examples/alpha_study.py --task hopper --seeds 0                      # screening, every variant
+    python examples/alpha_study.py --task walker2d --seeds 1 2 --variants ars_alive_sgd ars_alive_adam
+
+Runs ``examples/bies.py`` once per (variant, seed) in turn, one torch thread each
+(``OMP_NUM_THREADS=1``), skips runs whose ``summary.json`` exists (a killed study
+resumes: the unfinished run continues from its checkpoint), and archives every finished
+run (``summary.json``, ``metrics.csv``, ``learning_curves.png``) under
+``--archive/<task>-medium/bies_<variant>/seed<k>``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+#: the screened grid: {ars, l2} × {horizon, alive} × {adam, sgd}; everything else is conf/algo/bies_paper.yaml.
+#: SGD step sizes give an initial per-coordinate RMS step ≈ 0.0035 (docs/results_preamble.md).
+VARIANTS = {
+    "ars_alive_sgd": {"grad_normalization": "ars", "q_average": "alive", "optimizer": "sgd", "lr": 0.01},
+    "ars_alive_adam": {"grad_normalization": "ars", "q_average": "alive", "optimizer": "adam", "lr": 0.005},
+    "ars_horizon_sgd": {"grad_normalization": "ars", "q_average": "horizon", "optimizer": "sgd", "lr": 0.01},
+    "ars_horizon_adam": {"grad_normalization": "ars", "q_average": "horizon", "optimizer": "adam", "lr": 0.005},
+    "l2_alive_sgd": {"grad_normalization": "l2", "q_average": "alive", "optimizer": "sgd", "lr": 0.35},
+    "l2_horizon_sgd": {"grad_normalization": "l2", "q_average": "horizon", "optimizer": "sgd", "lr": 0.35},
+    "l2_horizon_adam": {"grad_normalization": "l2", "q_average": "horizon", "optimizer": "adam", "lr": 0.005},
+    # l2_alive_adam is algo=bies_l2_alive (archived in docs/results_runs), and none_horizon_adam is bies_paper
+}
+ARCHIVED = ("summary.json", "metrics.csv", "plots/learning_curves.png")
+
+
+def run_dir(task: str, variant: str, seed: int) -> Path:
+    return Path("outputs") / f"{task}-medium" / f"bies_{variant}" / f"seed{seed}"
+
+
+def command(task: str, variant: str, seed: int) -> list[str]:
+    overrides = [f"algo.{k}={v}" for k, v in VARIANTS[variant].items()]
+    return [sys.executable, "examples/bies.py", f"env={task}", "data=medium", "algo=bies_paper",
+            f"algo.name=bies_{variant}", f"seed={seed}", "progress=false", *overrides]
+
+
+def archive(src: Path, dst: Path) -> None:
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ARCHIVED:
+        shutil.copy2(src / name, dst / Path(name).name)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", required=True, choices=["hopper", "walker2d", "halfcheetah"])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--archive", type=Path, default=Path("docs/results_runs"))
+    args = parser.parse_args()
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    for seed in args.seeds:
+        for variant in args.variants:
+            out = run_dir(args.task, variant, seed)
+            dst = args.archive / f"{args.task}-medium" / f"bies_{variant}" / f"seed{seed}"
+            if not (out / "summary.json").is_file():
+                print(f"[alpha_study] {args.task} {variant} seed {seed}", flush=True)
+                subprocess.run(command(args.task, variant, seed), env=env, check=True)
+            if not (dst / "summary.json").is_file():
+                archive(out, dst)
+
+
+if __name__ == "__main__":
+    main()
