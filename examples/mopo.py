@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import time
 from pathlib import Path
 
@@ -28,6 +27,7 @@ import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
+from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import StepCounter, TransformedEnv
@@ -35,6 +35,7 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.agents import DeterministicPolicy, SACAgent
 from torchrl_bies.behavior.actor import ActorSpec
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.builders import make_offline_data, make_smdp_model, run_config_key
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
@@ -87,23 +88,20 @@ def main(cfg: DictConfig) -> dict:
     if not cfg.resume:
         ckpt_path.unlink(missing_ok=True)
     elif ckpt_path.is_file():
-        state = torch.load(ckpt_path, map_location=cfg.device, weights_only=False)
-        if state["config_key"] != config_key:
-            raise SystemExit(f"{ckpt_path} belongs to a run with another configuration; pass resume=false "
-                             f"to start over, or use another hydra.run.dir")
+        state = load_checkpoint(ckpt_path, map_location=cfg.device, config_key=config_key)
         agent.load_state_dict(state["agent"])
         if state["model_rb"] is not None:
-            model_rb.extend(state["model_rb"].to(cfg.device))
+            model_rb.extend(TensorDict(state["model_rb"], batch_size=[state["model_rb_size"]], device=cfg.device))
         smdp.set_rng_state(state["env_rng"])
         torch.set_rng_state(state["torch_rng"])
         history, elapsed = state["history"], state["elapsed"]
 
     def checkpoint(epoch: int) -> None:
-        tmp = ckpt_path.with_name("checkpoint.pt.tmp")
-        torch.save({"agent": agent.state_dict(), "model_rb": model_rb[:len(model_rb)] if len(model_rb) else None,
-                    "env_rng": smdp.rng_state(), "torch_rng": torch.get_rng_state(), "history": history,
-                    "epoch": epoch, "elapsed": time.perf_counter() - t0, "config_key": config_key}, tmp)
-        os.replace(tmp, ckpt_path)
+        atomic_save({"agent": agent.state_dict(),
+                     "model_rb": model_rb[:len(model_rb)].to_dict() if len(model_rb) else None,
+                     "model_rb_size": len(model_rb), "env_rng": smdp.rng_state(), "torch_rng": torch.get_rng_state(),
+                     "history": history, "epoch": epoch, "elapsed": time.perf_counter() - t0,
+                     "config_key": config_key}, ckpt_path)
 
     # Train
     t0 = time.perf_counter() - elapsed

@@ -4,8 +4,10 @@
 
     python examples/results.py outputs/ --out docs/results --preamble docs/results_preamble.md
 
-Writes ``<out>.md`` (the score table and a per-method details table: start/final/best score, model
-return, α, stage wall times), ``<out>.csv`` and ``<out>_curves/<env>-<level>.png``.
+Writes ``<out>.md`` (the score table, a per-method details table: start/final/best score, model
+return, α, stage wall times, and α's range and interquartile range per run), ``<out>.csv``,
+``<out>_curves/<env>-<level>.png`` and the paper's Figure 2 per task
+(``<out>_curves/figure2_<env>-<level>.png``: E, M and the model's accuracy A of ``--figure2`` methods).
 """
 from __future__ import annotations
 
@@ -13,7 +15,8 @@ import argparse
 import csv
 from pathlib import Path
 
-from torchrl_bies.evaluation.results import collect_runs, details_table, plot_task_curves, results_table
+from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, plot_model_accuracy,
+                                            plot_task_curves, results_table)
 
 
 def main() -> None:
@@ -22,6 +25,8 @@ def main() -> None:
     parser.add_argument("--out", default="results", help="output prefix")
     parser.add_argument("--preamble", default=None,
                         help="a Markdown file put before the tables (title, commands, budgets)")
+    parser.add_argument("--figure2", default="bies,bies_paper,es_wp",
+                        help="comma-separated methods of the E/M/A plot (paper's Figure 2), per task")
     args = parser.parse_args()
     runs = collect_runs(args.dirs)
     md, rows = results_table(runs)
@@ -29,14 +34,22 @@ def main() -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     preamble = Path(args.preamble).read_text().rstrip() + "\n\n" if args.preamble else ""
     curves = plot_task_curves(runs, out.parent / f"{out.name}_curves")
+    for env, level in sorted({(r["env"], r["level"]) for r in runs}):
+        fig2 = plot_model_accuracy(runs, env, level, args.figure2.split(","),
+                                   out.parent / f"{out.name}_curves" / f"figure2_{env}-{level}.png")
+        if fig2 is not None:
+            curves.append(fig2)
     images = "\n".join(f"![{p.stem}]({p.relative_to(out.parent).as_posix()})" for p in curves)
     out.with_suffix(".md").write_text(preamble +
         "Normalised score of the final policy, mean ± std over seeds (number of seeds).\n\n" + md + "\n\n"
         "Per method, mean ± std over seeds: the score it starts from (BC for the BC-initialised methods), "
         "final and best evaluated scores, the S-MDP return of the final θ, α, and the wall time of each stage.\n\n"
         + details_table(runs) + "\n\n"
+        "The MGDA weight α over the iterations, per run: its range and interquartile range (adaptive: IQR ≥ "
+        "0.05, the α study's rule).\n\n" + alpha_table(runs) + "\n\n"
         "Learning curves: real-environment score against training progress, mean ± std over seeds "
-        "(BC as its level).\n\n" + images + "\n")
+        "(BC as its level); then the paper's Figure 2 per task: E (real score), M (model score of θ) and "
+        "A = 1 − |M − E| / |E| on the returns, at each evaluation.\n\n" + images + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:
         csv.writer(f).writerows(rows)
     print(md)

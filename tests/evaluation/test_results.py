@@ -76,3 +76,39 @@ def test_curve_starts_at_its_first_evaluation():
     assert np.isnan(mean[:5]).all()
     np.testing.assert_allclose(mean[5:], 15.0 + (grid[5:] * 30 - 5), atol=1e-9)
     np.testing.assert_allclose(std[5:], 5.0, atol=1e-9)
+
+
+def _metrics_run(folder, algo, seed, alphas, evals):
+    """A run whose metrics.csv holds α per iteration and (model_return, eval_return) at some iterations."""
+    folder.mkdir(parents=True)
+    (folder / "summary.json").write_text(json.dumps({"env": "hopper", "level": "medium", "algo": algo, "seed": seed,
+                                                     "final_score": 50.0, "initial_score": 40.0}))
+    lines = ["iteration,alpha,model_return,model_score,eval_return,eval_score"]
+    for i, a in enumerate(alphas, 1):
+        m, e = evals.get(i, (1000.0, None))
+        lines.append(f"{i},{a},{m},{m / 30},{'' if e is None else e},{'' if e is None else e / 30}")
+    (folder / "metrics.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_alpha_table_says_which_runs_adapt(tmp_path):
+    from torchrl_bies.evaluation.results import alpha_table
+
+    _metrics_run(tmp_path / "a", "bies", 0, [0.1, 0.2, 0.3, 0.4, 0.5], {})
+    _metrics_run(tmp_path / "b", "bies_l2_alive", 0, [0.5] * 5, {})
+    _metrics_run(tmp_path / "c", "es_wp", 0, [1.0] * 5, {})
+    md = alpha_table(collect_runs([tmp_path]))
+    assert "| medium | hopper | bies | 0 | 0.1 | 0.5 | 0.2 | yes |" in md
+    assert "| medium | hopper | bies_l2_alive | 0 | 0.5 | 0.5 | 0 | no |" in md
+    assert "es_wp" not in md  # single objective: no MGDA weight
+
+
+def test_figure2_accuracy_and_plot(tmp_path):
+    from torchrl_bies.evaluation.results import plot_model_accuracy
+
+    evals = {2: (900.0, 1000.0), 4: (3000.0, 1000.0)}  # A = 0.9, then -1.0
+    for seed in (0, 1):
+        _metrics_run(tmp_path / "r" / f"s{seed}", "bies", seed, [0.5] * 4, evals)
+    runs = collect_runs([tmp_path / "r"])
+    path = plot_model_accuracy(runs, "hopper", "medium", ["bies", "es_wp"], tmp_path / "fig2.png")
+    assert path is not None and path.stat().st_size > 10_000
+    assert plot_model_accuracy(runs, "walker2d", "medium", ["bies"], tmp_path / "none.png") is None

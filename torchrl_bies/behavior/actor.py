@@ -26,6 +26,8 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal
 
+from torchrl_bies.checkpoint import atomic_save
+
 __all__ = ["ActorSpec", "make_actor", "save_snapshot", "load_snapshot"]
 
 
@@ -84,18 +86,12 @@ def make_actor(spec: ActorSpec) -> ProbabilisticActor:
     )
 
 
-def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
 def save_snapshot(actor: nn.Module, spec: ActorSpec, path: str | Path) -> None:
     """Writes actor weights (float32, detached) and the spec to ``path`` atomically."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}
-    _atomic_save({"spec": spec.to_dict(), "state_dict": state}, path)
+    atomic_save({"spec": spec.to_dict(), "state_dict": state}, path)
 
 
 def load_snapshot(path: str | Path) -> tuple[ProbabilisticActor, ActorSpec]:

@@ -24,11 +24,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import os
 import time
 from pathlib import Path
 
 import torch
+from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -37,6 +37,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from torchrl_bies.agents.sac import SACAgent
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.behavior.actor import ActorSpec, save_snapshot, write_json
 from torchrl_bies.data.registry import gym_id
 
@@ -127,9 +128,10 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
     index = {"env": cfg.env, "gym_id": gym_id(cfg.env), "config": dataclasses.asdict(cfg),
              "init_random_frames": cfg.init_random_frames, "snapshots": []}
     if ckpt_path.is_file():
-        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        state = load_checkpoint(ckpt_path, fix="delete it to train the behaviour policy from scratch")
         agent.load_state_dict(state)
-        rb.extend(state["buffer"])
+        if state["buffer"] is not None:
+            rb.extend(TensorDict(state["buffer"], batch_size=[state["buffer_size"]]))
         frames = state["frames"]
         index = state["index"]
         index["config"] = dataclasses.asdict(cfg)
@@ -155,11 +157,10 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
         write_json(index, snap_dir / "index.json")
 
     def checkpoint() -> None:
-        state = {**agent.state_dict(), "buffer": rb[:len(rb)] if len(rb) else None, "frames": frames,
-                 "index": index, "torch_rng": torch.get_rng_state()}
-        tmp = ckpt_path.with_name("checkpoint.pt.tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, ckpt_path)
+        # the buffer as a plain dict of tensors: the file then loads with weights_only=True
+        state = {**agent.state_dict(), "buffer": rb[:len(rb)].to_dict() if len(rb) else None,
+                 "buffer_size": len(rb), "frames": frames, "index": index, "torch_rng": torch.get_rng_state()}
+        atomic_save(state, ckpt_path)
 
     if frames == 0:
         snapshot(0)

@@ -64,14 +64,18 @@ class ComoCMAES:
     """Multi-objective CMA-ES over a flat parameter vector, with BiES's ask/tell surface."""
 
     def __init__(self, theta0: torch.Tensor, cfg: ComoConfig | None = None):
-        import comocma
-
         self.cfg = cfg or ComoConfig()
         self.device = theta0.device
-        x0 = theta0.detach().cpu().double().numpy()
-        # the kernels sample from one RandomState of this searcher (pickled with them, so a checkpoint
-        # restores it); what cma and Sofomore draw from NumPy's global generator comes from a second
-        # stream of ours, swapped in around every call
+        self._theta0 = theta0.detach().clone()
+        self._build()
+
+    def _build(self) -> None:
+        """A fresh Sofomore at θ₀ with the seeded random streams (the state before the first ask)."""
+        import comocma
+
+        x0 = self._theta0.cpu().double().numpy()
+        # the kernels sample from one RandomState of this searcher; what cma and Sofomore draw from
+        # NumPy's global generator comes from a second stream of ours, swapped in around every call
         kernel_seq, global_seq = np.random.SeedSequence(self.cfg.seed).spawn(2)
         self._kernel_rng = np.random.RandomState(kernel_seq.generate_state(4))
         opts = {"verbose": -9, "CMA_diagonal": self.cfg.diagonal, "randn": self._kernel_rng.randn}
@@ -82,8 +86,8 @@ class ComoCMAES:
             self.moes = comocma.Sofomore(comocma.get_cmas(self.cfg.num_kernels * [x0], self.cfg.sigma0, opts),
                                          reference_point=None, opts={"verb_log": 0, "verb_disp": 0})
         self.iteration = 0
-        self._theta0 = theta0.detach().clone()
         self._asked = None
+        self._told: list[np.ndarray] = []  # every tell's objective values: the checkpoint replays them
 
     @property
     def population_size(self) -> int:
@@ -116,18 +120,22 @@ class ComoCMAES:
         # a diverged candidate (-inf) gets the worst finite value: dominated, and CMA's ranks stay finite
         j_r, _ = worst_for_nonfinite(j_r[:n], "J_r")
         j_q, _ = worst_for_nonfinite(j_q[:n], "J_q")
-        f = -torch.stack([j_r[:n], j_q[:n]], -1).double().cpu().numpy()
+        self._tell_values(-torch.stack([j_r, j_q], -1).double().cpu().numpy())
+        front = self.front()
+        return {"iteration": self.iteration - 1, "J_r_mean": float(j_r[:n].mean()), "J_r_max": float(j_r[:n].max()),
+                "J_q_mean": float(j_q[:n].mean()), "J_q_max": float(j_q[:n].max()), "alpha": float("nan"),
+                "front_size": int(front["J_r"].shape[0]), "hypervolume": float(self.moes.best_hypervolume_pareto_front)}
+
+    def _tell_values(self, f: np.ndarray) -> None:
+        """Tells the asked candidates their minimised objectives ``f = [−J^r, −J^q]``."""
         if self.moes.reference_point is None:
             span = f.max(0) - f.min(0)
             self.moes.reference_point = (f.max(0) + self.cfg.reference_margin * np.maximum(span, 1e-8)).tolist()
         with self._own_rng():
             self.moes.tell(self._asked, f.tolist())
+        self._told.append(f)
         self._asked = None
         self.iteration += 1
-        front = self.front()
-        return {"iteration": self.iteration - 1, "J_r_mean": float(j_r[:n].mean()), "J_r_max": float(j_r[:n].max()),
-                "J_q_mean": float(j_q[:n].mean()), "J_q_max": float(j_q[:n].max()), "alpha": float("nan"),
-                "front_size": int(front["J_r"].shape[0]), "hypervolume": float(self.moes.best_hypervolume_pareto_front)}
 
     def front(self) -> dict[str, torch.Tensor]:
         """The kernels' non-dominated incumbents: ``theta [F, d]``, ``J_r [F]``, ``J_q [F]``.
@@ -161,8 +169,17 @@ class ComoCMAES:
         return front["theta"][k]
 
     def state_dict(self) -> dict:
-        return {"moes": self.moes, "iteration": self.iteration, "numpy_rng": self._np_state}
+        """The objective values told so far (``[iterations, candidates, 2]``, float64). Sofomore's own
+        objects cannot be saved without pickle, so :meth:`load_state_dict` rebuilds them by replaying
+        every ask/tell from the seeded start: the same candidates, the same state, no code in the file."""
+        told = torch.as_tensor(np.stack(self._told)) if self._told else torch.zeros(0, 0, 2, dtype=torch.float64)
+        return {"iteration": self.iteration, "told": told}
 
     def load_state_dict(self, state: dict) -> None:
-        self.moes, self.iteration = state["moes"], int(state["iteration"])
-        self._np_state = state["numpy_rng"]
+        self._build()
+        for f in state["told"].numpy():
+            with self._own_rng():
+                self._asked = self.moes.ask("all")
+            self._tell_values(f)
+        if self.iteration != int(state["iteration"]):
+            raise ValueError(f"COMO-CMA-ES state says {state['iteration']} iterations but holds {self.iteration}")

@@ -13,10 +13,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-__all__ = ["plot_learning_curves", "plot_population_cloud", "q_axis_linthresh"]
+__all__ = ["plot_learning_curves", "plot_population_cloud", "q_axis_linthresh", "save_figure"]
 
 
-def _save(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path) -> Path:
+    """Writes ``fig`` as a PNG (parents created) and closes it."""
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -50,7 +51,7 @@ def plot_learning_curves(history: list[dict], path: str | Path, title: str = "",
     ax_a.set_xlabel("iteration")
     ax_a.set_ylim(-0.05, 1.05)
     ax_a.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "") -> Path:
@@ -77,7 +78,7 @@ def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "")
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def q_axis_linthresh(values, spread: float = 20.0) -> float | None:

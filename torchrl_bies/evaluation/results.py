@@ -18,7 +18,11 @@ import math
 from collections import defaultdict
 from pathlib import Path
 
-__all__ = ["collect_runs", "results_table", "details_table", "plot_task_curves", "curve_mean_std", "METHOD_ORDER"]
+__all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
+           "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR"]
+
+#: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
+ADAPTIVE_IQR = 0.05
 
 #: column order (methods not listed come after, alphabetically)
 METHOD_ORDER = ["bc", "bies", "bies_paper", "es_wp", "bies_no_bc", "bies_paper_no_bc", "bies_fixed_alpha",
@@ -38,6 +42,7 @@ def collect_runs(dirs) -> list[dict]:
             except json.JSONDecodeError as err:
                 raise ValueError(f"corrupt summary file {path}: {err}") from err
             metrics = path.parent / "metrics.csv"
+            summary["metrics"] = _rows(metrics) if metrics.is_file() else []
             summary["curve"] = _curve(metrics) if metrics.is_file() else []
             if summary.get("initial_score") is not None:  # θ₀'s evaluation (BC) starts the curve
                 summary["curve"].insert(0, (0.0, float(summary["initial_score"])))
@@ -46,6 +51,11 @@ def collect_runs(dirs) -> list[dict]:
     if not runs:
         raise ValueError(f"no runs found under {', '.join(map(str, dirs))} (looked for */summary.json)")
     return runs
+
+
+def _rows(path: Path) -> list[dict]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
 
 
 def _curve(path: Path) -> list[tuple[float, float]]:
@@ -188,3 +198,92 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def alpha_statistics(metrics: list[dict]) -> dict | None:
+    """α over a run's iterations (``metrics.csv`` rows): ``min``, ``max``, quartiles ``q25``/``q75`` and
+    ``iqr``; ``None`` when the run logs no finite α.
+
+    >>> alpha_statistics([{"alpha": str(a)} for a in (0.1, 0.2, 0.3, 0.4, 0.5)])["iqr"]
+    0.2
+    """
+    import numpy as np
+
+    alphas = np.array([float(r["alpha"]) for r in metrics if r.get("alpha") not in (None, "")])
+    alphas = alphas[np.isfinite(alphas)]
+    if alphas.size == 0:
+        return None
+    q25, q75 = np.quantile(alphas, [0.25, 0.75])
+    return {"min": float(alphas.min()), "max": float(alphas.max()), "q25": float(q25), "q75": float(q75),
+            "iqr": round(float(q75 - q25), 12)}
+
+
+def alpha_table(runs: list[dict]) -> str:
+    """Markdown: per task × method × seed, α's range and interquartile range over the iterations, and
+    whether it is adaptive (IQR ≥ :data:`ADAPTIVE_IQR`), next to the start and final scores."""
+    md = ["| dataset | env | method | seed | α min | α max | α IQR | adaptive | start score | final score |",
+          "|---|---|---|---:|---:|---:|---:|:---:|---:|---:|"]
+    order = {m: i for i, m in enumerate(_methods(runs))}
+    for r in sorted(runs, key=lambda r: (r["level"], r["env"], order[r["algo"]], r["seed"])):
+        if r["algo"] in WITHOUT_ALPHA:
+            continue
+        st = alpha_statistics(r.get("metrics", []))
+        if st is None:
+            continue
+        md.append(f"| {r['level']} | {r['env']} | {r['algo']} | {r['seed']} | {st['min']:.3g} | {st['max']:.3g} | "
+                  f"{st['iqr']:.3g} | {'yes' if st['iqr'] >= ADAPTIVE_IQR else 'no'} | "
+                  f"{float(r['initial_score']):.1f} | {float(r['final_score']):.1f} |")
+    return "\n".join(md)
+
+
+def model_accuracy(model_return: float, real_return: float) -> float:
+    """A, the model's prediction accuracy of the policy's return: ``1 − |M − E| / |E|`` (1: exact; 0: off
+    by the whole real return; negative: off by more). ``M`` is the S-MDP return of θ from the dataset's
+    start states, ``E`` the mean real return of θ.
+
+    >>> model_accuracy(90.0, 100.0), model_accuracy(300.0, 100.0)
+    (0.9, -1.0)
+    """
+    return 1.0 - abs(model_return - real_return) / max(abs(real_return), 1e-8)
+
+
+def plot_model_accuracy(runs: list[dict], env: str, level: str, methods, path: str | Path) -> Path | None:
+    """The paper's Figure 2 for one task: per method (mean ± std over seeds), E (real normalised score),
+    M (model return of θ, normalised) and A (:func:`model_accuracy` of the returns) against iterations.
+    Returns ``None`` when no run of ``methods`` has evaluations on the task."""
+    import numpy as np
+
+    from torchrl_bies.evaluation.plots import plt, save_figure
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    drawn = False
+    for m in methods:
+        rs = [r for r in runs if (r["env"], r["level"], r["algo"]) == (env, level, m) and r.get("metrics")]
+        series = []
+        for r in rs:
+            ev = [row for row in r["metrics"] if row.get("eval_return") not in (None, "")]
+            it = np.array([float(row["iteration"]) for row in ev])
+            e = np.array([float(row["eval_score"]) for row in ev])
+            mm = np.array([float(row["model_score"]) for row in ev])
+            a = np.array([model_accuracy(float(row["model_return"]), float(row["eval_return"])) for row in ev])
+            series.append((it, e, mm, a))
+        if not series:
+            continue
+        n = min(len(s[0]) for s in series)
+        it = series[0][0][:n]
+        for ax, k, name in zip(axes, (1, 2, 3), ("E: real score", "M: model score of θ", "A = 1 − |M − E| / |E|")):
+            ys = np.stack([s[k][:n] for s in series])
+            ax.plot(it, ys.mean(0), marker="o", label=f"{m} ({len(series)})")
+            ax.fill_between(it, ys.mean(0) - ys.std(0), ys.mean(0) + ys.std(0), alpha=0.2)
+            ax.set_title(name)
+            ax.set_xlabel("iteration")
+            ax.grid(alpha=0.3)
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    axes[0].set_ylabel("normalised score")
+    axes[2].set_ylim(-1.05, 1.05)
+    axes[0].legend()
+    fig.suptitle(f"{env}-{level}: real return (E), model return (M) and the model's accuracy (A)")
+    return save_figure(fig, path)

@@ -19,11 +19,11 @@ import dataclasses
 import hashlib
 import json
 import logging
-import os
 from pathlib import Path
 
 import torch
 
+from torchrl_bies.checkpoint import atomic_save
 from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.data.root import data_root
 from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
@@ -51,13 +51,9 @@ def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg:
 
 def save_ensemble(path: str | Path, model: GaussianEnsemble, info: dict) -> None:
     """Writes the ensemble and ``info`` (plain Python / tensors) atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     blob = {"obs_dim": model.obs_dim, "act_dim": model.act_dim, "config": _config_dict(model.config),
             "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "info": info}
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(blob, tmp)
-    os.replace(tmp, path)
+    atomic_save(blob, path)
 
 
 def load_ensemble(path: str | Path, device=None) -> tuple[GaussianEnsemble, dict]:

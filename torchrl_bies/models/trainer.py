@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
 import time
 from pathlib import Path
 
@@ -32,6 +31,7 @@ import torch
 from tensordict import TensorDict
 from tqdm.auto import tqdm
 
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
 
 __all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "model_inputs_targets"]
@@ -71,14 +71,6 @@ class TrainReport:
     history: list[dict]
     num_train: int
     num_holdout: int
-
-
-def _save_checkpoint(path, state: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
 
 
 def model_inputs_targets(rows: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
@@ -137,7 +129,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     history, epoch, since_update, stopped_by = [], 0, 0, "early_stopping"
     elapsed = 0.0
     if checkpoint is not None and Path(checkpoint).is_file():
-        state = torch.load(checkpoint, map_location=device, weights_only=False)
+        state = load_checkpoint(checkpoint, map_location=device,
+                                fix="delete it to train the S-MDP from its first epoch")
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["opt"])
         best_state, best_mse = state["best_state"], state["best_mse"]
@@ -180,10 +173,9 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         bar.set_description(f"ensemble epoch {epoch} ({batches} batches each)")
         bar.set_postfix(train_loss=f"{train_loss:.4f}", holdout_mse=f"{float(mse.mean()):.5f}")
         if checkpoint is not None:
-            _save_checkpoint(checkpoint, {"model": model.state_dict(), "opt": opt.state_dict(),
-                                          "best_state": best_state, "best_mse": best_mse, "history": history,
-                                          "epoch": epoch, "since_update": since_update,
-                                          "elapsed": time.perf_counter() - t0, "generator": gen.get_state()})
+            atomic_save({"model": model.state_dict(), "opt": opt.state_dict(), "best_state": best_state,
+                         "best_mse": best_mse, "history": history, "epoch": epoch, "since_update": since_update,
+                         "elapsed": time.perf_counter() - t0, "generator": gen.get_state()}, checkpoint)
         if since_update >= cfg.patience:
             break
         if cfg.max_epochs is not None and epoch >= cfg.max_epochs:

@@ -26,6 +26,7 @@ from typing import Callable
 import torch
 from tqdm.auto import tqdm
 
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.es.core import BiES
 from torchrl_bies.es.problem import SMDPProblem
 from torchrl_bies.policies.mlp import MLPPolicy
@@ -95,10 +96,7 @@ class ESLoop:
         self.extra = state.get("extra", {})
 
     def save(self) -> None:
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        tmp = self.ckpt_path.with_name("checkpoint.pt.tmp")
-        torch.save(self.state_dict(), tmp)
-        os.replace(tmp, self.ckpt_path)
+        atomic_save(self.state_dict(), self.ckpt_path)
 
     def resume(self) -> bool:
         """Loads ``checkpoint.pt`` if present (once per loop; later calls return the same answer).
@@ -110,10 +108,7 @@ class ESLoop:
         if not self.ckpt_path.is_file():
             self._resumed = False
             return False
-        state = torch.load(self.ckpt_path, map_location="cpu", weights_only=False)
-        if self.config_key is not None and state.get("config_key") != self.config_key:
-            raise RuntimeError(f"{self.ckpt_path} belongs to a run with another configuration; pass resume=false "
-                               f"to start over or choose another run directory (hydra.run.dir=...)")
+        state = load_checkpoint(self.ckpt_path, config_key=self.config_key)
         self.load_state_dict(state)
         log.info("ES run resumes after iteration %d from %s", self.searcher.iteration, self.ckpt_path)
         self._resumed = True

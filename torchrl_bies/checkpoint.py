@@ -1,0 +1,80 @@
+"""Checkpoint files, in one place: atomic writes and safe loads.
+
+Every file the project writes and reads back (run checkpoints, the S-MDP's per-epoch
+``partial.pt``, saved ensembles, behaviour-policy snapshots and SAC checkpoints) holds
+tensors, numbers, strings, ``None`` and lists/dicts of them only, so it loads with
+``torch.load(weights_only=True)``: a crafted file cannot run code. A file that is
+truncated, garbled, or holds anything else is refused with one line that names it and
+says what to do.
+
+Example:
+    >>> import tempfile, pathlib, torch
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "run" / "checkpoint.pt"
+    >>> atomic_save({"theta": torch.zeros(2), "iteration": 3, "config_key": "abc"}, path)
+    >>> load_checkpoint(path, config_key="abc")["iteration"]
+    3
+    >>> _ = path.write_bytes(b"garbage")
+    >>> load_checkpoint(path)  # doctest: +IGNORE_EXCEPTION_DETAIL
+    Traceback (most recent call last):
+    CheckpointError: .../checkpoint.pt is not a readable checkpoint (...): delete it, or pass resume=false ...
+"""
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+
+import torch
+
+__all__ = ["atomic_save", "load_checkpoint", "CheckpointError"]
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used: unreadable, unsafe, or written by another configuration."""
+
+
+def atomic_save(obj, path: str | os.PathLike) -> None:
+    """``torch.save`` to a temporary file next to ``path``, then ``os.replace``: a reader (or a run
+    killed mid-write) never sees half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def load_checkpoint(path: str | os.PathLike, map_location="cpu", config_key: str | None = None,
+                    fix: str = "delete it, or pass resume=false to start over"):
+    """Loads ``path`` with ``weights_only=True``.
+
+    Args:
+        path: the file.
+        map_location: as for :func:`torch.load`.
+        config_key: when given, the file's ``"config_key"`` must equal it (a checkpoint only resumes
+            the run that wrote it).
+        fix: what the error message tells the user to do.
+
+    Raises:
+        CheckpointError: the file is unreadable, holds objects a safe load refuses, or belongs to
+            another configuration.
+    """
+    path = Path(path)
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        if "weights_only" in str(err) or "Unsupported global" in str(err):
+            raise CheckpointError(f"{path} holds objects a safe load refuses (not written by this version of "
+                                  f"torchrl_bies, or tampered with); it was not executed: {fix}") from None
+        raise CheckpointError(f"{path} is not a readable checkpoint ({first}): {fix}") from None
+    except (RuntimeError, OSError, EOFError, ValueError, KeyError, IndexError, TypeError) as err:
+        first = str(err).strip().splitlines()[0].split(". ")[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"{path} is not a readable checkpoint ({type(err).__name__}: {first}): {fix}") \
+            from None
+    if config_key is not None and (not isinstance(state, dict) or state.get("config_key") != config_key):
+        raise CheckpointError(f"{path} belongs to a run with another configuration; pass resume=false to start "
+                              f"over or choose another run directory (hydra.run.dir=...)")
+    return state
