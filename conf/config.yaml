@@ -10,6 +10,7 @@ defaults:
 seed: 0          # seeds the S-MDP training, behaviour cloning and the search
 device: cpu      # cpu | cuda: the same code on both
 progress: true   # tqdm bars
+threads: auto    # torch threads: auto = the CPUs this process may use / the launcher's n_jobs; or an int
 resume: true     # continue from checkpoint.pt in the run directory if there is one
 
 hydra:
@@ -17,9 +18,10 @@ hydra:
     # deterministic: the same command finds its own checkpoint again
     dir: outputs/${env.name}-${data.level}/${algo.name}/seed${seed}
   sweep:
-    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    # fixed (no timestamp): rerunning a killed sweep finds each job's checkpoint and resumes it
+    dir: multirun/${hydra.job.name}
     subdir: ${hydra:job.override_dirname}
   job:
     config:
       override_dirname:
-        exclude_keys: [progress, device, hydra.launcher.n_jobs]
+        exclude_keys: [progress, device, threads, hydra.launcher.n_jobs]

@@ -10,6 +10,7 @@ defaults:
 seed: 0
 device: cpu
 progress: true
+threads: auto    # torch threads: auto = the CPUs this process may use / the launcher's n_jobs; or an int
 resume: true     # continue from checkpoint.pt in the run directory if there is one
 
 mopo:
@@ -41,5 +42,6 @@ hydra:
   run:
     dir: outputs/${env.name}-${data.level}/mopo/seed${seed}
   sweep:
-    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: mopo/${hydra:job.override_dirname}
+    # fixed (no timestamp): rerunning a killed sweep finds each job's checkpoint and resumes it
+    dir: multirun/${hydra.job.name}
+    subdir: ${hydra:job.override_dirname}

@@ -13,7 +13,7 @@ checkpoint (``resume=false`` starts over).
 """
 from __future__ import annotations
 
-import json
+import math
 import logging
 import time
 from pathlib import Path
@@ -29,7 +29,9 @@ from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.policies import BCConfig, behavior_cloning
-from torchrl_bies.runtime import flush_denormals
+from torchrl_bies.checkpoint import write_json
+from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
+from torchrl_bies.validation import ConfigError, validate_run_config
 from torchrl_bies.seeding import derive_seeds
 from torchrl_bies.trainers.hook import make_es_trainer
 from torchrl_bies.trainers.loop import ESLoop
@@ -40,6 +42,11 @@ log = logging.getLogger(__name__)
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:  # every value checked before any work: one line naming the key and its range
+        validate_run_config(cfg)
+    except ConfigError as err:
+        raise SystemExit(f"error: {err}") from None
+    threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
     flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(cfg.seed)
     times = {}
@@ -118,9 +125,12 @@ def main(cfg: DictConfig) -> dict:
         "alpha_mean": float(alphas.mean()), "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()),
         "alpha_q25": alpha_q[0], "alpha_q75": alpha_q[1], "alpha_iqr": alpha_q[1] - alpha_q[0],
         "iterations": len(history), "smdp_cache_hit": smdp_info["cache_hit"], "bc": loop.extra.get("bc"), "times": times,
-        "es_wall_time_s": last["wall_time_s"],
+        "es_wall_time_s": last["wall_time_s"], "threads": threads,
     }
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    write_json(summary, run_dir / "summary.json")
+    if not math.isfinite(summary["final_score"]):  # a run that produced garbage must not look like a result
+        raise SystemExit(f"error: the final score is not finite ({summary['final_score']}) after "
+                         f"{summary['iterations']} iterations; see {run_dir / 'metrics.csv'}")
     rows = [("BC score" if cfg.algo.bc.enabled else "initial score", f"{summary['initial_score']:.1f}"),
             ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
             ("best score", f"{summary['best_score']:.1f}"),

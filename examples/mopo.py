@@ -35,11 +35,12 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.agents import DeterministicPolicy, SACAgent
 from torchrl_bies.behavior.actor import ActorSpec
-from torchrl_bies.checkpoint import atomic_save, load_checkpoint
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_json
 from torchrl_bies.builders import make_offline_data, make_smdp_model, run_config_key
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
-from torchrl_bies.runtime import flush_denormals
+from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
+from torchrl_bies.validation import ConfigError, validate_run_config
 
 SAC_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
             ("next", "terminated")]
@@ -55,6 +56,11 @@ def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]
 @hydra.main(config_path="../conf", config_name="mopo", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:  # every value checked before any work: one line naming the key and its range
+        validate_run_config(cfg)
+    except ConfigError as err:
+        raise SystemExit(f"error: {err}") from None
+    threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
     flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(cfg.seed)
     m = cfg.mopo
@@ -135,11 +141,11 @@ def main(cfg: DictConfig) -> dict:
         writer.writeheader()
         writer.writerows(history)
     evals = [h for h in history if h["eval_score"] is not None]
-    summary = {"env": cfg.env.name, "level": cfg.data.level, "algo": "mopo" if penalty else "mbpo",
+    summary = {"threads": threads, "env": cfg.env.name, "level": cfg.data.level, "algo": "mopo" if penalty else "mbpo",
                "seed": cfg.seed, "dataset": data.dataset_id, "horizon": horizon, "penalty": penalty,
                "final_score": evals[-1]["eval_score"], "final_score_std": evals[-1]["eval_score_std"],
                "best_score": max(h["eval_score"] for h in evals), "wall_time_s": time.perf_counter() - t0}
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    write_json(summary, run_dir / "summary.json")
     print(json.dumps(summary, indent=1))
     return summary
 

@@ -23,13 +23,20 @@ from omegaconf import DictConfig
 from torchrl_bies.builders import make_offline_data, make_smdp_model
 from torchrl_bies.data import load_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
-from torchrl_bies.runtime import flush_denormals
+from torchrl_bies.checkpoint import write_json
+from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
+from torchrl_bies.validation import ConfigError, validate_run_config
 
 log = logging.getLogger(__name__)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    try:  # every value checked before any work: one line naming the key and its range
+        validate_run_config(cfg)
+    except ConfigError as err:
+        raise SystemExit(f"error: {err}") from None
+    threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
     flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     torch.manual_seed(cfg.seed)
     # Create the dataset
@@ -56,9 +63,9 @@ def main(cfg: DictConfig) -> None:
     report = {"dataset": data.dataset_id, "transitions": len(data), "data_s": t_data, "smdp_s": t_model,
               "cache_hit": info["cache_hit"], "epochs": info["epochs"], "train_wall_s": info["wall_time_s"],
               "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],
-              "open_loop": quality, "threads": torch.get_num_threads()}
+              "open_loop": quality, "threads": threads}
     out = Path(HydraConfig.get().runtime.output_dir) / "smdp_report.json"
-    out.write_text(json.dumps(report, indent=1))
+    write_json(report, out)
     print(json.dumps(report, indent=1))
 
 

@@ -35,7 +35,7 @@ def ensemble_configs(cfg: DictConfig, seed: int) -> tuple[EnsembleConfig, TrainC
 
 
 #: config entries that may change between a run and its resumption
-RESUMABLE_CHANGES = ("algo.iterations", "mopo.epochs", "progress", "resume", "device", "logger")
+RESUMABLE_CHANGES = ("algo.iterations", "mopo.epochs", "progress", "resume", "device", "logger", "threads")
 
 
 def run_config_key(cfg: DictConfig) -> str:

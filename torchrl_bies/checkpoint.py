@@ -20,13 +20,15 @@ Example:
 """
 from __future__ import annotations
 
+import json
+import math
 import os
 import pickle
 from pathlib import Path
 
 import torch
 
-__all__ = ["atomic_save", "load_checkpoint", "CheckpointError"]
+__all__ = ["atomic_save", "load_checkpoint", "CheckpointError", "write_json", "json_safe"]
 
 
 class CheckpointError(RuntimeError):
@@ -78,3 +80,27 @@ def load_checkpoint(path: str | os.PathLike, map_location="cpu", config_key: str
         raise CheckpointError(f"{path} belongs to a run with another configuration; pass resume=false to start "
                               f"over or choose another run directory (hydra.run.dir=...)")
     return state
+
+
+def json_safe(obj):
+    """``obj`` with every NaN/±inf float replaced by ``None`` (strict JSON has no NaN).
+
+    >>> json_safe({"a": float("nan"), "b": [1.0, float("inf")], "c": "x"})
+    {'a': None, 'b': [1.0, None], 'c': 'x'}
+    """
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
+def write_json(obj, path: str | os.PathLike) -> None:
+    """Strict JSON (non-finite numbers as ``null``), written atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(json_safe(obj), indent=1, allow_nan=False))
+    os.replace(tmp, path)

@@ -9,19 +9,100 @@ nothing that matters at float32 precision.
 
 Call :func:`flush_denormals` once at the start of your own scripts too.
 
+Threads: torch's default (one thread per core it sees) oversubscribes the machine as
+soon as two runs share it (a joblib sweep, a Slurm node): on 2 cores, two jobs at 2
+threads each ran an ensemble training step 5× slower than two at 1 thread.
+:func:`configure_threads` gives each run the CPUs this process may use (affinity and
+cgroup quota) divided by the number of jobs running side by side.
+
 Example:
-    >>> from torchrl_bies.runtime import flush_denormals
+    >>> from torchrl_bies.runtime import flush_denormals, configure_threads
     >>> flush_denormals() in (True, False)
     True
+    >>> configure_threads("auto", jobs=10 ** 6)  # more jobs than CPUs: one thread each
+    1
 """
 from __future__ import annotations
 
+import math
+import os
+from pathlib import Path
+
 import torch
 
-__all__ = ["flush_denormals"]
+__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs"]
 
 
 def flush_denormals() -> bool:
     """Denormal floats are flushed to zero on CPU from now on (this process); ``False`` where the
     CPU does not support it (the setting does not concern CUDA kernels)."""
     return torch.set_flush_denormal(True)
+
+
+def _cgroup_cpu_quota(root: Path = Path("/sys/fs/cgroup")) -> float | None:
+    """CPUs allowed by the cgroup CPU quota (v2 ``cpu.max``, v1 ``cpu.cfs_quota_us``), ``None`` if unlimited."""
+    try:
+        quota, period = (root / "cpu.max").read_text().split()[:2]
+        return None if quota == "max" else int(quota) / int(period)
+    except (OSError, ValueError):
+        pass
+    try:
+        quota = int((root / "cpu" / "cpu.cfs_quota_us").read_text())
+        period = int((root / "cpu" / "cpu.cfs_period_us").read_text())
+        return None if quota <= 0 else quota / period
+    except (OSError, ValueError):
+        return None
+
+
+def available_cpus() -> int:
+    """The CPUs this process may use: its affinity mask, capped by the cgroup quota (≥ 1)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    quota = _cgroup_cpu_quota()
+    if quota is not None:
+        n = min(n, max(1, math.floor(quota)))
+    return max(1, n)
+
+
+def launcher_jobs() -> int:
+    """How many jobs of this Hydra run execute side by side: the launcher's ``n_jobs`` in a multirun
+    (joblib), else 1. ``n_jobs ≤ 0`` (joblib's "all CPUs") counts as one job per CPU."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        n = HydraConfig.get().launcher.get("n_jobs")
+    except (ImportError, ValueError, AttributeError):  # not inside a Hydra job
+        return 1
+    if n is None:
+        return 1
+    n = int(n)
+    return available_cpus() if n <= 0 else n
+
+
+def configure_threads(threads: int | str = "auto", jobs: int = 1) -> int:
+    """Sets torch's intra-op threads (and ``OMP_NUM_THREADS``/``MKL_NUM_THREADS`` for child processes);
+    returns the number set.
+
+    Args:
+        threads: a positive int, or ``"auto"``: ``$OMP_NUM_THREADS`` when the process started with it
+            set (the user or the scheduler chose), else :func:`available_cpus` // ``jobs`` (at least 1).
+        jobs: runs sharing the machine (see :func:`launcher_jobs`).
+    """
+    if threads == "auto":
+        n = max(1, available_cpus() // max(1, int(jobs)))
+        if _USER_THREADS.isdigit() and int(_USER_THREADS) > 0:
+            n = int(_USER_THREADS)
+    elif isinstance(threads, int) and not isinstance(threads, bool) and threads > 0:
+        n = threads
+    else:
+        raise ValueError(f"threads must be a positive integer or 'auto', got {threads!r}")
+    torch.set_num_threads(n)
+    os.environ["OMP_NUM_THREADS"] = os.environ["MKL_NUM_THREADS"] = str(n)
+    return n
+
+
+#: ``$OMP_NUM_THREADS`` as the process started with it: the user's or the scheduler's choice, which
+#: ``threads="auto"`` honours (what :func:`configure_threads` exports later is not such a choice)
+_USER_THREADS = os.environ.get("OMP_NUM_THREADS", "")

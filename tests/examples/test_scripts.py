@@ -5,11 +5,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _run(args, root, cwd):
-    env = {**os.environ, "TORCHRL_BIES_DATA": str(root), "OMP_NUM_THREADS": "1"}
+def _run(args, root, cwd, threads="1"):
+    env = {**os.environ, "TORCHRL_BIES_DATA": str(root), "OMP_NUM_THREADS": threads}
+    if threads is None:  # the run chooses (threads=auto)
+        env.pop("OMP_NUM_THREADS")
     proc = subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
     return proc
@@ -65,22 +69,27 @@ def test_bies_resume_matches_uninterrupted_run(root, tmp_path):
     full, part = tmp_path / "full", tmp_path / "part"
     _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"hydra.run.dir={full}"], root, tmp_path)
     _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=2", f"hydra.run.dir={part}"], root, tmp_path)
-    assert torch.load(part / "checkpoint.pt", weights_only=False)["searcher"]["iteration"] == 2
+    assert torch.load(part / "checkpoint.pt", weights_only=True)["searcher"]["iteration"] == 2
     _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"hydra.run.dir={part}"], root, tmp_path)  # resumes
-    a = torch.load(full / "checkpoint.pt", weights_only=False)
-    b = torch.load(part / "checkpoint.pt", weights_only=False)
+    a = torch.load(full / "checkpoint.pt", weights_only=True)
+    b = torch.load(part / "checkpoint.pt", weights_only=True)
     assert b["searcher"]["iteration"] == 4
     assert torch.equal(a["searcher"]["theta"], b["searcher"]["theta"])
     assert [h["J_r_mean"] for h in a["history"]] == [h["J_r_mean"] for h in b["history"]]
 
 
 def test_bies_multirun_two_jobs(root, tmp_path):
+    """Two joblib jobs side by side, each with its share of the CPUs (never more torch threads than CPUs)."""
+    from torchrl_bies.runtime import available_cpus
+
     sweep = tmp_path / "sweep"
     _run([str(REPO / "examples" / "bies.py"), "-m", *TINY_BIES, "algo.iterations=2", "seed=0,1",
-          "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}"], root, tmp_path)
-    summaries = sorted(sweep.glob("*/summary.json"))
+          "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={sweep}"], root, tmp_path,
+         threads=None)
+    summaries = [json.loads(p.read_text()) for p in sorted(sweep.glob("*/summary.json"))]
     assert len(summaries) == 2
-    assert {json.loads(p.read_text())["seed"] for p in summaries} == {0, 1}
+    assert {s["seed"] for s in summaries} == {0, 1}
+    assert [s["threads"] for s in summaries] == [max(1, available_cpus() // 2)] * 2
 
 
 def test_mopo_script_tiny_and_resumed(root, tmp_path):
@@ -109,8 +118,9 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
              if algo == "como_cma_es" else
              [str(REPO / "examples" / "bies.py"), *TINY_BIES, f"algo={algo}", "algo.iterations=0",
               f"hydra.run.dir={run_dir}"], root, tmp_path)
-        summary = json.loads((run_dir / "summary.json").read_text())
-        assert summary["algo"] == algo
+        # strict JSON: α of a run without MGDA weight is null, not a bare NaN
+        summary = json.loads((run_dir / "summary.json").read_text(), parse_constant=pytest.fail)
+        assert summary["algo"] == algo and summary["alpha_mean"] is None
         if algo == "bc":
             assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
         else:

@@ -17,8 +17,6 @@ Example:
 from __future__ import annotations
 
 import dataclasses
-import json
-import os
 from pathlib import Path
 
 import torch
@@ -109,8 +107,3 @@ def load_snapshot(path: str | Path) -> tuple[ProbabilisticActor, ActorSpec]:
     return actor.eval(), spec
 
 
-def write_json(obj, path: Path) -> None:
-    """Atomic JSON write (used for snapshot indexes)."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    os.replace(tmp, path)

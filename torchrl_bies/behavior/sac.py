@@ -37,8 +37,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from torchrl_bies.agents.sac import SACAgent
-from torchrl_bies.checkpoint import atomic_save, load_checkpoint
-from torchrl_bies.behavior.actor import ActorSpec, save_snapshot, write_json
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_json
+from torchrl_bies.behavior.actor import ActorSpec, save_snapshot
 from torchrl_bies.data.registry import gym_id
 
 __all__ = ["SACConfig", "train_sac", "make_gym_env", "read_index"]

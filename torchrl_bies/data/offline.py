@@ -45,7 +45,7 @@ from torchrl.data.replay_buffers import RandomSampler
 from torchrl_bies.data.d4rl import OfflineDataError, load_d4rl_replay, read_d4rl_hdf5
 from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
 from torchrl_bies.data.minari_io import episodes_to_tensordict, read_minari_dataset
-from torchrl_bies.data.registry import D4RL_REF_SCORES, check_env, check_level, normalized_score
+from torchrl_bies.data.registry import D4RL_REF_SCORES, check_dims, check_env, check_level, normalized_score
 from torchrl_bies.data.root import data_root
 
 __all__ = ["load_offline_data", "OfflineData", "DatasetStats", "SOURCES", "OfflineDataError"]
@@ -278,6 +278,8 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
         extra = torch.load(folder / "stats.pt", weights_only=True)
     else:
         mapped, extra = _build(src, nonfinite, folder, fingerprint)
+    # before anything is trained on it: a dataset of another env fails here, not in a torch expand error
+    check_dims(env, mapped["observation"].shape[-1], mapped["action"].shape[-1], f"dataset {src.dataset_id}")
     buffer = TensorDictReplayBuffer(storage=TensorStorage(mapped), sampler=RandomSampler(),
                                     batch_size=batch_size)
     stats = DatasetStats(

@@ -27,6 +27,13 @@ ENVS: dict[str, str] = {
     "walker2d": "Walker2d-v5",
 }
 
+#: (observation dim, action dim) of each env's Gymnasium v5 spaces (D4RL's are the same)
+DIMS: dict[str, tuple[int, int]] = {
+    "hopper": (11, 3),
+    "halfcheetah": (17, 6),
+    "walker2d": (17, 6),
+}
+
 #: levels collected directly from one behaviour (D4RL protocol)
 BASE_LEVELS = ("random", "medium", "medium-replay", "expert")
 #: levels made by concatenating base levels (D4RL's medium-expert; the paper's mixed)
@@ -56,6 +63,16 @@ def check_level(level: str) -> str:
     if level not in LEVELS:
         raise ValueError(f"unknown level {level!r}; valid choices: {', '.join(LEVELS)}")
     return level
+
+
+def check_dims(env: str, obs_dim: int, act_dim: int, what: str) -> None:
+    """Raises a one-line ``ValueError`` when ``what`` (a dataset) does not fit ``env``'s spaces."""
+    want = DIMS[check_env(env)]
+    if (obs_dim, act_dim) != want:
+        fits = [name for name, dims in DIMS.items() if dims == (obs_dim, act_dim)]
+        hint = f" (it fits {', '.join(fits)})" if fits else ""
+        raise ValueError(f"{what} has observations of dim {obs_dim} and actions of dim {act_dim}, but {env} needs "
+                         f"{want[0]} and {want[1]}{hint}: choose the matching env=")
 
 
 def gym_id(env: str) -> str:

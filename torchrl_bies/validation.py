@@ -1,0 +1,112 @@
+"""Every config value checked when a run starts, before any data, model or search work.
+
+A bad value stops the run with one line that names the key, the value and the valid range
+(``algo.sigma=0.0: must be > 0``), instead of an error deep in torch, NumPy or comocma,
+possibly after a 40-minute S-MDP training.
+
+Example:
+    >>> from omegaconf import OmegaConf
+    >>> validate_run_config(OmegaConf.create({"seed": 0, "algo": {"sigma": 0.0}}))  # doctest: +IGNORE_EXCEPTION_DETAIL
+    Traceback (most recent call last):
+    ConfigError: algo.sigma=0.0: must be > 0
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from omegaconf import DictConfig, OmegaConf
+
+__all__ = ["ConfigError", "validate_run_config", "RULES"]
+
+
+class ConfigError(ValueError):
+    """A config value outside its valid range."""
+
+
+def _int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _num(x) -> bool:
+    return (isinstance(x, (int, float)) and not isinstance(x, bool)) and math.isfinite(x)
+
+
+def _positive_int(x) -> bool:
+    return _int(x) and x > 0
+
+
+def _nonneg_int(x) -> bool:
+    return _int(x) and x >= 0
+
+
+def _positive(x) -> bool:
+    return _num(x) and x > 0
+
+
+def _nonneg(x) -> bool:
+    return _num(x) and x >= 0
+
+
+#: ``key -> (check, what a valid value is)``; a key absent from a config is not checked
+RULES: dict[str, tuple[Callable, str]] = {
+    "seed": (_nonneg_int, "must be a non-negative integer"),
+    "threads": (lambda x: x == "auto" or _positive_int(x), "must be 'auto' or a positive integer"),
+    "data.num_steps": (_positive_int, "must be a positive integer"),
+    "data.seed": (_nonneg_int, "must be a non-negative integer"),
+    "algo.iterations": (_nonneg_int, "must be a non-negative integer"),
+    "algo.num_pairs": (_positive_int, "must be a positive integer"),
+    "algo.num_elites": (_positive_int, "must be a positive integer ≤ algo.num_pairs"),
+    "algo.sigma": (_positive, "must be > 0"),
+    "algo.lr": (_positive, "must be > 0"),
+    "algo.alpha": (lambda x: x is None or (_num(x) and 0 <= x <= 1), "must be null (MGDA) or in [0, 1]"),
+    "algo.penalty_lambda": (_nonneg, "must be ≥ 0"),
+    "algo.horizon": (_positive_int, "must be a positive integer"),
+    "algo.num_starts": (_positive_int, "must be a positive integer"),
+    "algo.cloud_every": (_positive_int, "must be a positive integer"),
+    "algo.eval.every": (_positive_int, "must be a positive integer"),
+    "algo.eval.episodes": (_positive_int, "must be a positive integer"),
+    "algo.bc.steps": (_nonneg_int, "must be a non-negative integer"),
+    "algo.bc.batch_size": (_positive_int, "must be a positive integer"),
+    "algo.bc.lr": (_positive, "must be > 0"),
+    "algo.como.num_kernels": (_positive_int, "must be a positive integer"),
+    "algo.como.sigma0": (_positive, "must be > 0"),
+    "algo.como.popsize": (lambda x: x is None or (_int(x) and x >= 2), "must be null or an integer ≥ 2"),
+    "algo.como.reference_margin": (_nonneg, "must be ≥ 0"),
+    "model.train.lr": (_positive, "must be > 0"),
+    "model.train.batch_size": (_positive_int, "must be a positive integer"),
+    "model.train.holdout_ratio": (lambda x: _num(x) and 0 < x < 1, "must be in (0, 1)"),
+    "model.train.max_epochs": (lambda x: x is None or _positive_int(x), "must be null or a positive integer"),
+    "model.train.max_time_s": (lambda x: x is None or _positive(x), "must be null or > 0"),
+    "model.ensemble.num_members": (lambda x: _int(x) and x >= 2, "must be an integer ≥ 2 (q needs two members)"),
+    "model.ensemble.num_elites": (_positive_int, "must be a positive integer ≤ model.ensemble.num_members"),
+}
+
+
+def _get(cfg: DictConfig, key: str):
+    node = cfg
+    for part in key.split("."):
+        if not isinstance(node, DictConfig) or part not in node:
+            return _MISSING
+        node = node[part]
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+
+_MISSING = object()
+
+
+def validate_run_config(cfg: DictConfig) -> None:
+    """Raises :class:`ConfigError` on the first value outside its range (see :data:`RULES`)."""
+    for key, (check, valid) in RULES.items():
+        value = _get(cfg, key)
+        if value is not _MISSING and not check(value):
+            raise ConfigError(f"{key}={value!r}: {valid}")
+    pairs, elites = _get(cfg, "algo.num_pairs"), _get(cfg, "algo.num_elites")
+    if pairs is not _MISSING and elites is not _MISSING and elites > pairs:
+        raise ConfigError(f"algo.num_elites={elites!r}: must be ≤ algo.num_pairs={pairs}")
+    members, elites = _get(cfg, "model.ensemble.num_members"), _get(cfg, "model.ensemble.num_elites")
+    if members is not _MISSING and elites is not _MISSING and elites > members:
+        raise ConfigError(f"model.ensemble.num_elites={elites!r}: must be ≤ model.ensemble.num_members={members}")
+    path, source = _get(cfg, "data.path"), _get(cfg, "data.source")
+    if path not in (_MISSING, None) and source != "d4rl":
+        raise ConfigError(f"data.path={path!r} is read only with data.source=d4rl (got data.source={source!r})")
