@@ -1,6 +1,5 @@
 """Files a run reads back never execute code, and a damaged one is refused with one line (issue #10)."""
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
