@@ -32,7 +32,8 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.data.registry import gym_id
 
-__all__ = ["RandomBehavior", "PolicyBehavior", "collect_episodes", "collect_sharded", "EPISODE_SEED_STRIDE"]
+__all__ = ["RandomBehavior", "PolicyBehavior", "LinearBehavior", "collect_episodes", "collect_sharded",
+           "EPISODE_SEED_STRIDE"]
 
 EPISODE_SEED_STRIDE = 1_000_003
 
@@ -60,6 +61,22 @@ class PolicyBehavior:
         with set_exploration_type(self.exploration):
             action = self.actor(td)["action"]
         return action.numpy().clip(space.low, space.high)
+
+
+@dataclasses.dataclass
+class LinearBehavior:
+    """A noisy linear policy ``a = clip(W s + b + σ ξ)``, ξ ~ N(0, I) from the collection's generator:
+    a behaviour of another kind than the SAC snapshots (no network, isotropic noise)."""
+
+    weight: np.ndarray  # [act_dim, obs_dim]
+    bias: np.ndarray  # [act_dim]
+    noise_std: float = 0.1
+    name: str = "linear"
+
+    def __call__(self, obs: np.ndarray, space: gym.spaces.Box, rng: np.random.Generator) -> np.ndarray:
+        mean = obs @ self.weight.T + self.bias
+        noise = self.noise_std * rng.standard_normal(mean.shape)
+        return (mean + noise).clip(space.low, space.high).astype(np.float32)
 
 
 def _new_episode(obs: np.ndarray, seed: int) -> dict:
