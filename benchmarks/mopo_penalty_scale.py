@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 
 import torch
+from tensordict import TensorDict
 from hydra import compose, initialize
 
 from torchrl_bies.builders import make_offline_data, make_smdp_model
@@ -35,7 +36,7 @@ def main() -> None:
     rows = data.data[torch.randint(len(data), (args.num,), generator=g)]
     env = make_smdp_env(model, data, batch_size=[args.num], seed=0, init_states=rows["observation"],
                         uncertainty_members=cfg.model.uncertainty_members)
-    td = env.reset().set("observation", rows["observation"])  # each state with its own dataset action
+    td = env.reset(TensorDict(start_state=rows["observation"], batch_size=[args.num]))  # each with its own action
     random_action = torch.rand(rows["action"].shape, generator=g) * 2 - 1
     for name, action in (("dataset action", rows["action"]), ("uniform random action", random_action)):
         nxt = env.step(td.clone().set("action", action))["next"]

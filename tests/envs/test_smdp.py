@@ -109,13 +109,63 @@ def test_mean_mode_is_deterministic_and_sample_mode_seeded():
     del b
 
 
+def _from_rho0(env, obs):
+    return ((obs.unsqueeze(1) - env.init_states.unsqueeze(0)).abs().sum(-1).min(-1).values == 0).all()
+
+
 def test_reset_from_given_states_and_start_states_from_rho0():
     env = _env()
-    start = TensorDict(observation=torch.full((9, OBS), 0.5), batch_size=[9])
+    start = TensorDict(start_state=torch.full((9, OBS), 0.5), batch_size=[9])
     td = env.reset(start)
-    assert td.batch_size == (9,) and torch.equal(td["observation"], start["observation"])
-    drawn = env.reset(TensorDict(batch_size=[50]))["observation"]
-    assert ((drawn.unsqueeze(1) - env.init_states.unsqueeze(0)).abs().sum(-1).min(-1).values == 0).all()
+    assert td.batch_size == (9,) and (td["observation"] == 0.5).all() and (td["smdp_state"] == 0.5).all()
+    assert _from_rho0(env, env.reset(TensorDict(batch_size=[50]))["observation"])
+
+
+def test_reset_of_a_used_tensordict_resets():
+    """``env.reset(td)`` on a tensordict that holds a state (even a terminal one) starts over from ρ₀."""
+    env = _env((6,), termination_fn=hopper)
+    td = env.rollout(5, break_when_any_done=False)[:, -1]["next"].clone()
+    td["observation"] = td["smdp_state"] = torch.full((6, OBS), 7.0)
+    td["done"][:] = True
+    again = env.reset(td)
+    assert _from_rho0(env, again["observation"]) and torch.equal(again["observation"], again["smdp_state"])
+    assert not again["done"].any()
+
+
+def test_in_place_observation_norm_keeps_the_dynamics():
+    """The first transform many users add: it rewrites "observation" in place. The S-MDP's state is its
+    own key, so the termination rate is that of the plain env (it was 100 % when the state was read back)."""
+    from torchrl.envs import ObservationNorm, TransformedEnv
+
+    def rollout(env):
+        torch.manual_seed(0)
+        policy = TensorDictModule(lambda obs: torch.zeros(*obs.shape[:-1], ACT), in_keys=["observation"],
+                                  out_keys=["action"])
+        return env.rollout(30, policy, break_when_any_done=False)
+
+    plain = rollout(_env((16,), termination_fn=hopper))
+    def normed_env():
+        return TransformedEnv(_env((16,), termination_fn=hopper),
+                              ObservationNorm(loc=-3.0, scale=10.0, in_keys=["observation"]))
+
+    check_env_specs(normed_env())
+    normed = rollout(normed_env())
+    assert torch.equal(plain["next", "terminated"], normed["next", "terminated"])
+    assert torch.equal(plain["next", "smdp_state"], normed["next", "smdp_state"])
+    torch.testing.assert_close(normed["next", "observation"], plain["next", "observation"] * 10.0 - 3.0)
+    rate = float(plain["next", "terminated"].float().mean())
+    assert 0.0 < rate < 1.0, rate  # terminations exercised, not every step
+
+
+def test_max_steps_truncates_and_restarts():
+    env = _env((3,), max_steps=4)  # halfcheetah's termination: never
+    check_env_specs(env)
+    td = env.rollout(10, break_when_any_done=False)
+    assert td["next", "truncated"][0, :, 0].tolist() == [False, False, False, True] * 2 + [False, False]
+    assert torch.equal(td["next", "done"], td["next", "truncated"]) and not td["next", "terminated"].any()
+    assert td["step_count"][0, :, 0].tolist() == [0, 1, 2, 3, 0, 1, 2, 3, 0, 1]
+    with pytest.raises(ValueError, match="max_steps must be a positive integer"):
+        _env(max_steps=0)
 
 
 def test_partial_reset_after_termination_keeps_live_rows():
@@ -180,3 +230,13 @@ def test_chunked_ensemble_forward_equals_one_block():
     world.chunk_rows = 96
     for x, y in zip(whole, world(s, a)):
         torch.testing.assert_close(x, y)
+
+
+def test_penalized_reward_on_an_env_without_penalty_says_what_to_pass():
+    from torchrl.envs import TransformedEnv
+
+    from torchrl_bies.envs import PenalizedReward
+
+    env = TransformedEnv(_env((2,), penalty=False), PenalizedReward(1.0))
+    with pytest.raises(KeyError, match="build the S-MDP with penalty=True"):
+        env.rollout(2)

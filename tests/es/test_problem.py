@@ -122,7 +122,7 @@ def test_bies_learns_on_a_toy_smdp():
     torch.manual_seed(0)
     model = GaussianEnsemble(2, 1, num_members=2, num_elites=2, hidden=(4,), weight_decay=(0.0, 0.0))
     env = SMDPEnv(model, torch.randn(10, 2), hopper, -1.0, 1.0, seed=0)
-    env.world_model.module = _ToyWorld()
+    env.set_world(_ToyWorld())
     policy = MLPPolicy(2, 1, hidden=(8,))
     problem = SMDPProblem(env, PolicyPopulation(policy), horizon=10, num_starts=2)
     es = BiES(policy.flat_parameters(), BiESConfig(num_pairs=16, num_elites=8, sigma=0.05, lr=0.03, seed=0,
@@ -164,7 +164,7 @@ class _CountdownWorld(torch.nn.Module):
 def _countdown_problem(q_average, lengths_code, horizon=10):
     model = GaussianEnsemble(2, 1, num_members=2, num_elites=2, hidden=(4,), weight_decay=(0.0, 0.0))
     env = SMDPEnv(model, torch.zeros(4, 2), hopper, -1.0, 1.0, seed=0)
-    env.world_model.module = _CountdownWorld()
+    env.set_world(_CountdownWorld())
     policy = MLPPolicy(2, 1, hidden=(4,))
     problem = SMDPProblem(env, PolicyPopulation(policy), horizon=horizon, num_starts=1, q_average=q_average)
     starts = torch.zeros(len(lengths_code), 1, 2)

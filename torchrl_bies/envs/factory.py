@@ -16,7 +16,7 @@ __all__ = ["make_smdp_env"]
 
 def make_smdp_env(model: GaussianEnsemble, data: OfflineData, *, batch_size=None, device="cpu",
                   next_state: str = "sample", penalty: bool = True, seed: int | None = None,
-                  init_states=None, uncertainty_members: str = "all") -> SMDPEnv:
+                  init_states=None, uncertainty_members: str = "all", max_steps: int | None = None) -> SMDPEnv:
     """The S-MDP of ``data``'s task: the task's termination and action bounds, start states from the dataset.
 
     ``init_states`` defaults to ρ₀ (the dataset's episode starts); MOPO-style branched rollouts pass every
@@ -26,4 +26,4 @@ def make_smdp_env(model: GaussianEnsemble, data: OfflineData, *, batch_size=None
     init = data.stats.init_states if init_states is None else init_states
     return SMDPEnv(model.to(device), init, get_termination_fn(data.env), low, high,
                    next_state=next_state, penalty=penalty, device=device, batch_size=batch_size, seed=seed,
-                   uncertainty_members=uncertainty_members)
+                   uncertainty_members=uncertainty_members, max_steps=max_steps)

@@ -17,9 +17,16 @@ current observation and gets ``reward = u = 0`` and ``q = −inf``: the members
 disagree without bound, so it is the worst disagreement there is, never the best
 (``q = 0``). Everything else stays finite.
 
-Reset draws start states from ρ₀ (``init_states``, e.g. the dataset's episode
-starts) for the rows being reset, or keeps the ``observation`` of a tensordict
-passed to ``reset`` (branched rollouts from dataset states, as MOPO).
+The env's state lives under its own key, ``"smdp_state"``; ``"observation"`` is a
+copy of it for the policy. Observation transforms (``ObservationNorm``,
+``VecNormV2``, ...) applied in place on ``"observation"`` therefore compose as on
+any TorchRL env: the dynamics never read the transformed values back.
+
+``reset`` resets: every row (or the rows of ``"_reset"``) gets a start state from
+ρ₀ (``init_states``, e.g. the dataset's episode starts). To start from states of
+your own (MOPO's branched rollouts from dataset states), pass them as
+``"start_state"`` in the reset tensordict. ``max_steps`` sets ``truncated`` after that
+many steps (the step count is the ``"step_count"`` entry).
 
 Example:
     >>> import torch
@@ -45,7 +52,12 @@ from torchrl.envs.model_based import ModelBasedEnvBase
 
 from torchrl_bies.models.ensemble import GaussianEnsemble
 
-__all__ = ["SMDPEnv", "SMDPWorldModel", "NEXT_STATE_MODES"]
+__all__ = ["SMDPEnv", "SMDPWorldModel", "NEXT_STATE_MODES", "STATE_KEY", "START_KEY"]
+
+#: where the env keeps its state (``"observation"`` is a copy of it for the policy)
+STATE_KEY = "smdp_state"
+#: the reset entry that starts rows from given states instead of ρ₀
+START_KEY = "start_state"
 
 NEXT_STATE_MODES = ("sample", "mean")
 MEMBER_SETS = ("all", "elites")
@@ -143,6 +155,27 @@ class SMDPWorldModel(nn.Module):
 class SMDPEnv(ModelBasedEnvBase):
     """The S-MDP of a trained ensemble as a TorchRL env.
 
+    Keys (``B`` the batch, ``obs``/``act`` the task's dims):
+
+    ===========================  ===========  ==============================================================
+    key                          shape        meaning
+    ===========================  ===========  ==============================================================
+    ``"observation"``            [B, obs]     the state, for the policy (transforms may rewrite it freely)
+    ``"smdp_state"``             [B, obs]     the same state, read by the dynamics (the env owns it)
+    ``"action"``                 [B, act]     bounded by the task's action space
+    ``("next", "reward")``       [B, 1]       r̂, the mean of the members' predicted rewards
+    ``("next", "q")``            [B, 1]       ``−max_ij ||μ_i − μ_j||²`` over the members' means (≤ 0; the
+                                              paper's uncertainty signal; ``−inf`` for a diverged row)
+    ``("next", "u")``            [B, 1]       MOPO's penalty ``max_i ||σ_i||₂`` (``penalty=True``)
+    ``("next", "terminated")``   [B, 1]       the task's termination function on ``(s, a, s')``, or a
+                                              non-finite prediction
+    ``("next", "truncated")``    [B, 1]       ``step_count ≥ max_steps`` (never without ``max_steps``)
+    ``"step_count"``             [B, 1]       steps since the row's reset (``max_steps`` only)
+    ===========================  ===========  ==============================================================
+
+    Reproducibility: the env draws from its own two generators (start states; transitions), seeded by
+    ``seed`` or :meth:`set_seed`; ``torch.manual_seed`` does not reach them.
+
     Args:
         ensemble: the trained :class:`GaussianEnsemble`.
         init_states: ρ₀, start states ``[N, obs_dim]`` drawn uniformly at reset.
@@ -162,24 +195,48 @@ class SMDPEnv(ModelBasedEnvBase):
             transitions (elite choice, Gaussian noise), so that resets never shift the transition noise.
         uncertainty_members: members behind r̂, ``q`` and ``u``: ``all`` (default; the paper's ensemble,
             MOPO's penalty) or ``elites``. The next state always comes from the elites.
+        max_steps: truncate rows after this many steps (default ``None``: never; horizons are the caller's).
+
+    Example:
+        >>> import torch
+        >>> from torchrl.envs import ObservationNorm, TransformedEnv
+        >>> from torchrl_bies.models.ensemble import GaussianEnsemble
+        >>> from torchrl_bies.models.termination import halfcheetah  # never terminates
+        >>> model = GaussianEnsemble(17, 6, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0., 0.))
+        >>> env = SMDPEnv(model, torch.zeros(10, 17), halfcheetah, -1.0, 1.0, batch_size=[4], max_steps=3, seed=0)
+        >>> env.rollout(10, break_when_any_done=False)["next", "truncated"][0, :4, 0].tolist()
+        [False, False, True, False]
+        >>> normed = TransformedEnv(env, ObservationNorm(loc=1.0, scale=2.0, in_keys=["observation"]))
+        >>> td = normed.reset()
+        >>> bool((td["observation"] == td["smdp_state"] * 2.0 + 1.0).all())  # the state is untouched
+        True
+        >>> start = env.reset(TensorDict(start_state=torch.ones(4, 17), batch_size=[4]))  # given starts
+        >>> bool((start["observation"] == 1).all())
+        True
     """
 
     def __init__(self, ensemble: GaussianEnsemble, init_states: torch.Tensor, termination_fn: Callable,
                  action_low, action_high, *, next_state: str = "sample", penalty: bool = True,
                  q_key: str = "q", u_key: str = "u", device="cpu", batch_size=None, seed: int | None = None,
-                 uncertainty_members: str = "all"):
+                 uncertainty_members: str = "all", max_steps: int | None = None):
+        if max_steps is not None and not (isinstance(max_steps, int) and max_steps > 0):
+            raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
         world = SMDPWorldModel(ensemble, termination_fn, next_state, penalty, uncertainty_members)
-        out_keys = ["observation", "reward", q_key, "terminated"] + ([u_key] if penalty else [])
-        module = TensorDictModule(world, in_keys=["observation", "action"], out_keys=out_keys)
+        out_keys = [STATE_KEY, "reward", q_key, "terminated"] + ([u_key] if penalty else [])
+        module = TensorDictModule(world, in_keys=[STATE_KEY, "action"], out_keys=out_keys)
         super().__init__(module, device=device, batch_size=torch.Size(batch_size or []))
-        self.q_key, self.u_key, self.penalty = q_key, u_key, penalty
+        self.q_key, self.u_key, self.penalty, self.max_steps = q_key, u_key, penalty, max_steps
         obs_dim, act_dim = ensemble.obs_dim, ensemble.act_dim
         self.init_states = init_states.to(self.device, torch.float32)
         if self.init_states.ndim != 2 or self.init_states.shape[-1] != obs_dim:
             raise ValueError(f"init_states must be [N, {obs_dim}], got {list(self.init_states.shape)}")
         bs = self.batch_size
         obs_spec = {"observation": Unbounded(shape=(*bs, obs_dim), device=self.device),
+                    STATE_KEY: Unbounded(shape=(*bs, obs_dim), device=self.device),
                     q_key: Unbounded(shape=(*bs, 1), device=self.device)}
+        if max_steps is not None:
+            obs_spec["step_count"] = Bounded(low=0, high=torch.iinfo(torch.int64).max, shape=(*bs, 1),
+                                             dtype=torch.int64, device=self.device)
         if penalty:
             obs_spec[u_key] = Unbounded(shape=(*bs, 1), device=self.device)
         self.observation_spec = Composite(**obs_spec, shape=bs)
@@ -197,7 +254,12 @@ class SMDPEnv(ModelBasedEnvBase):
 
     @property
     def world(self) -> SMDPWorldModel:
+        """The transition on tensors (``(s, a) -> (s', r̂, q, terminated[, u])``)."""
         return self.world_model.module
+
+    def set_world(self, module: torch.nn.Module) -> None:
+        """Replaces the transition by another module with the same inputs and outputs (tests, toy tasks)."""
+        self.world_model.module = module
 
     def _set_seed(self, seed: int | None) -> None:
         """Seeds both generators from ``seed`` (``None``: fresh OS entropy, the global RNG untouched)."""
@@ -215,29 +277,45 @@ class SMDPEnv(ModelBasedEnvBase):
         self._reset_generator.set_state(state["reset"])
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        out = super()._step(tensordict)
-        out["done"] = out["terminated"].clone()
-        out["truncated"] = torch.zeros_like(out["terminated"])
-        return out
+        out = self.world(tensordict.get(STATE_KEY), tensordict.get("action"))
+        nxt, reward, q, terminated = out[:4]
+        td = {STATE_KEY: nxt, "observation": nxt.clone(), "reward": reward, self.q_key: q,
+              "terminated": terminated}
+        if self.penalty:
+            td[self.u_key] = out[4]
+        truncated = torch.zeros_like(terminated)
+        if self.max_steps is not None:
+            count = tensordict.get("step_count") + 1
+            td["step_count"] = count
+            truncated = count >= self.max_steps
+        td["truncated"] = truncated
+        td["done"] = terminated | truncated
+        return TensorDict(td, batch_size=tensordict.batch_size, device=self.device)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        """Start states for every row, or for the rows of ``"_reset"`` (the others keep their state):
+        ``"start_state"`` of ``tensordict`` if given, else draws from ρ₀."""
         batch = tensordict.batch_size if tensordict is not None and tensordict.batch_size else self.batch_size
         n = int(torch.Size(batch).numel())
-        given = tensordict is not None and "observation" in tensordict.keys() and "_reset" not in tensordict.keys()
-        if given:
-            obs = tensordict["observation"].to(self.device, torch.float32)
+        keys = tensordict.keys() if tensordict is not None else ()
+        if START_KEY in keys:
+            obs = tensordict.get(START_KEY).to(self.device, torch.float32).reshape(*batch, -1)
         else:
-            idx = torch.randint(self.init_states.shape[0], (n,), device=self.device,
-                                generator=self._reset_generator)
+            idx = torch.randint(self.init_states.shape[0], (n,), device=self.device, generator=self._reset_generator)
             obs = self.init_states[idx].reshape(*batch, -1)
-            if tensordict is not None and "_reset" in tensordict.keys() and "observation" in tensordict.keys():
-                mask = tensordict["_reset"].reshape(*batch, 1).to(self.device)
-                obs = torch.where(mask, obs, tensordict["observation"].to(self.device))
+        mask = None
+        if "_reset" in keys and STATE_KEY in keys:  # partial reset: the other rows carry on
+            mask = tensordict.get("_reset").reshape(*batch, 1).to(self.device)
+            obs = torch.where(mask, obs, tensordict.get(STATE_KEY).to(self.device))
         zeros = torch.zeros(*batch, 1, device=self.device)
-        out = {"observation": obs, self.q_key: zeros,
-               "done": torch.zeros(*batch, 1, dtype=torch.bool, device=self.device),
-               "terminated": torch.zeros(*batch, 1, dtype=torch.bool, device=self.device),
-               "truncated": torch.zeros(*batch, 1, dtype=torch.bool, device=self.device)}
+        flag = torch.zeros(*batch, 1, dtype=torch.bool, device=self.device)
+        out = {STATE_KEY: obs, "observation": obs.clone(), self.q_key: zeros, "done": flag,
+               "terminated": flag.clone(), "truncated": flag.clone()}
         if self.penalty:
             out[self.u_key] = zeros.clone()
+        if self.max_steps is not None:
+            count = torch.zeros(*batch, 1, dtype=torch.int64, device=self.device)
+            if mask is not None and "step_count" in keys:
+                count = torch.where(mask, count, tensordict.get("step_count").to(self.device))
+            out["step_count"] = count
         return TensorDict(out, batch_size=batch, device=self.device)

@@ -29,8 +29,12 @@ class PenalizedReward(Transform):
         self.penalty, self.reward_key, self.u_key = float(penalty), reward_key, u_key
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        next_tensordict.set(self.reward_key,
-                            next_tensordict.get(self.reward_key) - self.penalty * next_tensordict.get(self.u_key))
+        u = next_tensordict.get(self.u_key, None)
+        if u is None:
+            raise KeyError(f"PenalizedReward needs the penalty {self.u_key!r} from the env, which does not emit it: "
+                           f"build the S-MDP with penalty=True (SMDPEnv(..., penalty=True), make_smdp_env's default), "
+                           f"or pass u_key= the env's penalty key")
+        next_tensordict.set(self.reward_key, next_tensordict.get(self.reward_key) - self.penalty * u)
         return next_tensordict
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:

@@ -177,7 +177,7 @@ class SMDPProblem:
         P, M, _ = starts.shape
         actor = TensorDictModule(_PopulationActor(self.population, theta, M), in_keys=["observation"],
                                  out_keys=["action"])
-        td0 = self.env.reset(TensorDict(observation=starts.reshape(P * M, -1), batch_size=[P * M],
+        td0 = self.env.reset(TensorDict(start_state=starts.reshape(P * M, -1), batch_size=[P * M],
                                         device=self.env.device))
         td = self.env.rollout(self.horizon, actor, tensordict=td0, auto_reset=False, break_when_any_done=False)
         nxt = td["next"]
