@@ -24,7 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from torchrl_bies.builders import (make_logger, make_offline_data, make_policy, make_problem, make_searcher,
-                                   make_smdp_model, run_config_key)
+                                   make_smdp_model, run_config_key, run_hparams)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.real_env import evaluate_policy
@@ -83,6 +83,7 @@ def main(cfg: DictConfig) -> dict:
     searcher = make_searcher(cfg.algo, policy.flat_parameters(), searcher_seed)
     problem = make_problem(cfg.algo, env, policy)
     logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{cfg.algo.name}-s{cfg.seed}")
+    logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     ref = data.stats.ref_scores
 
     def evaluate(p):

@@ -17,7 +17,7 @@ from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 
 __all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_searcher", "make_problem",
-           "make_logger", "run_config_key", "RESUMABLE_CHANGES"]
+           "make_logger", "run_config_key", "run_hparams", "RESUMABLE_CHANGES"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
@@ -51,6 +51,23 @@ def run_config_key(cfg: DictConfig) -> str:
             node = node.get(p, {})
         node.pop(leaf, None)
     return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def run_hparams(cfg: DictConfig) -> dict:
+    """The resolved config flattened to ``{"algo.sigma": 0.02, ...}`` with scalar values (lists and ``None``
+    as strings), the form every TorchRL logger's ``log_hparams`` accepts (TensorBoard needs scalars).
+
+    >>> run_hparams(OmegaConf.create({"seed": 0, "algo": {"sigma": 0.02, "alpha": None, "hidden": [64, 64]}}))
+    {'seed': 0, 'algo.sigma': 0.02, 'algo.alpha': 'None', 'algo.hidden': '[64, 64]'}
+    """
+    def flat(node, prefix=""):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}", v if isinstance(v, (int, float, str, bool)) else str(v)
+
+    return dict(flat(OmegaConf.to_container(cfg, resolve=True)))
 
 
 def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str = "cpu",

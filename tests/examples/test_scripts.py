@@ -125,3 +125,34 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
             assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
         else:
             assert summary["iterations"] == 2 and (run_dir / "plots" / "population_cloud.png").is_file()
+
+
+@pytest.mark.parametrize("logger", ["tensorboard", "wandb"])
+def test_logger_files_carry_the_run_config(root, tmp_path, logger):
+    """A TensorBoard run's hparams and a W&B offline run's config hold the resolved config."""
+    run_dir = tmp_path / logger
+    env_extra = {"WANDB_MODE": "offline", "WANDB_SILENT": "true"}
+    os.environ.update(env_extra)
+    try:
+        _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=1", f"logger={logger}",
+              "algo.sigma=0.0123", f"hydra.run.dir={run_dir}"], root, tmp_path)
+    finally:
+        for k in env_extra:
+            os.environ.pop(k, None)
+    if logger == "wandb":
+        blobs = [p.read_bytes() for p in run_dir.rglob("run-*.wandb")]
+        # keys that are not on the command line (which W&B records too): only the logged config has them
+        assert blobs and any(b"algo.num_pairs" in b and b"model.ensemble.num_members" in b for b in blobs)
+        return
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    hparams = {}
+    for path in run_dir.rglob("events.out.tfevents*"):
+        for event in EventFileLoader(str(path)).Load():
+            for value in event.summary.value:
+                if value.metadata.plugin_data.plugin_name == "hparams":
+                    data = plugin_data_pb2.HParamsPluginData.FromString(value.metadata.plugin_data.content)
+                    hparams.update({k: v.number_value or v.string_value
+                                    for k, v in data.session_start_info.hparams.items()})
+    assert hparams.get("algo.sigma") == pytest.approx(0.0123) and hparams.get("env.name") == "hopper"
