@@ -37,3 +37,19 @@ def test_saved_file_is_weights_only_and_corrupt_is_reported(root, tmp_path):
     bad.write_bytes(b"not a model")
     with pytest.raises(ValueError, match="corrupt saved ensemble"):
         load_ensemble(bad)
+
+
+def test_gradient_step_budget_becomes_whole_epochs_and_a_loose_cap_keeps_the_cache_key(root):
+    """The S-MDP budget does not grow with the dataset (issue #9): a step cap turns into whole epochs;
+    a cap that does not bind is the same config, so models trained before the cap existed stay cached."""
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
+    n_train = TrainConfig().split(len(data))[0]
+    batches = -(-n_train // 256)
+    plain = cache.ensemble_cache_path(data, TINY, TrainConfig(max_epochs=40), root)
+    loose = cache.ensemble_cache_path(data, TINY, TrainConfig(max_epochs=40, max_gradient_steps=40 * batches), root)
+    tight = cache.ensemble_cache_path(data, TINY, TrainConfig(max_epochs=40, max_gradient_steps=3 * batches), root)
+    same_as_tight = cache.ensemble_cache_path(data, TINY, TrainConfig(max_epochs=3), root)
+    assert plain == loose and tight == same_as_tight and tight != plain
+    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=40, max_gradient_steps=3 * batches - 1), TINY,
+                                   root=root, progress=False)
+    assert info["epochs"] == 2 and info["stopped_by"] == "max_epochs"

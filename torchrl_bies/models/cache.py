@@ -41,7 +41,9 @@ def _config_dict(cfg) -> dict:
 def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg: TrainConfig,
                         root=None) -> Path:
     """Where the ensemble trained on ``data`` with these configs is (or will be) saved."""
-    train = _config_dict(train_cfg)  # a wall-time cap is part of it: a capped model is another model
+    train = _config_dict(train_cfg.epoch_budget(len(data)))  # as trained; a wall-time cap is part of it
+    if train.get("max_gradient_steps") is None:  # (a step cap that became epochs leaves the key unchanged)
+        train.pop("max_gradient_steps", None)
     key = json.dumps({"data": data.dataset_id, "fingerprint": data.fingerprint,
                       "model": _config_dict(model_cfg), "train": train}, sort_keys=True)
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]

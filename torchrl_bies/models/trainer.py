@@ -49,6 +49,7 @@ class TrainConfig:
     max_holdout: int = 1000  # MOPO's cap; raise it for large datasets
     bootstrap: str = "bootstrap"  # "bootstrap" (resample with replacement) | "permutation"
     max_epochs: int | None = None  # None: until early stopping
+    max_gradient_steps: int | None = None  # a budget that does not grow with the dataset (see epoch_budget)
     max_time_s: float | None = None  # wall-time cap
     patience: int = 5
     improvement: float = 0.01
@@ -57,6 +58,32 @@ class TrainConfig:
     def __post_init__(self):
         if self.bootstrap not in ("bootstrap", "permutation"):
             raise ValueError(f"unknown bootstrap mode {self.bootstrap!r}; valid choices: bootstrap, permutation")
+
+    def split(self, n: int) -> tuple[int, int]:
+        """``(n_train, n_holdout)`` for a dataset of ``n`` rows."""
+        n_hold = int(min(self.holdout_ratio * n, self.max_holdout))
+        return n - n_hold, n_hold
+
+    def epoch_budget(self, n: int) -> "TrainConfig":
+        """This config for a dataset of ``n`` rows with ``max_gradient_steps`` turned into whole epochs:
+        ``max_epochs = min(max_epochs, max(1, max_gradient_steps // batches_per_epoch))`` and no step cap.
+
+        So a 3M-row dataset gets about the gradient steps of a 1M-row one (fewer epochs), a small one
+        stops by early stopping or ``max_epochs``, and a config whose step cap does not bind is the
+        same config (the same cached S-MDP) as without it.
+
+        >>> TrainConfig(max_epochs=40, max_gradient_steps=155_480, max_holdout=5000).epoch_budget(3_000_000).max_epochs
+        13
+        >>> TrainConfig(max_epochs=40, max_gradient_steps=155_480, max_holdout=5000).epoch_budget(1_000_000).max_epochs
+        40
+        """
+        if self.max_gradient_steps is None:
+            return self
+        batches = -(-self.split(n)[0] // self.batch_size)
+        epochs = max(1, self.max_gradient_steps // batches)
+        if self.max_epochs is not None:
+            epochs = min(epochs, self.max_epochs)
+        return dataclasses.replace(self, max_epochs=epochs, max_gradient_steps=None)
 
 
 @dataclasses.dataclass
@@ -103,7 +130,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     gen = torch.Generator().manual_seed(cfg.seed)
     x, y = model_inputs_targets(rows)
     n = x.shape[0]
-    n_hold = int(min(cfg.holdout_ratio * n, cfg.max_holdout))
+    cfg = cfg.epoch_budget(n)
+    n_hold = cfg.split(n)[1]
     if n_hold < 1:
         raise ValueError(f"the holdout is empty ({n} rows, holdout_ratio={cfg.holdout_ratio}, "
                          f"max_holdout={cfg.max_holdout}): early stopping and elites need held-out rows")
