@@ -40,7 +40,7 @@ per_task:
 
 hydra:
   run:
-    dir: outputs/${env.name}-${data.level}/mopo/seed${seed}
+    dir: outputs/${env.name}-${data.level}/mopo/seed${seed}${run_tag:${hydra:job.override_dirname}}
   sweep:
     # fixed (no timestamp): rerunning a killed sweep finds each job's checkpoint and resumes it
     dir: multirun/${hydra.job.name}

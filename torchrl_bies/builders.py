@@ -17,7 +17,7 @@ from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 
 __all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_searcher", "make_problem",
-           "make_logger", "run_config_key", "run_hparams", "RESUMABLE_CHANGES"]
+           "make_logger", "run_config_key", "run_hparams", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
@@ -36,6 +36,47 @@ def ensemble_configs(cfg: DictConfig, seed: int) -> tuple[EnsembleConfig, TrainC
 
 #: config entries that may change between a run and its resumption
 RESUMABLE_CHANGES = ("algo.iterations", "mopo.epochs", "progress", "resume", "device", "logger", "threads")
+
+
+#: config choices the run directory already names (exact keys: ``algo.sigma`` still counts)
+RUN_DIR_NAMED = ("env", "data", "algo", "seed")
+#: overrides (and their sub-keys) that do not change a run's results
+RUN_DIR_IGNORED = ("logger", "progress", "resume", "device", "threads", "algo.iterations", "mopo.epochs", "hydra")
+
+
+def run_tag(override_dirname: str) -> str:
+    """The run directory's suffix: empty for the defaults, else ``-`` and a hash of the overrides that
+    change results (``RUN_DIR_NAMED``, ``RUN_DIR_IGNORED`` and its sub-keys excepted), so that ``model=tiny`` or
+    ``+experiment=quick`` never land in (and get refused by) the default run's directory.
+
+    Used as ``${run_tag:${hydra:job.override_dirname}}`` in ``hydra.run.dir``.
+
+    >>> run_tag("env=hopper,seed=1,logger=wandb"), run_tag("algo.iterations=200,progress=false")
+    ('', '')
+    >>> run_tag("+experiment=quick,model=tiny") == run_tag("model=tiny,+experiment=quick") != ""
+    True
+    """
+    import hashlib
+    import re
+
+    items = re.findall(r"((?:[^,\[\]]|\[[^\]]*\])+)", override_dirname or "")
+    kept = []
+    for item in items:
+        key = item.split("=", 1)[0].lstrip("+~")
+        if key not in RUN_DIR_NAMED and not any(key == k or key.startswith(k + ".") for k in RUN_DIR_IGNORED):
+            kept.append(item)
+    if not kept:
+        return ""
+    return "-" + hashlib.sha1(",".join(sorted(kept)).encode()).hexdigest()[:8]
+
+
+def register_resolvers() -> None:
+    """Registers the ``run_tag`` resolver the configs' ``hydra.run.dir`` uses (idempotent)."""
+    if not OmegaConf.has_resolver("run_tag"):
+        OmegaConf.register_new_resolver("run_tag", run_tag)
+
+
+register_resolvers()
 
 
 def run_config_key(cfg: DictConfig) -> str:

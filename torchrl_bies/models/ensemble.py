@@ -9,7 +9,8 @@ no Python loop over members. The log-variance is softly bounded by learned
 
 Example:
     >>> import torch
-    >>> model = GaussianEnsemble(obs_dim=11, act_dim=3, num_members=7, hidden=(32, 32))
+    >>> model = GaussianEnsemble(obs_dim=11, act_dim=3, num_members=7, hidden=(32, 32),
+    ...                          weight_decay=(0.0, 0.0, 0.0))
     >>> mean, logvar = model(torch.zeros(5, 11), torch.zeros(5, 3))
     >>> mean.shape, logvar.shape            # [members, batch, obs_dim + 1]
     (torch.Size([7, 5, 12]), torch.Size([7, 5, 12]))

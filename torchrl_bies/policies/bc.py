@@ -1,7 +1,7 @@
 """Behaviour cloning: θ₀ for BiES, fitted to the dataset's actions by MSE.
 
 Example:
-    >>> report = behavior_cloning(policy, data, steps=2000)  # doctest: +SKIP
+    >>> report = behavior_cloning(policy, data, BCConfig(steps=2000))  # doctest: +SKIP
     >>> report["holdout_loss"]  # doctest: +SKIP
 """
 from __future__ import annotations
