@@ -77,6 +77,7 @@ RULES: dict[str, tuple[Callable, str]] = {
     "model.train.batch_size": (_positive_int, "must be a positive integer"),
     "model.train.holdout_ratio": (lambda x: _num(x) and 0 < x < 1, "must be in (0, 1)"),
     "model.train.max_epochs": (lambda x: x is None or _positive_int(x), "must be null or a positive integer"),
+    "model.train.max_gradient_steps": (lambda x: x is None or _positive_int(x), "must be null or a positive integer"),
     "model.train.max_time_s": (lambda x: x is None or _positive(x), "must be null or > 0"),
     "model.ensemble.num_members": (lambda x: _int(x) and x >= 2, "must be an integer ≥ 2 (q needs two members)"),
     "model.ensemble.num_elites": (_positive_int, "must be a positive integer ≤ model.ensemble.num_members"),

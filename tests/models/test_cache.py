@@ -53,3 +53,20 @@ def test_gradient_step_budget_becomes_whole_epochs_and_a_loose_cap_keeps_the_cac
     _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=40, max_gradient_steps=3 * batches - 1), TINY,
                                    root=root, progress=False)
     assert info["epochs"] == 2 and info["stopped_by"] == "max_epochs"
+
+
+def test_a_model_store_serves_a_trained_ensemble_without_training(root, tmp_path, monkeypatch):
+    """A shipped S-MDP (``$TORCHRL_BIES_MODEL_STORE``, laid out like the cache) is loaded, not retrained."""
+    import shutil
+    from pathlib import Path
+
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
+    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
+    cached = Path(info["path"])
+    store = tmp_path / "store"
+    shutil.copytree(cached.parent, store / cached.parent.name)
+    shutil.rmtree(cached.parent)
+    monkeypatch.setenv(cache.STORE_ENV_VAR, f"{tmp_path / 'missing'}:{store}")
+    monkeypatch.setattr(cache, "fit_ensemble", lambda *a, **k: pytest.fail("trained although the store has it"))
+    _, again = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
+    assert again["cache_hit"] and again["path"].startswith(str(store))

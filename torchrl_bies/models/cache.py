@@ -19,6 +19,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import os
 from pathlib import Path
 
 import torch
@@ -29,7 +30,12 @@ from torchrl_bies.data.root import data_root
 from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
 from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
 
-__all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path"]
+__all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
+           "STORE_ENV_VAR"]
+
+#: read-only folders of trained ensembles (``os.pathsep``-separated), laid out like ``<data root>/models``
+#: (e.g. a checkout's ``artifacts/smdp``): searched after the cache, so a shipped S-MDP is never retrained
+STORE_ENV_VAR = "TORCHRL_BIES_MODEL_STORE"
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +55,17 @@ def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg:
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]
     name = data.dataset_id.replace("/", "__")
     return data_root(root) / "models" / f"{name}-seed{train_cfg.seed}-{digest}" / "ensemble.pt"
+
+
+def stored_ensemble(path: Path) -> Path | None:
+    """The file for cache ``path`` in the cache itself or in a ``$TORCHRL_BIES_MODEL_STORE`` folder."""
+    if path.is_file():
+        return path
+    for store in filter(None, os.environ.get(STORE_ENV_VAR, "").split(os.pathsep)):
+        candidate = Path(store).expanduser() / path.parent.name / path.name
+        if candidate.is_file():
+            return candidate
+    return None
 
 
 def save_ensemble(path: str | Path, model: GaussianEnsemble, info: dict) -> None:
@@ -85,10 +102,11 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
     train_cfg = train_cfg or TrainConfig()
     model_cfg = model_cfg or EnsembleConfig()
     path = ensemble_cache_path(data, model_cfg, train_cfg, root)
-    if cache and path.is_file():
-        model, info = load_ensemble(path, device)
-        log.info("S-MDP cache hit: %s", path)
-        return model, {**info, "cache_hit": True, "path": str(path)}
+    found = stored_ensemble(path) if cache else None
+    if found is not None:
+        model, info = load_ensemble(found, device)
+        log.info("S-MDP cache hit: %s", found)
+        return model, {**info, "cache_hit": True, "path": str(found)}
     obs_dim = data.data["observation"].shape[-1]
     act_dim = data.data["action"].shape[-1]
     with torch.random.fork_rng(devices=[]):  # training leaves the caller's global RNG as it found it
