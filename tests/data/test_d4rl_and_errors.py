@@ -135,8 +135,26 @@ def test_minari_source_without_dataset_names_the_id(root, monkeypatch, tmp_path)
         raise ConnectionError("no network")
 
     monkeypatch.setattr(minari, "load_dataset", offline)
-    with pytest.raises(OfflineDataError, match="could not load Minari dataset 'mujoco/hopper/medium-v0'"):
+    with pytest.raises(OfflineDataError, match="Minari dataset 'mujoco/hopper/medium-v0' is in neither local "
+                                               "Minari root .* copy it under"):
         load_offline_data("hopper", "medium", source="minari", root=root)
+
+
+def test_minari_source_reads_the_projects_local_minari_root_offline(root, monkeypatch):
+    """A Minari dataset under ``<data root>/minari`` (e.g. ``examples/linear_dataset.py``'s) loads without
+    the minari package's own root or network."""
+    import minari
+
+    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.data.minari_io import write_minari_dataset
+
+    monkeypatch.setattr(minari, "load_dataset", lambda *a, **k: pytest.fail("asked minari's own root"))
+    episodes = collect_episodes("hopper", RandomBehavior(), num_steps=300, seed=0, num_envs=4, progress=False)
+    write_minari_dataset("mine/hopper/tiny-v0", episodes, root / "minari", "hopper", (0.0, 100.0))
+    data = load_offline_data("hopper", "medium", source="minari", dataset_id="mine/hopper/tiny-v0", root=root,
+                             progress=False)
+    assert data.dataset_id == "mine/hopper/tiny-v0" and data.stats.ref_scores == (0.0, 100.0)
+    assert len(data) == 300  # Minari keeps the last next-observation of every episode: every row is real
 
 
 def test_d4rl_experience_replay_zeroed_rows_dropped(root):

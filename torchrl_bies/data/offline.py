@@ -44,7 +44,7 @@ from torchrl.data.replay_buffers import RandomSampler
 
 from torchrl_bies.data.d4rl import OfflineDataError, load_d4rl_replay, read_d4rl_hdf5
 from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
-from torchrl_bies.data.minari_io import episodes_to_tensordict, read_minari_dataset
+from torchrl_bies.data.minari_io import episodes_to_tensordict, minari_dataset_path, read_minari_dataset
 from torchrl_bies.data.registry import D4RL_REF_SCORES, check_dims, check_env, check_level, normalized_score
 from torchrl_bies.data.root import data_root
 
@@ -194,14 +194,23 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
         return _Source(meta["dataset_id"], folder, lambda: _all_real(read_minari_dataset(folder)),
                        (meta["ref_min_score"], meta["ref_max_score"]), "minari metadata")
     if source == "minari":
+        dataset_id = dataset_id or f"mujoco/{env}/{level}-v0"
+        local = minari_dataset_path(dataset_id, data_root(root) / "minari")
+        if (local / "data" / "metadata.json").is_file():  # the project's local Minari root first
+            meta = json.loads((local / "data" / "metadata.json").read_text())
+            ref = (meta.get("ref_min_score"), meta.get("ref_max_score"))
+            ref, ref_source = (D4RL_REF_SCORES[env], "d4rl") if None in ref else (ref, "minari metadata")
+            return _Source(dataset_id, local, lambda: _all_real(read_minari_dataset(local)), ref, ref_source)
         import minari
 
-        dataset_id = dataset_id or f"mujoco/{env}/{level}-v0"
         try:
             ds = minari.load_dataset(dataset_id, download=True)
         except Exception as err:  # noqa: BLE001 - network, unknown id
-            raise OfflineDataError(f"could not load Minari dataset {dataset_id!r}: "
-                                   f"{type(err).__name__}: {err}") from err
+            own = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
+            raise OfflineDataError(f"Minari dataset {dataset_id!r} is in neither local Minari root ({local.parent.parent}"
+                                   f", {own}) and could not be fetched ({type(err).__name__}: {err}); download it "
+                                   f"where there is network (minari download {dataset_id}) and copy it under "
+                                   f"{data_root(root) / 'minari'}") from err
         meta = ds.storage.metadata
         ref = (meta.get("ref_min_score"), meta.get("ref_max_score"))
         ref, ref_source = (D4RL_REF_SCORES[env], "d4rl") if None in ref else (ref, "minari metadata")
