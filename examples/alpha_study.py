@@ -2,6 +2,8 @@
 
     python examples/alpha_study.py --task hopper --seeds 0                      # screening, every variant
     python examples/alpha_study.py --task walker2d --seeds 1 2 --variants ars_alive_sgd ars_alive_adam
+    python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \
+        --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0
 
 Runs ``examples/bies.py`` once per (variant, seed) in turn, one torch thread each
 (``OMP_NUM_THREADS=1``), skips runs whose ``summary.json`` exists (a killed study
@@ -33,14 +35,22 @@ VARIANTS = {
 ARCHIVED = ("summary.json", "metrics.csv", "plots/learning_curves.png")
 
 
-def run_dir(task: str, variant: str, seed: int) -> Path:
-    return Path("outputs") / f"{task}-medium" / f"bies_{variant}" / f"seed{seed}"
+def run_name(variant: str) -> str:
+    """A variant's ``algo.name`` (``bies_<variant>``), or a baseline's config name as it is."""
+    return f"bies_{variant}" if variant in VARIANTS else variant
 
 
-def command(task: str, variant: str, seed: int) -> list[str]:
-    overrides = [f"algo.{k}={v}" for k, v in VARIANTS[variant].items()]
-    return [sys.executable, "examples/bies.py", f"env={task}", "data=medium", "algo=bies_paper",
-            f"algo.name=bies_{variant}", f"seed={seed}", "progress=false", *overrides]
+def run_dir(label: str, variant: str, seed: int) -> Path:
+    return Path("outputs") / "alpha_study" / label / run_name(variant) / f"seed{seed}"
+
+
+def command(task: str, variant: str, seed: int, label: str, extra: list[str]) -> list[str]:
+    if variant in VARIANTS:
+        algo = ["algo=bies_paper", f"algo.name={run_name(variant)}", *(f"algo.{k}={v}" for k, v in VARIANTS[variant].items())]
+    else:
+        algo = [f"algo={variant}"]
+    return [sys.executable, "examples/bies.py", f"env={task}", "data=medium", *algo, f"seed={seed}", "progress=false",
+            *extra, f"hydra.run.dir={run_dir(label, variant, seed)}"]
 
 
 def archive(src: Path, dst: Path) -> None:
@@ -54,16 +64,20 @@ def main() -> None:
     parser.add_argument("--task", required=True, choices=["hopper", "walker2d", "halfcheetah"])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--baselines", nargs="*", default=[], help="config names run as they are (bc, es_wp, ...)")
+    parser.add_argument("--extra", nargs="*", default=[], help="overrides for every run (e.g. another dataset)")
+    parser.add_argument("--label", default=None, help="task label of the run and archive folders (<task>-medium)")
     parser.add_argument("--archive", type=Path, default=Path("docs/results_runs"))
     args = parser.parse_args()
+    label = args.label or f"{args.task}-medium"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     for seed in args.seeds:
-        for variant in args.variants:
-            out = run_dir(args.task, variant, seed)
-            dst = args.archive / f"{args.task}-medium" / f"bies_{variant}" / f"seed{seed}"
+        for variant in [*args.baselines, *args.variants]:
+            out = run_dir(label, variant, seed)
+            dst = args.archive / label / run_name(variant) / f"seed{seed}"
             if not (out / "summary.json").is_file():
-                print(f"[alpha_study] {args.task} {variant} seed {seed}", flush=True)
-                subprocess.run(command(args.task, variant, seed), env=env, check=True)
+                print(f"[alpha_study] {label} {variant} seed {seed}", flush=True)
+                subprocess.run(command(args.task, variant, seed, label, args.extra), env=env, check=True)
             if not (dst / "summary.json").is_file():
                 archive(out, dst)
 
