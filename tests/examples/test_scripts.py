@@ -156,3 +156,34 @@ def test_logger_files_carry_the_run_config(root, tmp_path, logger):
                     hparams.update({k: v.number_value or v.string_value
                                     for k, v in data.session_start_info.hparams.items()})
     assert hparams.get("algo.sigma") == pytest.approx(0.0123) and hparams.get("env.name") == "hopper"
+
+
+def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
+    """examples/sweep.py on a tiny config: killed after its first finished run, the same command finishes
+    the rest and leaves the finished jobs untouched; a third call does nothing."""
+    import signal
+    import time
+
+    sweep = tmp_path / "sweep"
+    cmd = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--methods", "bc",
+           "bies", "--seeds", "0", "--jobs", "1", "--dir", str(sweep), "--", "model=tiny", "+experiment=quick",
+           "data.num_steps=3000", "algo.iterations=2", "algo.horizon=20", "algo.bc.steps=50"]
+    env = {**os.environ, "TORCHRL_BIES_DATA": str(root)}
+    first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+    bc_summary = sweep / "runs" / "hopper-random" / "bc" / "seed0" / "summary.json"
+    deadline = time.time() + 400
+    while not bc_summary.is_file() and first.poll() is None and time.time() < deadline:
+        time.sleep(0.5)
+    assert bc_summary.is_file(), first.stdout.read().decode()[-3000:]
+    os.killpg(first.pid, signal.SIGKILL)
+    first.wait()
+    stamp = bc_summary.stat().st_mtime_ns
+    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "S-MDP: 1 jobs, 1 already done" in again.stdout and "runs: 2 jobs, 1 already done" in again.stdout
+    assert bc_summary.stat().st_mtime_ns == stamp
+    assert (sweep / "runs" / "hopper-random" / "bies" / "seed0" / "summary.json").is_file()
+    assert (sweep / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").is_file()
+    third = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert "runs: 2 jobs, 2 already done" in third.stdout
