@@ -20,15 +20,20 @@ Example:
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import math
 import os
 import pickle
+import shutil
+import time
 from pathlib import Path
 
 import torch
 
-__all__ = ["atomic_save", "load_checkpoint", "CheckpointError", "write_json", "json_safe"]
+__all__ = ["atomic_save", "load_checkpoint", "CheckpointError", "write_json", "json_safe", "file_lock",
+           "remove_stale_temporaries"]
 
 
 class CheckpointError(RuntimeError):
@@ -104,3 +109,49 @@ def write_json(obj, path: str | os.PathLike) -> None:
     tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
     tmp.write_text(json.dumps(json_safe(obj), indent=1, allow_nan=False))
     os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def file_lock(target: str | os.PathLike):
+    """An exclusive lock on ``<target>.lock`` (``fcntl.flock``) for building ``target``: a second process
+    that needs the same missing dataset or S-MDP waits, then finds it built instead of building it too.
+    The lock goes away with its process, so a killed build never leaves a stale lock.
+
+    >>> import tempfile, pathlib
+    >>> with file_lock(pathlib.Path(tempfile.mkdtemp()) / "model.pt"):
+    ...     pass
+    """
+    lock = Path(f"{os.fspath(target)}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: str | os.PathLike, prefix: str = ".tmp-", max_age_s: float = 86_400) -> int:
+    """Deletes ``<folder>/<prefix><pid>-…`` entries left by killed writers (their process is gone), and
+    entries without a pid older than ``max_age_s``; returns how many were removed."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    removed = 0
+    for entry in folder.glob(f"{prefix}*"):
+        tag = entry.name[len(prefix):].split("-", 1)[0]
+        stale = not _pid_alive(int(tag)) if tag.isdigit() else time.time() - entry.stat().st_mtime > max_age_s
+        if stale:
+            shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
+            removed += 1
+    return removed

@@ -30,6 +30,7 @@ from torchrl_bies.behavior.snapshots import read_package_index
 from torchrl_bies.data.collect import PolicyBehavior, RandomBehavior, collect_sharded
 from torchrl_bies.data.minari_io import minari_dataset_path, read_minari_dataset, write_minari_dataset
 from torchrl_bies.data.registry import COMPOSITE_LEVELS, D4RL_REF_SCORES, check_env, check_level
+from torchrl_bies.checkpoint import file_lock
 from torchrl_bies.data.root import data_root
 
 __all__ = ["generate_dataset", "generated_dataset_id", "generated_dataset_path", "DEFAULT_STEPS"]
@@ -118,6 +119,13 @@ def generate_dataset(env: str, level: str, seed: int = 0, num_steps: int = DEFAU
     path = generated_dataset_path(env, level, seed, num_steps, root)
     if _is_complete(path) and not overwrite:
         return path
+    with file_lock(path):  # a second process needing it waits, then finds it
+        if _is_complete(path) and not overwrite:
+            return path
+        return _generate(env, level, seed, num_steps, root, num_envs, snapshot_dir, progress, workers, path)
+
+
+def _generate(env, level, seed, num_steps, root, num_envs, snapshot_dir, progress, workers, path) -> Path:
     if level in COMPOSITE_LEVELS:
         parts = [generate_dataset(env, part, seed, num_steps, root, num_envs, snapshot_dir,
                                   progress=progress, workers=workers) for part in COMPOSITE_LEVELS[level]]

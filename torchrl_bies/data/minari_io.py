@@ -38,6 +38,7 @@ from minari.data_collector import EpisodeBuffer
 from tensordict import TensorDict
 
 from torchrl_bies.data.errors import OfflineDataError
+from torchrl_bies.checkpoint import remove_stale_temporaries
 from torchrl_bies.data.registry import gym_id
 
 __all__ = ["write_minari_dataset", "read_minari_dataset", "minari_dataset_path", "episodes_to_tensordict"]
@@ -84,7 +85,8 @@ def write_minari_dataset(dataset_id: str, episodes: list[dict], root: str | Path
         raise ValueError(f"refusing to write {dataset_id}: no episodes")
     root = Path(root)
     final = minari_dataset_path(dataset_id, root)
-    tmp_root = root / f".tmp-{uuid.uuid4().hex}"
+    remove_stale_temporaries(root)  # what a killed generation left behind
+    tmp_root = root / f".tmp-{os.getpid()}-{uuid.uuid4().hex}"
     buffers = [
         EpisodeBuffer(id=i, seed=ep.get("seed"), observations=ep["observations"],
                       actions=ep["actions"], rewards=ep["rewards"],

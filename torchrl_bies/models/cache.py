@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from torchrl_bies.checkpoint import atomic_save
+from torchrl_bies.checkpoint import atomic_save, file_lock
 from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.data.root import data_root
 from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
@@ -103,10 +103,19 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
     model_cfg = model_cfg or EnsembleConfig()
     path = ensemble_cache_path(data, model_cfg, train_cfg, root)
     found = stored_ensemble(path) if cache else None
+    if found is None and cache:  # another process may be training this very model: wait for it
+        with file_lock(path):
+            found = stored_ensemble(path)
+            if found is None:
+                return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
     if found is not None:
         model, info = load_ensemble(found, device)
         log.info("S-MDP cache hit: %s", found)
         return model, {**info, "cache_hit": True, "path": str(found)}
+    return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
+
+
+def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path):
     obs_dim = data.data["observation"].shape[-1]
     act_dim = data.data["action"].shape[-1]
     with torch.random.fork_rng(devices=[]):  # training leaves the caller's global RNG as it found it
