@@ -32,6 +32,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import os
 import shutil
 import uuid
@@ -47,6 +48,8 @@ from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
 from torchrl_bies.data.minari_io import episodes_to_tensordict, minari_dataset_path, read_minari_dataset
 from torchrl_bies.data.registry import D4RL_REF_SCORES, check_dims, check_env, check_level, normalized_score
 from torchrl_bies.data.root import data_root
+
+log = logging.getLogger(__name__)
 
 __all__ = ["load_offline_data", "OfflineData", "DatasetStats", "SOURCES", "OfflineDataError"]
 
@@ -178,6 +181,16 @@ class _Source:
     ref_source: str
 
 
+def _reference_scores(env: str, dataset_id: str, ref) -> tuple[tuple[float, float], str]:
+    """A Minari dataset's ``(ref_min_score, ref_max_score)``, or D4RL's for ``env`` with a warning when the
+    metadata has none (``ref_source`` then says ``"d4rl (dataset has no reference scores)"``)."""
+    if None not in ref:
+        return (float(ref[0]), float(ref[1])), "minari metadata"
+    log.warning("Minari dataset %s has no ref_min_score/ref_max_score: normalised scores use D4RL's %s reference "
+                "returns %s", dataset_id, env, D4RL_REF_SCORES[env])
+    return D4RL_REF_SCORES[env], "d4rl (dataset has no reference scores)"
+
+
 def _all_real(td: TensorDict) -> TensorDict:
     td["real_next"] = torch.ones(td.shape[0], dtype=torch.bool)
     return td
@@ -199,7 +212,7 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
         if (local / "data" / "metadata.json").is_file():  # the project's local Minari root first
             meta = json.loads((local / "data" / "metadata.json").read_text())
             ref = (meta.get("ref_min_score"), meta.get("ref_max_score"))
-            ref, ref_source = (D4RL_REF_SCORES[env], "d4rl") if None in ref else (ref, "minari metadata")
+            ref, ref_source = _reference_scores(env, dataset_id, ref)
             return _Source(dataset_id, local, lambda: _all_real(read_minari_dataset(local)), ref, ref_source)
         import minari
 
@@ -213,7 +226,7 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
                                    f"{data_root(root) / 'minari'}") from err
         meta = ds.storage.metadata
         ref = (meta.get("ref_min_score"), meta.get("ref_max_score"))
-        ref, ref_source = (D4RL_REF_SCORES[env], "d4rl") if None in ref else (ref, "minari metadata")
+        ref, ref_source = _reference_scores(env, dataset_id, ref)
         return _Source(dataset_id, Path(ds.storage.data_path),
                        lambda: _all_real(episodes_to_tensordict(ds.iterate_episodes())), ref, ref_source)
     if path is not None:
@@ -289,6 +302,10 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
         mapped, extra = _build(src, nonfinite, folder, fingerprint)
     # before anything is trained on it: a dataset of another env fails here, not in a torch expand error
     check_dims(env, mapped["observation"].shape[-1], mapped["action"].shape[-1], f"dataset {src.dataset_id}")
+    for name in ("obs_mean", "obs_var"):
+        if not torch.isfinite(extra[name]).all():
+            raise OfflineDataError(f"dataset {src.dataset_id}: its observation {name.split('_')[1]} is not finite "
+                                   f"(values beyond float32's range, e.g. 1e30 squared): the dataset is unusable")
     buffer = TensorDictReplayBuffer(storage=TensorStorage(mapped), sampler=RandomSampler(),
                                     batch_size=batch_size)
     stats = DatasetStats(

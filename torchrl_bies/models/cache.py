@@ -87,6 +87,10 @@ def load_ensemble(path: str | Path, device=None) -> tuple[GaussianEnsemble, dict
         model.load_state_dict(blob["state_dict"])
     except Exception as err:  # noqa: BLE001 - any failure here means an unusable file
         raise ValueError(f"corrupt saved ensemble {path}: {type(err).__name__}: {err}") from err
+    bad = [k for k, v in blob["state_dict"].items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:  # a model of NaNs would give J = 0 everywhere and a run that looks fine
+        raise ValueError(f"corrupt saved ensemble {path}: non-finite weights in {', '.join(bad[:3])}; delete its "
+                         f"folder to train the S-MDP again")
     return model.to(device or "cpu").eval(), blob["info"]
 
 
