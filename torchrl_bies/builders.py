@@ -23,7 +23,8 @@ __all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_pol
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
     """The offline dataset of ``cfg.data`` for ``env``; ``batch_size`` is its buffer's ``sample()`` size."""
     return load_offline_data(env, cfg.level, cfg.source, dataset_id=cfg.dataset_id, path=cfg.path,
-                             seed=cfg.seed, num_steps=cfg.num_steps, nonfinite=cfg.nonfinite, progress=progress,
+                             seed=cfg.seed, num_steps=cfg.num_steps, nonfinite=cfg.nonfinite,
+                             actions=cfg.get("actions_out_of_bounds", "warn"), progress=progress,
                              batch_size=batch_size)
 
 

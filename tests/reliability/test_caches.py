@@ -3,6 +3,8 @@ import os
 import threading
 import time
 
+import torch
+
 from torchrl_bies.checkpoint import file_lock, remove_stale_temporaries
 
 
@@ -84,3 +86,87 @@ def test_relative_or_empty_data_root(tmp_path, monkeypatch):
     monkeypatch.setenv("TORCHRL_BIES_DATA", "")
     assert data_root().is_absolute() and data_root().name == "torchrl_bies"  # empty: the default, not cwd
     assert data_root("") == data_root()
+
+
+def _buffer_folder(root):
+    folders = [f for f in (root / "buffers" / "generated").iterdir() if f.is_dir()]
+    assert len(folders) == 1
+    return folders[0]
+
+
+def _load(root, **kw):
+    from torchrl_bies.data import load_offline_data
+
+    return load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False, **kw)
+
+
+def test_truncated_memmap_is_rebuilt_not_zero_filled(root, caplog):
+    first = _load(root)
+    reference = first.data[:]["observation"].clone()
+    memmap = _buffer_folder(root) / "rows" / "observation.memmap"
+    memmap.write_bytes(memmap.read_bytes()[: memmap.stat().st_size // 2])
+    again = _load(root)
+    assert "is damaged (its files are not the size they were written with): rebuilding" in caplog.text
+    assert torch.equal(again.data[:]["observation"], reference)  # not zeros in the second half
+
+
+def test_garbage_in_the_action_memmap_is_rebuilt(root, caplog):
+    first = _load(root)
+    reference = first.data[:]["action"].clone()
+    memmap = _buffer_folder(root) / "rows" / "action.memmap"
+    memmap.write_bytes(b"\xff" * memmap.stat().st_size)  # NaN bit patterns, same size
+    again = _load(root)
+    assert "holds NaN/inf rows" in caplog.text and torch.equal(again.data[:]["action"], reference)
+
+
+def test_garbage_stats_file_is_rebuilt(root, caplog):
+    first = _load(root)
+    (_buffer_folder(root) / "stats.pt").write_bytes(b"not a torch file")
+    again = _load(root)
+    assert "rebuilding it from its source" in caplog.text
+    assert torch.equal(again.stats.obs_mean, first.stats.obs_mean)
+
+
+def test_garbled_generated_metadata_is_regenerated(root, caplog):
+    from torchrl_bies.data.generate import generated_dataset_path
+
+    first = _load(root)
+    meta = generated_dataset_path("hopper", "random", 0, 1500, root) / "data" / "metadata.json"
+    meta.write_text("{not json")
+    again = _load(root)
+    assert "is damaged" in caplog.text and "regenerating" in caplog.text
+    assert torch.equal(again.data[:]["observation"], first.data[:]["observation"])
+
+
+def test_actions_out_of_bounds_warn_clip_or_raise(tmp_path, caplog):
+    import h5py
+    import numpy as np
+    import pytest
+
+    from torchrl_bies.data import OfflineDataError, load_offline_data
+
+    f = tmp_path / "wide.hdf5"
+    rng = np.random.default_rng(0)
+    with h5py.File(f, "w") as h:
+        h["observations"] = rng.normal(size=(20, 11)).astype(np.float32)
+        actions = rng.uniform(-1, 1, size=(20, 3)).astype(np.float32)
+        actions[:5, 0] = 3.0  # 5 of 20 rows outside [-1, 1]
+        h["actions"] = actions
+        h["rewards"] = rng.normal(size=20).astype(np.float32)
+        h["terminals"] = np.zeros(20, bool)
+        h["timeouts"] = np.zeros(20, bool)
+
+    def load(mode):
+        return load_offline_data("hopper", "medium", source="d4rl", path=f, root=tmp_path / "root", progress=False,
+                                 actions=mode)
+
+    kept = load("warn")
+    assert "5 of 19 rows (26.32 %) have actions outside hopper's bounds (kept" in caplog.text  # last row: no next
+    assert float(kept.data[:]["action"].max()) == 3.0
+    clipped = load("clip")
+    assert float(clipped.data[:]["action"].max()) == 1.0
+    assert float(load("warn").data[:]["action"].max()) == 3.0  # clipping never reaches the cache on disk
+    with pytest.raises(OfflineDataError, match="pass actions_out_of_bounds=clip"):
+        load("raise")
+    with pytest.raises(ValueError, match="valid choices: warn, clip, raise"):
+        load("ignore")

@@ -33,6 +33,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import pickle
 import os
 import shutil
 import uuid
@@ -46,7 +47,9 @@ from torchrl.data.replay_buffers import RandomSampler
 from torchrl_bies.data.d4rl import OfflineDataError, load_d4rl_replay, read_d4rl_hdf5
 from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
 from torchrl_bies.data.minari_io import episodes_to_tensordict, minari_dataset_path, read_minari_dataset
-from torchrl_bies.data.registry import D4RL_REF_SCORES, check_dims, check_env, check_level, normalized_score
+from torchrl_bies.checkpoint import file_lock
+from torchrl_bies.data.registry import (D4RL_REF_SCORES, action_bounds, check_dims, check_env, check_level,
+                                        normalized_score)
 from torchrl_bies.data.root import data_root
 
 log = logging.getLogger(__name__)
@@ -203,14 +206,27 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
         folder = generate_dataset(env, level, seed, num_steps, root, snapshot_dir=snapshot_dir,
                                   progress=progress) if generate \
             else _existing_generated(env, level, seed, num_steps, root)
-        meta = json.loads((folder / "data" / "metadata.json").read_text())
+        try:
+            meta = json.loads((folder / "data" / "metadata.json").read_text())
+        except (OSError, ValueError) as err:  # a damaged generated dataset: it is deterministic, so regenerate
+            if not generate:
+                raise OfflineDataError(f"generated dataset {folder} is damaged ({err}); regenerate it with "
+                                       f"generate=True") from err
+            log.warning("generated dataset %s is damaged (%s): regenerating it", folder, err)
+            folder = generate_dataset(env, level, seed, num_steps, root, snapshot_dir=snapshot_dir,
+                                      progress=progress, overwrite=True)
+            meta = json.loads((folder / "data" / "metadata.json").read_text())
         return _Source(meta["dataset_id"], folder, lambda: _all_real(read_minari_dataset(folder)),
                        (meta["ref_min_score"], meta["ref_max_score"]), "minari metadata")
     if source == "minari":
         dataset_id = dataset_id or f"mujoco/{env}/{level}-v0"
         local = minari_dataset_path(dataset_id, data_root(root) / "minari")
         if (local / "data" / "metadata.json").is_file():  # the project's local Minari root first
-            meta = json.loads((local / "data" / "metadata.json").read_text())
+            try:
+                meta = json.loads((local / "data" / "metadata.json").read_text())
+            except ValueError as err:
+                raise OfflineDataError(f"Minari dataset {dataset_id!r} at {local} has a damaged "
+                                       f"data/metadata.json ({err}); restore or delete the dataset") from err
             ref = (meta.get("ref_min_score"), meta.get("ref_max_score"))
             ref, ref_source = _reference_scores(env, dataset_id, ref)
             return _Source(dataset_id, local, lambda: _all_real(read_minari_dataset(local)), ref, ref_source)
@@ -254,7 +270,7 @@ def _existing_generated(env, level, seed, num_steps, root):
 def load_offline_data(env: str, level: str = "medium", source: str = "generated", *,
                       dataset_id: str | None = None, path: str | os.PathLike | None = None,
                       seed: int = 0, num_steps: int = DEFAULT_STEPS, root: str | os.PathLike | None = None,
-                      batch_size: int = 256, nonfinite: str = "raise", generate: bool = True,
+                      batch_size: int = 256, nonfinite: str = "raise", actions: str = "warn", generate: bool = True,
                       snapshot_dir: str | os.PathLike | None = None, progress: bool = True) -> OfflineData:
     """Loads an offline dataset into a TorchRL replay buffer, with its statistics.
 
@@ -271,6 +287,8 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
         root: data root (default ``$TORCHRL_BIES_DATA`` or the user cache).
         batch_size: the buffer's default sample size.
         nonfinite: ``raise`` (default) refuses rows with NaN/inf, ``drop`` drops them.
+        actions: rows whose action is outside the env's bounds: ``warn`` (default; says how many),
+            ``clip`` (clips them) or ``raise`` (refuses the dataset).
         generate: generate a missing ``generated`` dataset (else raise).
         snapshot_dir: behaviour snapshots for ``generated`` (default: those shipped in the package).
         progress: show progress bars.
@@ -286,6 +304,9 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
         raise ValueError(f"unknown source {source!r}; valid choices: {', '.join(SOURCES)}")
     if nonfinite not in NONFINITE:
         raise ValueError(f"unknown nonfinite mode {nonfinite!r}; valid choices: {', '.join(NONFINITE)}")
+    if actions not in ACTIONS_OUT_OF_BOUNDS:
+        raise ValueError(f"unknown actions_out_of_bounds mode {actions!r}; valid choices: "
+                         f"{', '.join(ACTIONS_OUT_OF_BOUNDS)}")
     src = _resolve(env, level, source, dataset_id, path, seed, num_steps, root, generate, snapshot_dir,
                    progress)
     folder = data_root(root) / "buffers" / source / src.dataset_id.replace("/", "__")
@@ -295,13 +316,17 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
                               "nonfinite": nonfinite})
     cached = (folder / "fingerprint.txt").is_file() and \
         (folder / "fingerprint.txt").read_text() == fingerprint
-    if cached:
-        mapped = TensorDict.load_memmap(folder / "rows")
-        extra = torch.load(folder / "stats.pt", weights_only=True)
+    loaded = _load_cached(folder, nonfinite) if cached else None
+    if loaded is not None:
+        mapped, extra = loaded
     else:
-        mapped, extra = _build(src, nonfinite, folder, fingerprint)
+        with file_lock(folder):  # a second process needing the same buffer waits, then loads it
+            loaded = _load_cached(folder, nonfinite) if (folder / "fingerprint.txt").is_file() and \
+                (folder / "fingerprint.txt").read_text() == fingerprint else None
+            mapped, extra = loaded if loaded is not None else _build(src, nonfinite, folder, fingerprint)
     # before anything is trained on it: a dataset of another env fails here, not in a torch expand error
     check_dims(env, mapped["observation"].shape[-1], mapped["action"].shape[-1], f"dataset {src.dataset_id}")
+    mapped = _check_action_bounds(mapped, env, actions, src.dataset_id)
     for name in ("obs_mean", "obs_var"):
         if not torch.isfinite(extra[name]).all():
             raise OfflineDataError(f"dataset {src.dataset_id}: its observation {name.split('_')[1]} is not finite "
@@ -317,6 +342,57 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
     dropped = {k: int(v) for k, v in extra["dropped"].items()}
     return OfflineData(buffer=buffer, stats=stats, env=env, level=level, source=source,
                        dataset_id=src.dataset_id, dropped=dropped, fingerprint=fingerprint)
+
+
+def _manifest(rows: Path) -> dict[str, int]:
+    """Byte size of every file of a memory-mapped tensordict, by relative path."""
+    return {str(f.relative_to(rows)): f.stat().st_size for f in sorted(rows.rglob("*")) if f.is_file()}
+
+
+def _load_cached(folder: Path, nonfinite: str):
+    """The cached buffer and its statistics, or ``None`` (with a warning) when the cache is damaged: files
+    of another size than when written (a truncated memmap would otherwise be zero-filled back to size on
+    load, for good), unreadable statistics, or non-finite rows where the build refused them."""
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+        if _manifest(folder / "rows") != manifest:
+            raise ValueError("its files are not the size they were written with")
+        extra = torch.load(folder / "stats.pt", weights_only=True)
+        mapped = TensorDict.load_memmap(folder / "rows")
+        if nonfinite == "raise" and _nonfinite_rows(mapped).any():
+            raise ValueError("it holds NaN/inf rows")
+    except (OSError, ValueError, RuntimeError, KeyError, pickle.UnpicklingError) as err:
+        log.warning("the buffer cache %s is damaged (%s): rebuilding it from its source", folder,
+                    str(err).splitlines()[0] if str(err) else type(err).__name__)
+        return None
+    return mapped, extra
+
+
+#: what to do with dataset actions outside the env's action bounds
+ACTIONS_OUT_OF_BOUNDS = ("warn", "clip", "raise")
+
+
+def _check_action_bounds(rows: TensorDict, env: str, mode: str, dataset_id: str) -> TensorDict:
+    """Warns with the fraction of rows whose action leaves the bounds (``warn``), clips them (``clip``: an
+    in-memory copy of the rows, the cache on disk keeps the data as read), or refuses the dataset
+    (``raise``); returns the rows to use."""
+    action = rows["action"]
+    low, high = (torch.tensor(b, dtype=action.dtype) for b in action_bounds(env))
+    outside = ((action < low) | (action > high)).any(-1)
+    n = int(outside.sum())
+    if n == 0:
+        return rows
+    what = f"dataset {dataset_id}: {n} of {action.shape[0]} rows ({100 * n / action.shape[0]:.2f} %) have actions " \
+           f"outside {env}'s bounds"
+    if mode == "raise":
+        raise OfflineDataError(f"{what}; pass actions_out_of_bounds=clip to clip them, or warn to keep them")
+    if mode == "clip":
+        rows = rows.to_tensordict()
+        rows.set("action", torch.minimum(torch.maximum(action, low), high))
+        log.warning("%s: clipped", what)
+    else:
+        log.warning("%s (kept; actions_out_of_bounds=clip clips them, raise refuses the dataset)", what)
+    return rows
 
 
 def _build(src: _Source, nonfinite: str, folder: Path, fingerprint: str):
@@ -344,6 +420,7 @@ def _build(src: _Source, nonfinite: str, folder: Path, fingerprint: str):
     tmp = folder.with_name(folder.name + f".tmp-{uuid.uuid4().hex[:8]}")
     tmp.mkdir(parents=True)
     td.contiguous().memmap_(prefix=tmp / "rows")
+    (tmp / "manifest.json").write_text(json.dumps(_manifest(tmp / "rows")))
     torch.save(extra, tmp / "stats.pt")
     (tmp / "fingerprint.txt").write_text(fingerprint)
     if folder.exists():
