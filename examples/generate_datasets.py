@@ -27,6 +27,9 @@ def main() -> None:
     parser.add_argument("--root", default=None, help="data root (default $TORCHRL_BIES_DATA or ~/.cache/torchrl_bies)")
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args()
+    for name in ("num_steps", "num_envs"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
     envs = list(ENVS) if args.env == "all" else [args.env]
     levels = list(LEVELS) if args.level == "all" else [args.level]
     for env in envs:

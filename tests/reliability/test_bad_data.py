@@ -75,3 +75,28 @@ def test_minari_dataset_without_reference_scores_says_so(tmp_path, caplog):
                              progress=False)
     assert data.stats.ref_source == "d4rl (dataset has no reference scores)"
     assert "has no ref_min_score/ref_max_score" in caplog.text
+
+
+def test_minari_dataset_of_the_other_17_6_env_is_refused(tmp_path):
+    """walker2d and halfcheetah share their dims: the dataset's recorded env tells them apart."""
+    from torchrl_bies.data import OfflineDataError
+    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.data.minari_io import write_minari_dataset
+
+    root = tmp_path / "root"
+    episodes = collect_episodes("walker2d", RandomBehavior(), num_steps=100, seed=0, num_envs=2, progress=False)
+    write_minari_dataset("t/walker2d/x-v0", episodes, root / "minari", "walker2d", (0.0, 1.0))
+    with pytest.raises(OfflineDataError, match="recorded on Walker2d-v5, not HalfCheetah-v5: use env=walker2d"):
+        load_offline_data("halfcheetah", "medium", source="minari", dataset_id="t/walker2d/x-v0", root=root,
+                          progress=False)
+
+
+def test_generate_datasets_refuses_zero_envs(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "examples" / "generate_datasets.py"
+    proc = subprocess.run([sys.executable, str(script), "--num-envs", "0", "--root", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "--num-envs must be a positive integer, got 0" in proc.stderr

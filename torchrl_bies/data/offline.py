@@ -48,8 +48,8 @@ from torchrl_bies.data.d4rl import OfflineDataError, load_d4rl_replay, read_d4rl
 from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
 from torchrl_bies.data.minari_io import episodes_to_tensordict, minari_dataset_path, read_minari_dataset
 from torchrl_bies.checkpoint import file_lock
-from torchrl_bies.data.registry import (D4RL_REF_SCORES, action_bounds, check_dims, check_env, check_level,
-                                        normalized_score)
+from torchrl_bies.data.registry import (D4RL_REF_SCORES, ENVS, action_bounds, check_dims, check_env,
+                                        check_level, gym_id, normalized_score)
 from torchrl_bies.data.root import data_root
 
 log = logging.getLogger(__name__)
@@ -184,6 +184,19 @@ class _Source:
     ref_source: str
 
 
+def _check_env_spec(env: str, dataset_id: str, meta: dict) -> None:
+    """Refuses a Minari dataset recorded on another env (its ``env_spec`` id), which the dims alone cannot
+    tell for walker2d and halfcheetah (both 17 and 6)."""
+    try:
+        recorded = json.loads(meta.get("env_spec") or "{}").get("id")
+    except (TypeError, ValueError):
+        return
+    if recorded and recorded != gym_id(env):
+        mine = [name for name in ENVS if ENVS[name] == recorded]
+        raise OfflineDataError(f"Minari dataset {dataset_id!r} was recorded on {recorded}, not {gym_id(env)}"
+                               + (f": use env={mine[0]}" if mine else ""))
+
+
 def _reference_scores(env: str, dataset_id: str, ref) -> tuple[tuple[float, float], str]:
     """A Minari dataset's ``(ref_min_score, ref_max_score)``, or D4RL's for ``env`` with a warning when the
     metadata has none (``ref_source`` then says ``"d4rl (dataset has no reference scores)"``)."""
@@ -228,6 +241,7 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
                 raise OfflineDataError(f"Minari dataset {dataset_id!r} at {local} has a damaged "
                                        f"data/metadata.json ({err}); restore or delete the dataset") from err
             ref = (meta.get("ref_min_score"), meta.get("ref_max_score"))
+            _check_env_spec(env, dataset_id, meta)
             ref, ref_source = _reference_scores(env, dataset_id, ref)
             return _Source(dataset_id, local, lambda: _all_real(read_minari_dataset(local)), ref, ref_source)
         import minari
@@ -241,6 +255,8 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
                                    f"where there is network (minari download {dataset_id}) and copy it under "
                                    f"{data_root(root) / 'minari'}") from err
         meta = ds.storage.metadata
+        _check_env_spec(env, dataset_id, {"env_spec": json.dumps({"id": ds.spec.env_spec.id})}
+                        if getattr(getattr(ds, "spec", None), "env_spec", None) is not None else {})
         ref = (meta.get("ref_min_score"), meta.get("ref_max_score"))
         ref, ref_source = _reference_scores(env, dataset_id, ref)
         return _Source(dataset_id, Path(ds.storage.data_path),
