@@ -200,3 +200,10 @@ def test_sgd_step_is_a_common_ascent_direction(normalization):
     g_q, _, _ = objective_gradient(j_q[:n], j_q[n:], eps, 8, 0.1, normalization)
     sq = float(step @ step)
     assert float(step @ g_r) >= sq * (1 - 1e-4) and float(step @ g_q) >= sq * (1 - 1e-4)
+
+
+def test_a_step_that_makes_theta_non_finite_stops_the_run():
+    es = BiES(torch.zeros(4), BiESConfig(num_pairs=4, num_elites=2, sigma=0.1, lr=1e38, optimizer="sgd", seed=0))
+    x = es.ask()
+    with pytest.raises(FloatingPointError, match="non-finite at iteration 1"):
+        es.tell(-(x - 1e3).pow(2).sum(-1), None)

@@ -46,7 +46,8 @@ from torchrl.data.replay_buffers import RandomSampler
 
 from torchrl_bies.data.d4rl import OfflineDataError, load_d4rl_replay, read_d4rl_hdf5
 from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
-from torchrl_bies.data.minari_io import episodes_to_tensordict, minari_dataset_path, read_minari_dataset
+from torchrl_bies.data.minari_io import (_minari_root, episodes_to_tensordict, minari_dataset_path,
+                                        read_minari_dataset)
 from torchrl_bies.checkpoint import file_lock
 from torchrl_bies.data.registry import (D4RL_REF_SCORES, ENVS, action_bounds, check_dims, check_env,
                                         check_level, gym_id, normalized_score)
@@ -246,10 +247,11 @@ def _resolve(env, level, source, dataset_id, path, seed, num_steps, root, genera
             return _Source(dataset_id, local, lambda: _all_real(read_minari_dataset(local)), ref, ref_source)
         import minari
 
-        try:
-            ds = minari.load_dataset(dataset_id, download=True)
+        own = os.environ.get("MINARI_DATASETS_PATH") or str(data_root(root) / "minari")
+        try:  # the user's Minari root if set, else ours: nothing is written under ~/.minari
+            with _minari_root(Path(own)):
+                ds = minari.load_dataset(dataset_id, download=True)
         except Exception as err:  # noqa: BLE001 - network, unknown id
-            own = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
             raise OfflineDataError(f"Minari dataset {dataset_id!r} is in neither local Minari root ({local.parent.parent}"
                                    f", {own}) and could not be fetched ({type(err).__name__}: {err}); download it "
                                    f"where there is network (minari download {dataset_id}) and copy it under "
