@@ -33,7 +33,6 @@ from torchrl_bies.checkpoint import write_json
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
 from torchrl_bies.validation import ConfigError, validate_run_config
 from torchrl_bies.seeding import derive_seeds
-from torchrl_bies.trainers.hook import make_es_trainer
 from torchrl_bies.trainers.loop import ESLoop
 
 log = logging.getLogger(__name__)
@@ -58,6 +57,8 @@ def main(cfg: DictConfig) -> dict:
     t0 = time.perf_counter()
     data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress)
     times["data_s"] = time.perf_counter() - t0
+    log.info("data: %s, %d transitions, %d episodes (%.0f s)", data.dataset_id, len(data), data.stats.num_episodes,
+             times["data_s"])
 
     # Create the S-MDP (trained once per dataset, seed and model config; cached)
     t0 = time.perf_counter()
@@ -66,6 +67,9 @@ def main(cfg: DictConfig) -> dict:
     env = make_smdp_env(model, data, device=cfg.device, next_state=cfg.model.next_state, seed=smdp_seed,
                         uncertainty_members=cfg.model.uncertainty_members)
     times["smdp_s"] = time.perf_counter() - t0
+    log.info("S-MDP: %s, holdout MSE %.4f (mean over members) (%.0f s)",
+             "cached" if smdp_info["cache_hit"] else f"trained {smdp_info['epochs']} epochs",
+             sum(smdp_info["holdout_mse"]) / len(smdp_info["holdout_mse"]), times["smdp_s"])
 
     # Create the policy: behaviour cloning gives theta_0 (unless resuming or ablated)
     t0 = time.perf_counter()
@@ -91,18 +95,14 @@ def main(cfg: DictConfig) -> dict:
                                ref_scores=ref)
 
     loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
-                  objective=cfg.algo.objective, eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
+                  eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
                   log=lambda m, step: [logger.log_scalar(k, float(v), step=step) for k, v in m.items()],
-                  progress=cfg.progress, config_key=run_config_key(cfg), extra={"bc": bc_report})
-    trainer = make_es_trainer(loop, cfg.algo.iterations, progress=cfg.progress,
-                              save_trainer_file=run_dir / "trainer.pt") if cfg.algo.iterations > 0 else None
+                  progress=cfg.progress, config_key=run_config_key(cfg), extra={"bc": bc_report},
+                  name=cfg.algo.name)
 
-    # Train: the TorchRL trainer iterates populations; BiESHook tells the searcher
+    # Search: ask -> S-MDP rollouts -> tell, with real-env evaluations and a checkpoint every iteration
     t0 = time.perf_counter()
-    if cfg.algo.iterations > 0:
-        trainer.train()
-    else:  # algo=bc: evaluate theta_0 only
-        loop.run(0)
+    loop.run(cfg.algo.iterations)  # algo=bc: 0 iterations, θ₀ evaluated only
     history = loop.history
     times["es_s"] = time.perf_counter() - t0
 
@@ -132,6 +132,10 @@ def main(cfg: DictConfig) -> dict:
     if not math.isfinite(summary["final_score"]):  # a run that produced garbage must not look like a result
         raise SystemExit(f"error: the final score is not finite ({summary['final_score']}) after "
                          f"{summary['iterations']} iterations; see {run_dir / 'metrics.csv'}")
+    log.info("%s: final score %.1f ± %.1f from %.1f (%s), best %.1f, model return %.1f, α mean %.2f, IQR %.2f; %s",
+             cfg.algo.name, summary["final_score"], summary["final_score_std"], summary["initial_score"],
+             "BC" if cfg.algo.bc.enabled else "random θ₀", summary["best_score"], summary["model_return"],
+             summary["alpha_mean"], summary["alpha_iqr"], run_dir)
     rows = [("BC score" if cfg.algo.bc.enabled else "initial score", f"{summary['initial_score']:.1f}"),
             ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
             ("best score", f"{summary['best_score']:.1f}"),

@@ -10,6 +10,8 @@ Example:
 """
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 from omegaconf import DictConfig, OmegaConf
 
@@ -130,6 +132,10 @@ def make_policy(cfg: DictConfig, data: OfflineData):
                      obs_mean=data.stats.obs_mean, obs_var=data.stats.obs_var)
 
 
+#: ``algo.objective`` -> the evaluation entries BiES is told (bi: BiES; penalized: ES w/p, Eq. 2)
+OBJECTIVES = {"bi": ("J_r", "J_q"), "penalized": ("J_pen",)}
+
+
 def make_searcher(cfg: DictConfig, theta0, seed: int):
     """The searcher of ``cfg.algo``: BiES (and its ablations) or COMO-CMA-ES."""
     from torchrl_bies.es.core import BiES, BiESConfig
@@ -141,9 +147,10 @@ def make_searcher(cfg: DictConfig, theta0, seed: int):
     if cfg.searcher != "bies":
         raise ValueError(f"unknown searcher {cfg.searcher!r}; valid choices: bies, como_cma_es")
 
-    return BiES(theta0, BiESConfig(num_pairs=cfg.num_pairs, num_elites=cfg.num_elites, sigma=cfg.sigma, lr=cfg.lr,
-                                   optimizer=cfg.optimizer, alpha=cfg.alpha,
-                                   grad_normalization=cfg.grad_normalization, seed=seed))
+    if cfg.objective not in OBJECTIVES:
+        raise ValueError(f"unknown objective {cfg.objective!r}; valid choices: {', '.join(OBJECTIVES)}")
+    fields = {f.name for f in dataclasses.fields(BiESConfig)} - {"seed"}
+    return BiES(theta0, BiESConfig(**{k: cfg[k] for k in fields}, seed=seed), objectives=OBJECTIVES[cfg.objective])
 
 
 def make_problem(cfg: DictConfig, env, policy):

@@ -61,7 +61,9 @@ class ComoConfig:
 
 
 class ComoCMAES:
-    """Multi-objective CMA-ES over a flat parameter vector, with BiES's ask/tell surface."""
+    """Multi-objective CMA-ES over a flat parameter vector (a :class:`~torchrl_bies.es.searcher.Searcher`)."""
+
+    objectives = ("J_r", "J_q")
 
     def __init__(self, theta0: torch.Tensor, cfg: ComoConfig | None = None):
         self.cfg = cfg or ComoConfig()

@@ -186,9 +186,15 @@ class BiES:
     Args:
         theta0: initial parameters ``[d]`` (e.g. the behaviour-cloned policy's).
         cfg: hyperparameters.
+        objectives: the evaluation entries :meth:`tell` takes (a :class:`~torchrl_bies.es.searcher.Searcher`):
+            ``("J_r", "J_q")`` for BiES, ``("J_pen",)`` for single-objective ES w/p.
     """
 
-    def __init__(self, theta0: torch.Tensor, cfg: BiESConfig | None = None):
+    def __init__(self, theta0: torch.Tensor, cfg: BiESConfig | None = None,
+                 objectives: tuple[str, ...] = ("J_r", "J_q")):
+        if not 1 <= len(objectives) <= 2:
+            raise ValueError(f"BiES takes one or two objectives, got {objectives!r}")
+        self.objectives = tuple(objectives)
         self.cfg = cfg or BiESConfig()
         self._theta = torch.nn.Parameter(theta0.detach().clone().float())
         if self.cfg.optimizer == "adam":
@@ -220,7 +226,11 @@ class BiES:
         return objective_gradient(j[:n], j[n:], self._eps, self.cfg.num_elites, self.cfg.sigma,
                                   self.cfg.grad_normalization)
 
-    def tell(self, j_r: torch.Tensor, j_q: torch.Tensor | None) -> dict:
+    def front(self) -> None:
+        """BiES follows one point: no front."""
+        return None
+
+    def tell(self, j_r: torch.Tensor, j_q: torch.Tensor | None = None) -> dict:
         """Updates θ from the candidates' objectives (order of :meth:`ask`); returns iteration statistics.
 
         ``−inf`` marks a diverged candidate (worst rank); NaN or ``+inf`` raise ``ValueError``.

@@ -13,12 +13,14 @@ Example:
     >>> loop = ESLoop(searcher, problem, policy, evaluate=lambda p: evaluate_policy("hopper", p),
     ...               run_dir="run", score=data.stats.normalized_score)  # doctest: +SKIP
     >>> history = loop.run(iterations=100)  # doctest: +SKIP
+    >>> row = loop.step()  # or one iteration at a time (ask, evaluate, tell, record)  # doctest: +SKIP
 """
 from __future__ import annotations
 
 import csv
 import logging
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Callable
@@ -27,15 +29,13 @@ import torch
 from tqdm.auto import tqdm
 
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint
-from torchrl_bies.es.core import BiES
 from torchrl_bies.es.problem import SMDPProblem
+from torchrl_bies.es.searcher import Searcher
 from torchrl_bies.policies.mlp import MLPPolicy
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ESLoop", "OBJECTIVES", "CSV_FIELDS"]
-
-OBJECTIVES = ("bi", "penalized")
+__all__ = ["ESLoop", "CSV_FIELDS"]
 CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "grad_r_norm", "grad_q_norm",
               "grad_cos", "g_r_norm", "g_q_norm", "sigma_R_r", "sigma_R_q", "kappa_r", "kappa_q", "diverged",
               "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
@@ -46,30 +46,28 @@ class ESLoop:
     """Runs an ask/tell searcher on an S-MDP problem with checkpoints.
 
     Args:
-        searcher: the ES searcher (``ask``/``tell``/``state_dict``).
+        searcher: the searcher (:class:`~torchrl_bies.es.searcher.Searcher`).
         problem: evaluates candidate populations.
         policy: the architecture θ belongs to (evaluated in the real env).
         evaluate: ``policy -> {"returns", "score_mean", "score_std", ...}`` in the real env.
         run_dir: where ``checkpoint.pt`` and ``metrics.csv`` go.
         score: return -> normalised score.
-        objective: ``bi`` (BiES: tell(J_r, J_q)) or ``penalized`` (ES w/p: tell(J_pen, None)).
         eval_every: real-env evaluation period in iterations.
         cloud_every: population-cloud record period in iterations.
         log: ``(metrics: dict, step: int) -> None`` (e.g. a TorchRL logger), called every iteration.
-        progress: show a tqdm bar.
+        progress: show a tqdm bar (on a terminal; written to a file, one log line per ~5 % instead).
+        name: the run's name on the bar and in the log lines (e.g. the algo).
         config_key: identifies the run's configuration; a checkpoint written under another key is
             refused instead of silently continued.
         extra: run facts to keep across resumptions (e.g. the behaviour-cloning report).
     """
 
-    def __init__(self, searcher: BiES, problem: SMDPProblem, policy: MLPPolicy, evaluate: Callable,
-                 run_dir: str | Path, score: Callable, objective: str = "bi", eval_every: int = 10,
-                 cloud_every: int = 10, log: Callable | None = None, progress: bool = True,
-                 config_key: str | None = None, extra: dict | None = None):
-        if objective not in OBJECTIVES:
-            raise ValueError(f"unknown objective {objective!r}; valid choices: {', '.join(OBJECTIVES)}")
+    def __init__(self, searcher: Searcher, problem: SMDPProblem, policy: MLPPolicy, evaluate: Callable,
+                 run_dir: str | Path, score: Callable, eval_every: int = 10, cloud_every: int = 10,
+                 log: Callable | None = None, progress: bool = True, config_key: str | None = None,
+                 extra: dict | None = None, name: str = "BiES"):
         self.searcher, self.problem, self.policy = searcher, problem, policy
-        self.evaluate_real, self.score, self.objective = evaluate, score, objective
+        self.evaluate_real, self.score, self.name = evaluate, score, name
         self.eval_every, self.cloud_every = eval_every, cloud_every
         self.log, self.progress = log, progress
         self.run_dir = Path(run_dir)
@@ -128,22 +126,26 @@ class ESLoop:
 
         Each yielded population must be passed to :meth:`tell` before the next one is drawn.
         """
+        self._begin(iterations)
+        while self.searcher.iteration < iterations:
+            yield self._ask_evaluate()
+
+    def _begin(self, iterations: int) -> None:
+        """Resumes (once), evaluates θ₀ (once) and sets the run's length."""
         self.resume()
         if self.initial_eval is None:
             self.initial_eval = self._real_eval(self.searcher.theta)
         self._iterations = iterations
-        while self.searcher.iteration < iterations:
-            self._t0 = time.perf_counter()
-            candidates = self.searcher.ask()
-            yield candidates, self.problem.evaluate(candidates)
+
+    def _ask_evaluate(self):
+        self._t0 = time.perf_counter()
+        candidates = self.searcher.ask()
+        return candidates, self.problem.evaluate(candidates)
 
     def tell(self, out: dict) -> dict:
         """Updates θ from a population's objectives, evaluates, records, checkpoints; returns the row."""
         it, iterations = self.searcher.iteration, self._iterations
-        if self.objective == "bi":
-            info = self.searcher.tell(out["J_r"], out["J_q"])
-        else:
-            info = self.searcher.tell(out["J_pen"], None)
+        info = self.searcher.tell(*(out[k] for k in self.searcher.objectives))
         theta = self.searcher.theta
         model = self._model_eval(theta)
         row = {k: info.get(k) for k in CSV_FIELDS if k in info}
@@ -157,8 +159,8 @@ class ESLoop:
         if it % self.cloud_every == 0 or it + 1 == iterations:
             cloud = {"iteration": it + 1, "J_r": out["J_r"].tolist(), "J_q": out["J_q"].tolist(),
                      "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]}
-            if hasattr(self.searcher, "front"):  # multi-objective searchers: their current front
-                front = self.searcher.front()
+            front = self.searcher.front()  # multi-objective searchers: their current front
+            if front is not None:
                 cloud.update(front_J_r=front["J_r"].tolist(), front_J_q=front["J_q"].tolist())
             self.clouds.append(cloud)
         self.elapsed += time.perf_counter() - self._t0
@@ -170,19 +172,38 @@ class ESLoop:
             self.log({k: v for k, v in row.items() if v is not None}, it + 1)
         return row
 
+    def step(self, iterations: int) -> dict:
+        """One iteration of a run of ``iterations``: ask, evaluate in the S-MDP, tell, evaluate, record,
+        checkpoint. Returns the iteration's metrics row."""
+        self._begin(iterations)
+        if self.searcher.iteration >= iterations:
+            raise RuntimeError(f"the run already has {self.searcher.iteration} of {iterations} iterations")
+        return self.tell(self._ask_evaluate()[1])
+
     def run(self, iterations: int) -> list[dict]:
-        """Runs (or continues) until ``iterations`` iterations are done, without a TorchRL Trainer."""
-        bar = None
-        for _, out in self.populations(iterations):
-            if bar is None:
-                bar = tqdm(total=iterations, initial=self.searcher.iteration, disable=not self.progress,
-                           desc="BiES", unit="it")
-            row = self.tell(out)
-            bar.update(1)
-            bar.set_postfix(alpha=f"{row['alpha']:.2f}", model=f"{row['model_score']:.1f}",
-                            real="-" if row["eval_score"] is None else f"{row['eval_score']:.1f}")
-        if bar is not None:
-            bar.close()
+        """Runs (or continues) until ``iterations`` iterations are done; returns the history.
+
+        The progress bar shows iterations with α, the model score of θ and the last real score; when
+        stderr is not a terminal (nohup, Slurm), the same appears as one log line per ~5 % of the run
+        instead of carriage-return frames."""
+        self._begin(iterations)
+        tty = self.progress and sys.stderr.isatty()
+        bar = tqdm(total=iterations, initial=min(self.searcher.iteration, iterations), disable=not tty,
+                   desc=self.name, unit="it", dynamic_ncols=True)
+        every = max(1, iterations // 20)
+        try:
+            while self.searcher.iteration < iterations:
+                row = self.step(iterations)
+                stats = {"α": f"{row['alpha']:.2f}" if row.get("alpha") is not None else "-",
+                         "model": f"{row['model_score']:.1f}",
+                         "real": "-" if row["eval_score"] is None else f"{row['eval_score']:.1f}"}
+                bar.update(1)
+                bar.set_postfix(stats)
+                if self.progress and not tty and (row["iteration"] % every == 0 or row["iteration"] == iterations):
+                    log.info("%s iteration %d/%d: %s (%.0f s)", self.name, row["iteration"], iterations,
+                             ", ".join(f"{k} {v}" for k, v in stats.items()), row["wall_time_s"])
+        finally:
+            bar.close()  # before anything else is printed: no summary glued to the bar's line
         return self.history
 
     def _write_csv(self) -> None:
