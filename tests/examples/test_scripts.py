@@ -187,3 +187,18 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     assert (sweep / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").is_file()
     third = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert "runs: 2 jobs, 2 already done" in third.stdout
+
+
+def test_console_output_reads_well(root, tmp_path):
+    """progress=true written to a pipe: no carriage-return bar frames from the search, the summary table's
+    lines start at the start of a line, and bies.log records every stage and the result."""
+    run_dir = tmp_path / "console"
+    proc = _run([str(REPO / "examples" / "bies.py"), *[a for a in TINY_BIES if a != "progress=false"],
+                 "progress=true", f"hydra.run.dir={run_dir}"], root, tmp_path)
+    out = proc.stdout
+    table = [line for line in out.splitlines() if line.startswith(("BC score", "final score", "best score"))]
+    assert len(table) == 3, out[-2000:]
+    assert not any("it/s" in line and "score" in line for line in (out + proc.stderr).splitlines())
+    log_text = (run_dir / "bies.log").read_text()
+    for stage in ("data: ", "S-MDP: ", "behaviour cloning: held-out MSE", "iteration 4/4", "final score"):
+        assert stage in log_text, (stage, log_text)
