@@ -239,7 +239,8 @@ class BiES:
             raise RuntimeError("tell() before ask()")
         j_r, diverged_r = worst_for_nonfinite(j_r.to(self._theta.device, torch.float32), "J_r")
         g_r, top_r, st_r = self._objective_gradient(j_r)
-        info = {"iteration": self.iteration, "J_r_mean": float(j_r.mean()), "J_r_max": float(j_r.max()),
+        first = self.objectives[0]  # "J_r" for BiES, "J_pen" for ES w/p: columns named for what they hold
+        info = {"iteration": self.iteration, f"{first}_mean": float(j_r.mean()), f"{first}_max": float(j_r.max()),
                 "grad_r_norm": float(st_r["raw_norm"]), "g_r_norm": float(g_r.norm()),
                 "sigma_R_r": float(st_r["sigma_R"]), "kappa_r": float(st_r["kappa"]), "diverged": diverged_r,
                 "elites_r": top_r.tolist()}

@@ -36,7 +36,8 @@ from torchrl_bies.policies.mlp import MLPPolicy
 log = logging.getLogger(__name__)
 
 __all__ = ["ESLoop", "CSV_FIELDS"]
-CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "grad_r_norm", "grad_q_norm",
+CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "J_pen_mean", "J_pen_max",
+              "grad_r_norm", "grad_q_norm",
               "grad_cos", "g_r_norm", "g_q_norm", "sigma_R_r", "sigma_R_q", "kappa_r", "kappa_q", "diverged",
               "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
               "eval_score_std", "front_size", "hypervolume", "wall_time_s"]
@@ -146,6 +147,10 @@ class ESLoop:
         """Updates θ from a population's objectives, evaluates, records, checkpoints; returns the row."""
         it, iterations = self.searcher.iteration, self._iterations
         info = self.searcher.tell(*(out[k] for k in self.searcher.objectives))
+        for key in ("J_r", "J_q"):  # the population's model return and J^q, whatever the searcher was told
+            finite = out[key][torch.isfinite(out[key])]
+            if f"{key}_mean" not in info and finite.numel():
+                info.update({f"{key}_mean": float(finite.mean()), f"{key}_max": float(finite.max())})
         theta = self.searcher.theta
         model = self._model_eval(theta)
         row = {k: info.get(k) for k in CSV_FIELDS if k in info}
