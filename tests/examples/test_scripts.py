@@ -202,3 +202,13 @@ def test_console_output_reads_well(root, tmp_path):
     log_text = (run_dir / "bies.log").read_text()
     for stage in ("data: ", "S-MDP: ", "behaviour cloning: held-out MSE", "iteration 4/4", "final score"):
         assert stage in log_text, (stage, log_text)
+
+
+def test_readme_library_snippet_runs_as_pasted(root, tmp_path):
+    """The README's Python block, pasted into a script (worker processes and all)."""
+    text = (REPO / "README.md").read_text()
+    block = text.split("## The library", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    script = tmp_path / "snippet.py"
+    script.write_text(block)
+    proc = _run([str(script)], root, tmp_path)
+    assert "tensor(" in proc.stdout
