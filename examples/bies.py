@@ -119,7 +119,8 @@ def main(cfg: DictConfig) -> dict:
     last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
     summary = {
         "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name, "seed": cfg.seed,
-        "dataset": data.dataset_id, "ref_source": data.stats.ref_source, "initial_score": start["score_mean"],
+        "dataset": data.dataset_id, "ref_source": data.stats.ref_source,
+        "dataset_score": float(data.stats.normalized_score(data.stats.episode_returns.mean())), "initial_score": start["score_mean"],
         "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,
         "final_score": evals[-1][0], "final_score_std": evals[-1][1], "best_score": max(e[0] for e in evals),
         "model_return": last["model_return"], "model_score": last["model_score"],

@@ -15,8 +15,8 @@ import argparse
 import csv
 from pathlib import Path
 
-from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, plot_model_accuracy,
-                                            plot_task_curves, results_table)
+from torchrl_bies.evaluation.results import (PAPER_TABLES, alpha_table, collect_runs, details_table, paper_table,
+                                            plot_model_accuracy, plot_task_curves, results_table)
 
 
 def main() -> None:
@@ -25,6 +25,8 @@ def main() -> None:
     parser.add_argument("--out", default="results", help="output prefix")
     parser.add_argument("--preamble", default=None,
                         help="a Markdown file put before the tables (title, commands, budgets)")
+    parser.add_argument("--paper-tables", action="store_true",
+                        help="also write the paper's Tables 2-4 layout (every task row, '– (0)' where runs are missing)")
     parser.add_argument("--figure2", default="bies,bies_paper,es_wp",
                         help="comma-separated methods of the E/M/A plot (paper's Figure 2), per task")
     args = parser.parse_args()
@@ -50,6 +52,11 @@ def main() -> None:
         "Learning curves: real-environment score against training progress, mean ± std over seeds "
         "(BC as its level); then the paper's Figure 2 per task: E (real score), M (model score of θ) and "
         "A = 1 − |M − E| / |E| on the returns, at each evaluation.\n\n" + images + "\n")
+    if args.paper_tables:
+        tables = "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds).\n\n"
+                               + paper_table(runs, tasks, methods) for title, (tasks, methods) in PAPER_TABLES.items())
+        out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
+                                          + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:
         csv.writer(f).writerows(rows)
     print(md)

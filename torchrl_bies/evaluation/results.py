@@ -19,7 +19,8 @@ from collections import defaultdict
 from pathlib import Path
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
-           "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR"]
+           "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
+           "ADAPTIVE_IQR"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -287,3 +288,50 @@ def plot_model_accuracy(runs: list[dict], env: str, level: str, methods, path: s
     axes[0].legend()
     fig.suptitle(f"{env}-{level}: real return (E), model return (M) and the model's accuracy (A)")
     return save_figure(fig, path)
+
+
+_ENVS3 = ("halfcheetah", "hopper", "walker2d")
+#: the paper's tables: ``title -> (tasks as (env, level), methods)``
+PAPER_TABLES = {
+    "Table 2: the 12 D4RL-style tasks": (
+        [(e, lv) for lv in ("random", "medium", "medium-replay", "medium-expert") for e in _ENVS3],
+        ["bc", "bies", "es_wp", "bies_no_bc", "como_cma_es", "mopo"]),
+    "Table 3: BiES vs ES w/p on hopper and walker2d": (
+        [(e, lv) for e in ("hopper", "walker2d") for lv in ("random", "medium", "medium-replay", "medium-expert",
+                                                              "mixed")], ["bies", "es_wp"]),
+    "Table 4: BC initialisation, with vs without": (
+        [(e, lv) for lv in ("random", "medium", "medium-replay", "medium-expert", "mixed") for e in _ENVS3],
+        ["bies", "bies_no_bc"]),
+}
+
+
+def paper_table(runs: list[dict], tasks, methods) -> str:
+    """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
+    dataset it used and its behaviour score, then one column per method, each cell ``mean ± std (n)``
+    of the final normalised score; ``– (0)`` where a cell has no run yet, so no cell is dropped silently.
+
+    >>> print(paper_table([{"env": "hopper", "level": "medium", "algo": "bies", "final_score": 50.0,
+    ...                     "dataset": "d/hopper/medium-v0", "dataset_score": 45.1}],
+    ...                   [("hopper", "medium"), ("hopper", "random")], ["bies"]))
+    | task | dataset | behaviour score | bies |
+    |---|---|---:|---:|
+    | hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 ± 0.0 (1) |
+    | hopper-random | – | – | – (0) |
+    """
+    md = ["| task | dataset | behaviour score | " + " | ".join(methods) + " |",
+          "|---|---|---:|" + "---:|" * len(methods)]
+    for env, level in tasks:
+        rs = [r for r in runs if (r["env"], r["level"]) == (env, level)]
+        datasets = sorted({r.get("dataset") for r in rs if r.get("dataset")})
+        scores = [float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None]
+        cells = []
+        for m in methods:
+            vals = [float(r["final_score"]) for r in rs if r["algo"] == m]
+            if vals:
+                mean, std = _mean_std(vals)
+                cells.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
+            else:
+                cells.append("– (0)")
+        md.append(f"| {env}-{level} | {', '.join(datasets) or '–'} | "
+                  f"{f'{scores[0]:.1f}' if scores else '–'} | " + " | ".join(cells) + " |")
+    return "\n".join(md)
