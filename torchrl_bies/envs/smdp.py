@@ -64,13 +64,13 @@ MEMBER_SETS = ("all", "elites")
 
 
 class SMDPWorldModel(nn.Module):
-    """The S-MDP transition on tensors: ``(s, a) -> (s', r̂, q, u, terminated)`` for a batch.
+    """The S-MDP transition on tensors: ``(s, a) -> (s', r̂, q, terminated, u)`` for a batch (always five).
 
     Args:
         ensemble: the trained :class:`GaussianEnsemble`.
         termination_fn: ``fn(obs, action, next_obs) -> [..., 1] bool``.
         next_state: ``"sample"`` (a random elite's Gaussian per row) or ``"mean"`` (elite mean).
-        penalty: also return MOPO's ``u``.
+        penalty: kept for the env's spec (whether it emits ``u``); ``u`` is always computed and returned.
     """
 
     def __init__(self, ensemble: GaussianEnsemble, termination_fn: Callable, next_state: str = "sample",
@@ -145,11 +145,8 @@ class SMDPWorldModel(nn.Module):
             signals = signals.new_zeros(B_all, 3).index_copy_(0, rows, signals)
             terminated = terminated.new_ones(B_all, 1).index_copy_(0, rows, terminated)
         reward, q, u = signals.unbind(-1)
-        out = [next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1),
-               q.reshape(*batch_shape, 1), terminated.reshape(*batch_shape, 1)]
-        if self.penalty:
-            out.append(u.reshape(*batch_shape, 1))
-        return tuple(out)
+        return (next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1), q.reshape(*batch_shape, 1),
+                terminated.reshape(*batch_shape, 1), u.reshape(*batch_shape, 1))
 
 
 class SMDPEnv(ModelBasedEnvBase):
@@ -222,7 +219,7 @@ class SMDPEnv(ModelBasedEnvBase):
         if max_steps is not None and not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
         world = SMDPWorldModel(ensemble, termination_fn, next_state, penalty, uncertainty_members)
-        out_keys = [STATE_KEY, "reward", q_key, "terminated"] + ([u_key] if penalty else [])
+        out_keys = [STATE_KEY, "reward", q_key, "terminated", u_key]
         module = TensorDictModule(world, in_keys=[STATE_KEY, "action"], out_keys=out_keys)
         super().__init__(module, device=device, batch_size=torch.Size(batch_size or []))
         self.q_key, self.u_key, self.penalty, self.max_steps = q_key, u_key, penalty, max_steps
@@ -276,6 +273,12 @@ class SMDPEnv(ModelBasedEnvBase):
         self._generator.set_state(state["transition"])
         self._reset_generator.set_state(state["reset"])
 
+    def sample_start_states(self, *shape: int) -> torch.Tensor:
+        """``[*shape, obs]`` states drawn uniformly from ρ₀ with the env's start-state generator (the one
+        resets use: reproducible with ``seed``, independent of the transition noise)."""
+        idx = torch.randint(self.init_states.shape[0], shape, device=self.device, generator=self._reset_generator)
+        return self.init_states[idx]
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         out = self.world(tensordict.get(STATE_KEY), tensordict.get("action"))
         nxt, reward, q, terminated = out[:4]
@@ -301,8 +304,7 @@ class SMDPEnv(ModelBasedEnvBase):
         if START_KEY in keys:
             obs = tensordict.get(START_KEY).to(self.device, torch.float32).reshape(*batch, -1)
         else:
-            idx = torch.randint(self.init_states.shape[0], (n,), device=self.device, generator=self._reset_generator)
-            obs = self.init_states[idx].reshape(*batch, -1)
+            obs = self.sample_start_states(n).reshape(*batch, -1)
         mask = None
         if "_reset" in keys and STATE_KEY in keys:  # partial reset: the other rows carry on
             mask = tensordict.get("_reset").reshape(*batch, 1).to(self.device)

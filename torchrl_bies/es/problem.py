@@ -109,10 +109,7 @@ class SMDPProblem:
 
     def start_states(self, num_pairs: int) -> torch.Tensor:
         """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates."""
-        init = self.env.init_states
-        idx = torch.randint(init.shape[0], (num_pairs, self.num_starts), device=init.device,
-                            generator=self.env._reset_generator)
-        starts = init[idx]
+        starts = self.env.sample_start_states(num_pairs, self.num_starts)
         return torch.cat([starts, starts])
 
     @torch.inference_mode()
@@ -156,8 +153,7 @@ class SMDPProblem:
         rs, qs, us, alives = [], [], [], []
         for t in range(self.horizon):
             out = self._step(theta, s.reshape(P, M, -1), rows)
-            nxt, r, q, term = out[:4]
-            u = out[4] if len(out) > 4 else torch.zeros_like(r)
+            nxt, r, q, term, u = out
             rs.append(r.squeeze(-1)); qs.append(q.squeeze(-1)); us.append(u.squeeze(-1))
             alives.append(alive)
             alive = alive & ~term.squeeze(-1)
