@@ -1,0 +1,130 @@
+"""Our S-MDP step side by side with the field's reference rollout step (OfflineRL-Kit's MOPO dynamics).
+
+    python benchmarks/peer.py /path/to/OfflineRL-Kit [--threads 1] [--rows 64 512 4096]
+
+OfflineRL-Kit (https://github.com/yihaosun1124/OfflineRL-Kit, MIT) is imported from the checkout you
+pass, for this benchmark only; the project never imports or copies it. One step, both sides:
+a 2×64 tanh policy on the states, then the 7-member 4×200 Gaussian ensemble at hopper's sizes
+(11 + 3 → 12), a random elite's sample per row, MOPO's penalty and hopper's termination.
+
+- peer: ``policy(torch(obs)).numpy()`` then ``EnsembleDynamics.step(obs, act)`` (NumPy in and out,
+  its scaler, penalty ``aleatoric``), as its MOPO rollouts do;
+- ours: the policy and :class:`~torchrl_bies.envs.smdp.SMDPWorldModel` on tensors (``q`` and ``u``
+  included), as :class:`~torchrl_bies.es.problem.SMDPProblem` steps.
+
+Timings alternate ours/peer within each repeat, so machine load hits both alike; the table shows
+medians of ``--repeats`` repeats of ``--steps`` steps and the ratio peer / ours.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from torchrl_bies.envs.smdp import SMDPWorldModel  # noqa: E402
+from torchrl_bies.models.ensemble import GaussianEnsemble  # noqa: E402
+from torchrl_bies.models.termination import hopper  # noqa: E402
+from torchrl_bies.runtime import flush_denormals  # noqa: E402
+
+OBS, ACT = 11, 3
+WEIGHT_DECAY = (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4)
+
+
+def import_peer(path: Path):
+    """OfflineRL-Kit's ensemble dynamics from a checkout (its package imports old ``gym`` for an oracle
+    model we do not use: a stub module stands in for it)."""
+    if not (path / "offlinerlkit").is_dir():
+        raise SystemExit(f"error: {path} is not an OfflineRL-Kit checkout (no offlinerlkit/ folder)")
+    for name in ("gym", "gym.envs", "gym.envs.mujoco"):
+        sys.modules.setdefault(name, types.ModuleType(name))
+    sys.modules["gym.envs.mujoco"].mujoco_env = types.SimpleNamespace(MujocoEnv=object)
+    sys.path.insert(0, str(path))
+    from offlinerlkit.dynamics.ensemble_dynamics import EnsembleDynamics
+    from offlinerlkit.modules.dynamics_module import EnsembleDynamicsModel
+    from offlinerlkit.utils.scaler import StandardScaler
+    from offlinerlkit.utils.termination_fns import termination_fn_hopper
+
+    model = EnsembleDynamicsModel(OBS, ACT, [200] * 4, num_ensemble=7, num_elites=5, weight_decays=list(WEIGHT_DECAY))
+    scaler = StandardScaler()
+    scaler.fit(np.random.default_rng(0).normal(size=(1000, OBS + ACT)))
+    return EnsembleDynamics(model, torch.optim.Adam(model.parameters()), scaler, termination_fn_hopper,
+                            penalty_coef=1.0, uncertainty_mode="aleatoric")
+
+
+def policy_net() -> torch.nn.Module:
+    torch.manual_seed(0)
+    return torch.nn.Sequential(torch.nn.Linear(OBS, 64), torch.nn.Tanh(), torch.nn.Linear(64, 64), torch.nn.Tanh(),
+                               torch.nn.Linear(64, ACT), torch.nn.Tanh())
+
+
+def states(rows: int) -> np.ndarray:
+    s = np.random.default_rng(1).normal(scale=0.05, size=(rows, OBS)).astype(np.float32)
+    s[:, 0] = 1.25
+    return s
+
+
+def time_ours(world, policy, s0: torch.Tensor, steps: int) -> float:
+    s = s0.clone()
+    t0 = time.perf_counter()
+    with torch.inference_mode():
+        for _ in range(steps):
+            a = policy(s)
+            nxt, r, q, term, u = world(s, a)
+            s = torch.where(term, s0, nxt)  # fallen rows restart: the batch stays full
+    return (time.perf_counter() - t0) / steps
+
+
+def time_peer(dynamics, policy, s0: np.ndarray, steps: int) -> float:
+    s = s0.copy()
+    t0 = time.perf_counter()
+    with torch.no_grad():
+        for _ in range(steps):
+            a = policy(torch.as_tensor(s)).numpy()
+            nxt, r, term, info = dynamics.step(s, a)
+            s = np.where(term, s0, nxt).astype(np.float32)
+    return (time.perf_counter() - t0) / steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("peer", type=Path, help="an OfflineRL-Kit checkout")
+    parser.add_argument("--rows", type=int, nargs="+", default=[64, 512, 4096])
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=7)
+    args = parser.parse_args()
+    flush_denormals()
+    torch.set_num_threads(args.threads)
+    dynamics = import_peer(args.peer.resolve())
+    ensemble = GaussianEnsemble(OBS, ACT, num_members=7, num_elites=5, hidden=(200,) * 4, weight_decay=WEIGHT_DECAY)
+    world = SMDPWorldModel(ensemble.eval(), hopper)
+    world.generator = torch.Generator().manual_seed(0)
+    policy = policy_net()
+    np.random.seed(0)
+    print(f"one S-MDP step (policy + ensemble + r, q, u, termination), {args.threads} thread(s), median of "
+          f"{args.repeats} × {args.steps} steps")
+    print("| rows | ours [ms] | OfflineRL-Kit [ms] | OfflineRL-Kit / ours |")
+    print("|---:|---:|---:|---:|")
+    for rows in args.rows:
+        s_np = states(rows)
+        s_t = torch.as_tensor(s_np)
+        time_ours(world, policy, s_t, 2), time_peer(dynamics, policy, s_np, 2)  # warm-up
+        ours, peer = [], []
+        for _ in range(args.repeats):
+            ours.append(time_ours(world, policy, s_t, args.steps))
+            peer.append(time_peer(dynamics, policy, s_np, args.steps))
+        o, p = statistics.median(ours), statistics.median(peer)
+        print(f"| {rows} | {1e3 * o:.2f} | {1e3 * p:.2f} | {p / o:.2f}× |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
