@@ -5,6 +5,7 @@ Example:
 """
 from __future__ import annotations
 
+import math
 import statistics
 from pathlib import Path
 
@@ -69,7 +70,8 @@ def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "")
         ax.scatter([c["theta_J_r"]], [c["theta_J_q"]], s=60, color=colour, marker="*", edgecolor="k",
                    linewidth=0.5, label=f"θ at iteration {c['iteration']}" if k in (0, len(clouds) - 1) else None)
     ax.set_xlabel("J^r (model return)")
-    linthresh = q_axis_linthresh([v for c in clouds for v in (*c["J_q"], *c.get("front_J_q", ()), c["theta_J_q"])])
+    linthresh = q_axis_linthresh([v for c in clouds for v in (*c["J_q"], *c.get("front_J_q", ()), c["theta_J_q"])
+                                  if math.isfinite(v)])  # diverged candidates (-inf) are not drawn
     if linthresh is None:
         ax.set_ylabel("J^q (uncertainty, higher is more certain)")
     else:  # a few off-data candidates would squash the cloud and the front into a line at 0
@@ -77,7 +79,11 @@ def plot_population_cloud(clouds: list[dict], path: str | Path, title: str = "")
         ax.set_ylabel("J^q (uncertainty, higher is more certain; symlog)")
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(loc="best", fontsize="small")
+    if clouds:  # the colour of a point is its iteration
+        iters = [c["iteration"] for c in clouds]
+        bar = fig.colorbar(plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(min(iters), max(iters) + 1e-9)), ax=ax)
+        bar.set_label("iteration")
     return save_figure(fig, path)
 
 

@@ -173,7 +173,7 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []
     for level, env in sorted({(r["level"], r["env"]) for r in runs}):
-        fig, ax = plt.subplots(figsize=(7, 4.5))
+        fig, ax = plt.subplots(figsize=(9, 4.5))
         for m in _methods(runs):
             curves = [r["curve"] for r in runs if (r["level"], r["env"], r["algo"]) == (level, env, m) and r["curve"]]
             if not curves:
@@ -188,11 +188,11 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
             mean, std = curve_mean_std(curves, grid)
             ax.plot(grid, mean, label=f"{m} ({len(curves)})")
             ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
-        ax.set_xlabel("training progress (fraction of iterations / epochs)")
+        ax.set_xlabel("training progress (ES: fraction of the iterations; MOPO: of the SAC epochs)")
         ax.set_ylabel("normalised score")
         ax.set_title(f"{env}-{level}")
         ax.grid(alpha=0.3)
-        ax.legend()
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")  # beside the data, never over it
         fig.tight_layout()
         path = out_dir / f"{env}-{level}.png"
         fig.savefig(path, dpi=110)
