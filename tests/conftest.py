@@ -12,6 +12,7 @@ def _data_root(tmp_path_factory):
     root = tmp_path_factory.mktemp("data_root")
     old = os.environ.get("TORCHRL_BIES_DATA")
     os.environ["TORCHRL_BIES_DATA"] = str(root)
+    os.environ["TORCHRL_BIES_MODEL_STORE"] = "none"  # tests train their own S-MDPs, never load shipped ones
     yield root
     if old is None:
         os.environ.pop("TORCHRL_BIES_DATA", None)

@@ -31,7 +31,7 @@ from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
 from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
-           "STORE_ENV_VAR"]
+           "model_stores", "STORE_ENV_VAR", "SHIPPED_STORE"]
 
 #: read-only folders of trained ensembles (``os.pathsep``-separated), laid out like ``<data root>/models``
 #: (e.g. a checkout's ``artifacts/smdp``): searched after the cache, so a shipped S-MDP is never retrained
@@ -57,12 +57,26 @@ def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg:
     return data_root(root) / "models" / f"{name}-seed{train_cfg.seed}-{digest}" / "ensemble.pt"
 
 
+#: the trained S-MDPs a source checkout ships (``artifacts/smdp``), searched after ``$TORCHRL_BIES_MODEL_STORE``
+SHIPPED_STORE = Path(__file__).resolve().parents[2] / "artifacts" / "smdp"
+
+
+def model_stores() -> list[Path]:
+    """The read-only model stores, in search order: ``$TORCHRL_BIES_MODEL_STORE``, then the checkout's
+    ``artifacts/smdp`` if there is one (``TORCHRL_BIES_MODEL_STORE=none`` turns both off)."""
+    env = os.environ.get(STORE_ENV_VAR, "")
+    if env.strip().lower() == "none":
+        return []
+    stores = [Path(p).expanduser() for p in env.split(os.pathsep) if p]
+    return stores + ([SHIPPED_STORE] if SHIPPED_STORE.is_dir() else [])
+
+
 def stored_ensemble(path: Path) -> Path | None:
-    """The file for cache ``path`` in the cache itself or in a ``$TORCHRL_BIES_MODEL_STORE`` folder."""
+    """The file for cache ``path`` in the cache itself or in a model store (:func:`model_stores`)."""
     if path.is_file():
         return path
-    for store in filter(None, os.environ.get(STORE_ENV_VAR, "").split(os.pathsep)):
-        candidate = Path(store).expanduser() / path.parent.name / path.name
+    for store in model_stores():
+        candidate = store / path.parent.name / path.name
         if candidate.is_file():
             return candidate
     return None
