@@ -26,11 +26,12 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from pathlib import Path
 
 import torch
 
-__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs"]
+__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs", "show_bars"]
 
 
 def flush_denormals() -> bool:
@@ -106,3 +107,9 @@ def configure_threads(threads: int | str = "auto", jobs: int = 1) -> int:
 #: ``$OMP_NUM_THREADS`` as the process started with it: the user's or the scheduler's choice, which
 #: ``threads="auto"`` honours (what :func:`configure_threads` exports later is not such a choice)
 _USER_THREADS = os.environ.get("OMP_NUM_THREADS", "")
+
+
+def show_bars(progress: bool) -> bool:
+    """Whether to draw tqdm bars: asked for, and stderr is a terminal. Written to a file (nohup, Slurm), bars
+    would fill it with carriage-return frames; the loops log a line per epoch or per ~5 % instead."""
+    return bool(progress) and sys.stderr.isatty()

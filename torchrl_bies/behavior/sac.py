@@ -40,6 +40,7 @@ from torchrl_bies.agents.sac import SACAgent
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_json
 from torchrl_bies.behavior.actor import ActorSpec, save_snapshot
 from torchrl_bies.data.registry import gym_id
+from torchrl_bies.runtime import show_bars
 
 __all__ = ["SACConfig", "train_sac", "make_gym_env", "read_index"]
 
@@ -170,7 +171,7 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
         init_random_frames=max(0, cfg.init_random_frames - frames),
         device="cpu", auto_register_policy_transforms=False,
     )
-    bar = tqdm(total=cfg.total_frames, initial=frames, disable=not progress,
+    bar = tqdm(total=cfg.total_frames, initial=frames, disable=not show_bars(progress),
                desc=f"SAC {cfg.env}", unit="frame", smoothing=0.05)
     updates_per_batch = int(cfg.frames_per_batch * cfg.utd_ratio)
     for batch in collector:

@@ -31,6 +31,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
 from torchrl_bies.data.registry import gym_id
+from torchrl_bies.runtime import show_bars
 
 __all__ = ["RandomBehavior", "PolicyBehavior", "LinearBehavior", "collect_episodes", "collect_sharded",
            "EPISODE_SEED_STRIDE"]
@@ -130,7 +131,7 @@ def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs
         running.append((next_episode, _new_episode(obs, ep_seed)))
         next_episode += 1
     steps = 0
-    bar = tqdm(total=num_steps, disable=not progress, desc=desc or f"{env} {behavior.name}",
+    bar = tqdm(total=num_steps, disable=not show_bars(progress), desc=desc or f"{env} {behavior.name}",
                unit="step", smoothing=0.05, position=position)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)

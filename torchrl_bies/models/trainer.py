@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.runtime import show_bars
 
 __all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "model_inputs_targets"]
 
@@ -168,8 +169,9 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         log.info("S-MDP training resumes after epoch %d from %s", epoch, checkpoint)
     t0 = time.perf_counter() - elapsed
     batches = -(-n_train // cfg.batch_size)
-    bar = tqdm(disable=not progress, desc=f"ensemble (resumed after epoch {epoch})" if epoch else "ensemble",
-               unit="batch", smoothing=0.05)
+    budget = cfg.max_epochs * batches if cfg.max_epochs is not None else None  # a total (and an ETA) when capped
+    bar = tqdm(total=budget, initial=epoch * batches, disable=not show_bars(progress), unit="batch", smoothing=0.05,
+               desc=f"ensemble (resumed after epoch {epoch})" if epoch else "ensemble")
     while True:
         order = torch.argsort(torch.rand(E, n_train, generator=gen), dim=1).to(device)
         idx = torch.gather(member_rows, 1, order)
@@ -198,8 +200,12 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         train_loss = float(torch.stack(losses).mean())
         history.append({"epoch": epoch, "train_loss": train_loss, "holdout_mse": mse.tolist(),
                         "time_s": time.perf_counter() - t0})
-        bar.set_description(f"ensemble epoch {epoch} ({batches} batches each)")
+        bar.set_description(f"ensemble epoch {epoch}" + (f"/{cfg.max_epochs}" if cfg.max_epochs else ""))
         bar.set_postfix(train_loss=f"{train_loss:.4f}", holdout_mse=f"{float(mse.mean()):.5f}")
+        if progress and not show_bars(progress):  # a file: one line per epoch instead of bar frames
+            log.info("S-MDP epoch %d%s: train loss %.4f, holdout MSE %.5f (%.0f s)", epoch,
+                     f"/{cfg.max_epochs}" if cfg.max_epochs else "", train_loss, float(mse.mean()),
+                     time.perf_counter() - t0)
         if checkpoint is not None:
             atomic_save({"model": model.state_dict(), "opt": opt.state_dict(), "best_state": best_state,
                          "best_mse": best_mse, "history": history, "epoch": epoch, "since_update": since_update,

@@ -13,6 +13,7 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.policies.mlp import MLPPolicy
+from torchrl_bies.runtime import show_bars
 
 __all__ = ["BCConfig", "behavior_cloning"]
 
@@ -41,7 +42,7 @@ def behavior_cloning(policy: MLPPolicy, data: OfflineData, cfg: BCConfig | None 
     act = rows["action"]
     opt = torch.optim.Adam(policy.parameters(), lr=cfg.lr)
     policy.train()
-    bar = tqdm(range(cfg.steps), disable=not progress, desc="behaviour cloning", unit="step")
+    bar = tqdm(range(cfg.steps), disable=not show_bars(progress), desc="behaviour cloning", unit="step")
     train_loss = float("nan")
     for step in bar:
         idx = train[torch.randint(len(train), (cfg.batch_size,), generator=g)]

@@ -20,7 +20,6 @@ from __future__ import annotations
 import csv
 import logging
 import os
-import sys
 import time
 from pathlib import Path
 from typing import Callable
@@ -32,6 +31,7 @@ from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.es.problem import SMDPProblem
 from torchrl_bies.es.searcher import Searcher
 from torchrl_bies.policies.mlp import MLPPolicy
+from torchrl_bies.runtime import show_bars
 
 log = logging.getLogger(__name__)
 
@@ -192,7 +192,7 @@ class ESLoop:
         stderr is not a terminal (nohup, Slurm), the same appears as one log line per ~5 % of the run
         instead of carriage-return frames."""
         self._begin(iterations)
-        tty = self.progress and sys.stderr.isatty()
+        tty = show_bars(self.progress)
         bar = tqdm(total=iterations, initial=min(self.searcher.iteration, iterations), disable=not tty,
                    desc=self.name, unit="it", dynamic_ncols=True)
         every = max(1, iterations // 20)
