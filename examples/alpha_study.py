@@ -2,6 +2,7 @@
 
     python examples/alpha_study.py --task hopper --seeds 0                      # screening, every variant
     python examples/alpha_study.py --task walker2d --seeds 1 2 --variants ars_alive_sgd ars_alive_adam
+    python examples/alpha_study.py --select                     # apply the declared selection rule to the archive
     python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \
         --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0
 
@@ -59,9 +60,58 @@ def archive(src: Path, dst: Path) -> None:
         shutil.copy2(src / name, dst / Path(name).name)
 
 
+TASKS = ("hopper-medium", "walker2d-medium", "halfcheetah-medium")
+#: already-archived runs that are grid points of the study
+ARCHIVED_POINTS = {"l2_alive_adam": "bies_l2_alive", "none_horizon_adam": "bies_paper"}
+
+
+def select(archive: Path, seed: int = 0) -> str:
+    """The selection rule of docs/results_preamble.md on the screening seed, as a report; says so when the
+    screening is partial (a task without runs, or a variant missing on a task) and declares no winner then."""
+    import json
+
+    from torchrl_bies.evaluation.results import ADAPTIVE_IQR, alpha_statistics, collect_runs
+
+    names = {run_name(v): v for v in VARIANTS} | {a: v for v, a in ARCHIVED_POINTS.items()}
+    runs = [r for r in collect_runs([archive]) if r["seed"] == seed and r["algo"] in (*names, "bc")]
+    bc = {f"{r['env']}-{r['level']}": float(r["initial_score"]) for r in runs if r["algo"] == "bc"}
+    table = {}
+    for r in runs:
+        if r["algo"] == "bc":
+            continue
+        task = f"{r['env']}-{r['level']}"
+        st = alpha_statistics(r["metrics"]) or {"iqr": 0.0}
+        table.setdefault(names[r["algo"]], {})[task] = (float(r["final_score"]), st["iqr"],
+                                                        float(r["initial_score"]))
+    lines = [f"seed {seed}: variant | " + " | ".join(TASKS) + " | adaptive tasks | above BC on all | mean final"]
+    complete, candidates = True, []
+    for v in [*VARIANTS, *ARCHIVED_POINTS]:
+        cells = table.get(v, {})
+        missing = [t for t in TASKS if t not in cells]
+        complete &= not missing
+        adaptive = sum(cells[t][1] >= ADAPTIVE_IQR for t in cells)
+        above = all(cells[t][0] > cells[t][2] for t in cells) and not missing
+        mean = sum(cells[t][0] for t in cells) / max(len(cells), 1)
+        lines.append(f"{v} | " + " | ".join(f"{cells[t][0]:.1f} (IQR {cells[t][1]:.3f})" if t in cells else "–"
+                                             for t in TASKS)
+                     + f" | {adaptive} | {'yes' if above else 'no'} | {mean:.1f}")
+        if not missing and adaptive >= 2 and above:
+            candidates.append((mean, v.endswith("_sgd"), v.startswith("ars"), v))
+    if not complete:
+        lines.append("partial screening (a task or a variant has no run yet): no winner declared")
+    elif not candidates:
+        lines.append("no adaptive variant ends above BC on every task (rule step 4)")
+    else:
+        ranked = sorted(candidates, reverse=True)
+        lines.append("best two adaptive variants (to run on seeds 1-2): " + ", ".join(c[3] for c in ranked[:2]))
+    lines.append(f"BC starts: {json.dumps(bc)}")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", required=True, choices=["hopper", "walker2d", "halfcheetah"])
+    parser.add_argument("--task", choices=["hopper", "walker2d", "halfcheetah"])
+    parser.add_argument("--select", action="store_true", help="apply the selection rule to --archive and stop")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--baselines", nargs="*", default=[], help="config names run as they are (bc, es_wp, ...)")
@@ -69,6 +119,11 @@ def main() -> None:
     parser.add_argument("--label", default=None, help="task label of the run and archive folders (<task>-medium)")
     parser.add_argument("--archive", type=Path, default=Path("docs/results_runs"))
     args = parser.parse_args()
+    if args.select:
+        print(select(args.archive))
+        return
+    if args.task is None:
+        parser.error("--task is required (or --select)")
     label = args.label or f"{args.task}-medium"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     for seed in args.seeds:
