@@ -100,6 +100,14 @@ def main(cfg: DictConfig) -> dict:
                   progress=cfg.progress, config_key=run_config_key(cfg), extra={"bc": bc_report},
                   name=cfg.algo.name)
 
+    # A resumed run under another logger (logger=wandb after a csv run) replays its history into it first,
+    # so the new logger's run holds the whole curve, not only the iterations still to come
+    if loop.resume() and loop.extra.get("logger") != cfg.logger.backend:
+        for row in loop.history:
+            loop.log({k: v for k, v in row.items() if v is not None}, row["iteration"])
+        log.info("replayed %d logged iterations into the %s logger", len(loop.history), cfg.logger.backend)
+    loop.extra["logger"] = cfg.logger.backend
+
     # Search: ask -> S-MDP rollouts -> tell, with real-env evaluations and a checkpoint every iteration
     t0 = time.perf_counter()
     loop.run(cfg.algo.iterations)  # algo=bc: 0 iterations, θ₀ evaluated only

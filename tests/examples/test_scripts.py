@@ -212,3 +212,21 @@ def test_readme_library_snippet_runs_as_pasted(root, tmp_path):
     script.write_text(block)
     proc = _run([str(script)], root, tmp_path)
     assert "tensor(" in proc.stdout
+
+
+def test_a_finished_run_rerun_under_another_logger_gets_its_whole_history(root, tmp_path):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run_dir = tmp_path / "relog"
+    args = [str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=2", f"hydra.run.dir={run_dir}"]
+    _run(args, root, tmp_path)  # csv
+    proc = _run([*args, "logger=tensorboard"], root, tmp_path)
+    assert "replayed 2 logged iterations into the tensorboard logger" in proc.stdout + proc.stderr
+    events = [p for p in run_dir.rglob("events.out.tfevents*")]
+    steps = set()
+    for path in events:
+        acc = EventAccumulator(str(path))
+        acc.Reload()
+        if "alpha" in acc.Tags()["scalars"]:
+            steps |= {e.step for e in acc.Scalars("alpha")}
+    assert steps == {1, 2}
