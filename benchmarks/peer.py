@@ -18,6 +18,7 @@ medians of ``--repeats`` repeats of ``--steps`` steps and the ratio peer / ours.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -29,7 +30,9 @@ import torch
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).parent))
 
+from common import machine_info, write_result  # noqa: E402
 from torchrl_bies.envs.smdp import SMDPWorldModel  # noqa: E402
 from torchrl_bies.models.ensemble import GaussianEnsemble  # noqa: E402
 from torchrl_bies.models.termination import hopper  # noqa: E402
@@ -101,6 +104,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "peer.json"))
+    parser.add_argument("--load", default=None, help="what else ran on the machine (recorded in the JSON)")
     args = parser.parse_args()
     flush_denormals()
     torch.set_num_threads(args.threads)
@@ -114,6 +119,8 @@ def main() -> None:
           f"{args.repeats} × {args.steps} steps")
     print("| rows | ours [ms] | OfflineRL-Kit [ms] | OfflineRL-Kit / ours |")
     print("|---:|---:|---:|---:|")
+    result = {**machine_info(torch.device("cpu")), "steps": args.steps, "repeats": args.repeats,
+              "load": args.load or "", "loadavg": os.getloadavg()[0], "rows": {}}
     for rows in args.rows:
         s_np = states(rows)
         s_t = torch.as_tensor(s_np)
@@ -124,6 +131,8 @@ def main() -> None:
             peer.append(time_peer(dynamics, policy, s_np, args.steps))
         o, p = statistics.median(ours), statistics.median(peer)
         print(f"| {rows} | {1e3 * o:.2f} | {1e3 * p:.2f} | {p / o:.2f}× |", flush=True)
+        result["rows"][rows] = {"ours_ms": 1e3 * o, "peer_ms": 1e3 * p, "ratio": p / o}
+    write_result(result, args.out)
 
 
 if __name__ == "__main__":

@@ -93,6 +93,20 @@ def main() -> None:
                          f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB | "
                          f"{r['final_score']:.1f} |")
         lines.append("")
+    peer = _load("peer")
+    if peer:
+        lines += ["## Side by side with OfflineRL-Kit (`benchmarks/peer.py`)", "",
+                  f"Machine: {peer['machine']}, {peer['cpus']} CPUs, torch threads {peer['threads']}, torch "
+                  f"{peer['torch']}; load average {peer['loadavg']:.1f}"
+                  + (f" ({peer['load']})" if peer.get("load") else "") + f"; median of {peer['repeats']} × "
+                  f"{peer['steps']} steps, ours and theirs alternating.", "",
+                  "One S-MDP step at hopper's sizes: a 2×64 policy, then the 7 × 4×200 ensemble with a random "
+                  "elite's sample, MOPO's penalty and hopper's termination. OfflineRL-Kit: "
+                  "`EnsembleDynamics.step` (NumPy in and out, as its MOPO rollouts run); ours: "
+                  "`SMDPWorldModel` on tensors (q included).", "",
+                  *_table(["rows", "ours [ms]", "OfflineRL-Kit [ms]", "OfflineRL-Kit / ours"],
+                          [[k, f"{v['ours_ms']:.2f}", f"{v['peer_ms']:.2f}", f"{v['ratio']:.2f}×"]
+                           for k, v in peer["rows"].items()]), ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))
