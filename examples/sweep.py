@@ -26,7 +26,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from torchrl_bies.data.registry import ENVS, LEVELS  # noqa: E402
+from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 
 ALL_TASKS = [f"{env}-{level}" for level in ("random", "medium", "medium-replay", "medium-expert") for env in

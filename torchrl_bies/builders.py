@@ -123,7 +123,7 @@ def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str =
 
 def make_policy(cfg: DictConfig, data: OfflineData):
     """The BiES MLP policy of ``cfg.algo.policy``, normalised with the dataset's state statistics."""
-    from torchrl_bies.data.registry import action_bounds
+    from torchrl_bies.tasks import action_bounds
     from torchrl_bies.policies import MLPPolicy
 
     low, high = action_bounds(data.env)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from torchrl_bies.data.registry import gym_id, normalized_score
+from torchrl_bies.tasks import gym_id, normalized_score
 
 __all__ = ["fit_linear", "episode_return", "random_search"]
 

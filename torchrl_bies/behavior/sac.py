@@ -39,7 +39,7 @@ from tqdm.auto import tqdm
 from torchrl_bies.agents.sac import SACAgent
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_json
 from torchrl_bies.behavior.actor import ActorSpec, save_snapshot
-from torchrl_bies.data.registry import gym_id
+from torchrl_bies.tasks import gym_id
 from torchrl_bies.runtime import show_bars
 
 __all__ = ["SACConfig", "train_sac", "make_gym_env", "read_index"]

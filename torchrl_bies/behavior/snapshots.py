@@ -30,7 +30,7 @@ from importlib import resources
 from pathlib import Path
 
 from torchrl_bies.checkpoint import write_json
-from torchrl_bies.data.registry import check_env
+from torchrl_bies.tasks import check_env
 
 __all__ = ["select_levels", "choose_expert", "reevaluate", "export_snapshots", "package_snapshot_dir",
            "read_package_index"]

@@ -2,7 +2,7 @@
 from torchrl_bies.data.d4rl import OfflineDataError, read_d4rl_hdf5
 from torchrl_bies.data.generate import generate_dataset, generated_dataset_path
 from torchrl_bies.data.offline import SOURCES, DatasetStats, OfflineData, load_offline_data
-from torchrl_bies.data.registry import ENVS, LEVELS, D4RL_REF_SCORES, normalized_score
+from torchrl_bies.tasks import ENVS, LEVELS, D4RL_REF_SCORES, normalized_score
 from torchrl_bies.data.root import data_root
 
 __all__ = ["load_offline_data", "OfflineData", "DatasetStats", "OfflineDataError", "SOURCES",

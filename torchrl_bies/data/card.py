@@ -11,7 +11,7 @@ import dataclasses
 from torchrl_bies.behavior.snapshots import read_package_index
 from torchrl_bies.data.generate import DEFAULT_STEPS
 from torchrl_bies.data.offline import load_offline_data
-from torchrl_bies.data.registry import COMPOSITE_LEVELS
+from torchrl_bies.tasks import COMPOSITE_LEVELS
 
 __all__ = ["CardRow", "card_row", "render_card", "behavior_steps"]
 

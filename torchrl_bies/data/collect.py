@@ -30,7 +30,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
-from torchrl_bies.data.registry import gym_id
+from torchrl_bies.tasks import gym_id
 from torchrl_bies.runtime import show_bars
 
 __all__ = ["RandomBehavior", "PolicyBehavior", "LinearBehavior", "collect_episodes", "collect_sharded",

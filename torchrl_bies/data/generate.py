@@ -29,7 +29,7 @@ from torchrl_bies.behavior.actor import load_snapshot
 from torchrl_bies.behavior.snapshots import read_package_index
 from torchrl_bies.data.collect import PolicyBehavior, RandomBehavior, collect_sharded
 from torchrl_bies.data.minari_io import minari_dataset_path, read_minari_dataset, write_minari_dataset
-from torchrl_bies.data.registry import COMPOSITE_LEVELS, D4RL_REF_SCORES, check_env, check_level
+from torchrl_bies.tasks import COMPOSITE_LEVELS, D4RL_REF_SCORES, check_env, check_level
 from torchrl_bies.checkpoint import file_lock
 from torchrl_bies.data.root import data_root
 
@@ -103,7 +103,7 @@ def generate_dataset(env: str, level: str, seed: int = 0, num_steps: int = DEFAU
 
     Args:
         env: ``hopper``, ``halfcheetah`` or ``walker2d``.
-        level: one of :data:`~torchrl_bies.data.registry.LEVELS`.
+        level: one of :data:`~torchrl_bies.tasks.LEVELS`.
         seed: generation seed; the same seed gives the same dataset.
         num_steps: transitions per base level (composites sum their parts);
             ``medium-replay`` keeps its recorded size, or is scaled down to ``num_steps``.

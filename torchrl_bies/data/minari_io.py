@@ -39,7 +39,7 @@ from tensordict import TensorDict
 
 from torchrl_bies.data.errors import OfflineDataError
 from torchrl_bies.checkpoint import remove_stale_temporaries
-from torchrl_bies.data.registry import gym_id
+from torchrl_bies.tasks import gym_id
 
 __all__ = ["write_minari_dataset", "read_minari_dataset", "minari_dataset_path", "episodes_to_tensordict"]
 

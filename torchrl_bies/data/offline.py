@@ -49,7 +49,7 @@ from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
 from torchrl_bies.data.minari_io import (_minari_root, episodes_to_tensordict, minari_dataset_path,
                                         read_minari_dataset)
 from torchrl_bies.checkpoint import file_lock
-from torchrl_bies.data.registry import (D4RL_REF_SCORES, ENVS, action_bounds, check_dims, check_env,
+from torchrl_bies.tasks import (D4RL_REF_SCORES, ENVS, action_bounds, check_dims, check_env,
                                         check_level, gym_id, normalized_score)
 from torchrl_bies.data.root import data_root
 

@@ -6,7 +6,7 @@ Example:
 from __future__ import annotations
 
 from torchrl_bies.data.offline import OfflineData
-from torchrl_bies.data.registry import action_bounds
+from torchrl_bies.tasks import action_bounds
 from torchrl_bies.envs.smdp import SMDPEnv
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.models.termination import get_termination_fn

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from torchrl_bies.data.registry import gym_id, normalized_score
+from torchrl_bies.tasks import gym_id, normalized_score
 
 __all__ = ["evaluate_policy"]
 

@@ -26,7 +26,7 @@ from typing import Callable
 
 import torch
 
-from torchrl_bies.data.registry import check_env
+from torchrl_bies.tasks import check_env
 
 __all__ = ["hopper", "walker2d", "halfcheetah", "get_termination_fn", "TERMINATION_FNS"]
 
