@@ -24,7 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from torchrl_bies.builders import (make_logger, make_offline_data, make_policy, make_problem, make_searcher,
-                                   make_smdp_model, run_config_key, run_hparams)
+                                   make_smdp_model, run_config_key, run_hparams, search_iterations)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.real_env import evaluate_policy
@@ -110,7 +110,7 @@ def main(cfg: DictConfig) -> dict:
 
     # Search: ask -> S-MDP rollouts -> tell, with real-env evaluations and a checkpoint every iteration
     t0 = time.perf_counter()
-    loop.run(cfg.algo.iterations)  # algo=bc: 0 iterations, θ₀ evaluated only
+    loop.run(search_iterations(cfg.algo))  # algo=bc: 0 iterations, θ₀ evaluated only
     history = loop.history
     times["es_s"] = time.perf_counter() - t0
 
@@ -149,8 +149,9 @@ def main(cfg: DictConfig) -> dict:
             ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
             ("best score", f"{summary['best_score']:.1f}"),
             ("model return (θ)", f"{summary['model_return']:.1f} (score {summary['model_score']:.1f})"),
-            ("alpha mean [min, max] (IQR)", f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, "
-                                            f"{summary['alpha_max']:.2f}] ({summary['alpha_iqr']:.2f})"),
+            ("alpha mean [min, max] (IQR)", "–" if not math.isfinite(summary["alpha_mean"]) else
+             f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, {summary['alpha_max']:.2f}] "
+             f"({summary['alpha_iqr']:.2f})"),
             ("wall time", ", ".join(f"{k[:-2]} {v:.0f}s" for k, v in times.items()))]
     width = max(len(k) for k, _ in rows)
     print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))

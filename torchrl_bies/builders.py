@@ -19,7 +19,7 @@ from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 
 __all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_searcher", "make_problem",
-           "make_logger", "run_config_key", "run_hparams", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
+           "make_logger", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
@@ -144,13 +144,18 @@ def make_searcher(cfg: DictConfig, theta0, seed: int):
         from torchrl_bies.es.como import ComoCMAES, ComoConfig
 
         return ComoCMAES(theta0, ComoConfig(**OmegaConf.to_container(cfg.como, resolve=True), seed=seed))
-    if cfg.searcher != "bies":
-        raise ValueError(f"unknown searcher {cfg.searcher!r}; valid choices: bies, como_cma_es")
+    if cfg.searcher not in ("bies", "bc"):  # bc: θ₀ itself, never asked (search_iterations is 0)
+        raise ValueError(f"unknown searcher {cfg.searcher!r}; valid choices: bies, como_cma_es, bc")
 
     if cfg.objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {cfg.objective!r}; valid choices: {', '.join(OBJECTIVES)}")
     fields = {f.name for f in dataclasses.fields(BiESConfig)} - {"seed"}
     return BiES(theta0, BiESConfig(**{k: cfg[k] for k in fields}, seed=seed), objectives=OBJECTIVES[cfg.objective])
+
+
+def search_iterations(cfg: DictConfig) -> int:
+    """The ES iterations a run of ``cfg.algo`` makes: ``algo.iterations``, or 0 for ``searcher: bc``."""
+    return 0 if cfg.searcher == "bc" else int(cfg.iterations)
 
 
 def make_problem(cfg: DictConfig, env, policy):

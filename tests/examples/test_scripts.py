@@ -230,3 +230,11 @@ def test_a_finished_run_rerun_under_another_logger_gets_its_whole_history(root, 
         if "alpha" in acc.Tags()["scalars"]:
             steps |= {e.step for e in acc.Scalars("alpha")}
     assert steps == {1, 2}
+
+
+def test_bc_makes_no_search_iterations_even_under_a_preset(root, tmp_path):
+    """``+experiment=quick`` sets algo.iterations for every algo; algo=bc must still evaluate θ₀ only."""
+    run_dir = tmp_path / "bcq"
+    _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo=bc", f"hydra.run.dir={run_dir}"], root, tmp_path)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
