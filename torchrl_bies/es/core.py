@@ -226,6 +226,12 @@ class BiES:
         return objective_gradient(j[:n], j[n:], self._eps, self.cfg.num_elites, self.cfg.sigma,
                                   self.cfg.grad_normalization)
 
+    def _checked(self, j: torch.Tensor, name: str) -> tuple[torch.Tensor, int]:
+        try:
+            return worst_for_nonfinite(j.to(self._theta.device, torch.float32), name)
+        except ValueError as err:
+            raise ValueError(f"iteration {self.iteration + 1}: {err}") from None
+
     def front(self) -> None:
         """BiES follows one point: no front."""
         return None
@@ -237,7 +243,7 @@ class BiES:
         """
         if self._eps is None:
             raise RuntimeError("tell() before ask()")
-        j_r, diverged_r = worst_for_nonfinite(j_r.to(self._theta.device, torch.float32), "J_r")
+        j_r, diverged_r = self._checked(j_r, self.objectives[0])
         g_r, top_r, st_r = self._objective_gradient(j_r)
         first = self.objectives[0]  # "J_r" for BiES, "J_pen" for ES w/p: columns named for what they hold
         info = {"iteration": self.iteration, f"{first}_mean": float(j_r.mean()), f"{first}_max": float(j_r.max()),
@@ -247,7 +253,7 @@ class BiES:
         if j_q is None:
             g, alpha = g_r, torch.tensor(1.0)
         else:
-            j_q, diverged_q = worst_for_nonfinite(j_q.to(self._theta.device, torch.float32), "J_q")
+            j_q, diverged_q = self._checked(j_q, self.objectives[1] if len(self.objectives) > 1 else "J_q")
             g_q, top_q, st_q = self._objective_gradient(j_q)
             alpha = torch.tensor(self.cfg.alpha) if self.cfg.alpha is not None else mgda_alpha(g_r, g_q)
             g = alpha * g_r + (1 - alpha) * g_q
