@@ -56,8 +56,9 @@ def command(task: str, variant: str, seed: int, label: str, extra: list[str]) ->
 
 def archive(src: Path, dst: Path) -> None:
     dst.mkdir(parents=True, exist_ok=True)
-    for name in ARCHIVED:
-        shutil.copy2(src / name, dst / Path(name).name)
+    for name in ARCHIVED:  # a run without iterations (bc) has no metrics or curve
+        if (src / name).is_file():
+            shutil.copy2(src / name, dst / Path(name).name)
 
 
 TASKS = ("hopper-medium", "walker2d-medium", "halfcheetah-medium")
