@@ -117,12 +117,9 @@ def objective_gradient(j_plus: torch.Tensor, j_minus: torch.Tensor, eps: torch.T
     g, top = elite_gradient(j_plus, j_minus, eps, num_elites, sigma)
     stats = elite_statistics(j_plus, j_minus, top)
     stats["raw_norm"] = g.norm()
-    if normalization == "ars":
+    if normalization == "ars":  # Σ Δ ε / (b σ_R) = g · 2σ / σ_R: the same weighted sum, rescaled
         sigma_r = stats["sigma_R"]
-        if sigma_r > torch.finfo(sigma_r.dtype).tiny:
-            g = (j_plus[top] - j_minus[top]) @ eps[top] / (num_elites * sigma_r)
-        else:
-            g = torch.zeros_like(g)
+        g = g * (2 * sigma / sigma_r) if sigma_r > torch.finfo(sigma_r.dtype).tiny else torch.zeros_like(g)
     elif normalization == "l2" and stats["raw_norm"] > 0:
         g = g / stats["raw_norm"]
     return g, top, stats

@@ -138,7 +138,7 @@ class SMDPProblem:
         def per_candidate(x):
             return x.reshape(P, M).mean(-1)
 
-        diverged = per_candidate((live & torch.isneginf(q)).any(-1).float()) * M
+        diverged = (live & torch.isneginf(q)).any(-1).reshape(P, M).sum(-1).float()  # rows per candidate
         worst = torch.full_like(diverged, -float("inf"))
         bad = diverged > 0
         return {"J_r": torch.where(bad, worst, per_candidate(j_r)), "J_q": torch.where(bad, worst, per_candidate(j_q)),
