@@ -5,8 +5,10 @@
 
 Writes ``smdp_report.json`` in the Hydra run directory: training wall time,
 epochs, holdout MSE per member, elites, and the 1/10/100-step open-loop
-prediction errors and return gap on held-out real trajectories (a dataset of
-the same level generated with another seed; see ``torchrl_bies.models.quality``).
+prediction errors and return gap on held-out real trajectories: a dataset of
+the same level generated with another seed for ``data.source=generated``, the
+episodes the S-MDP's training held out for every other source (Minari, D4RL;
+``model.train.holdout_unit: auto``); see ``torchrl_bies.models.quality``.
 """
 from __future__ import annotations
 
@@ -30,6 +32,21 @@ from torchrl_bies.validation import ConfigError, validate_run_config
 log = logging.getLogger(__name__)
 
 
+def heldout_rows(cfg: DictConfig, data, info: dict):
+    """``(rows, what they are)``: real trajectories the S-MDP never trained on."""
+    if cfg.data.source == "generated":
+        other = load_offline_data(cfg.env.name, cfg.data.level, cfg.data.source, seed=cfg.data.seed + 1000,
+                                  num_steps=min(cfg.data.num_steps, 100_000), progress=cfg.progress)
+        return other.data[:], f"{other.dataset_id} (generated with seed {cfg.data.seed + 1000})"
+    episodes = info.get("holdout_episodes")
+    if not episodes:  # a user's holdout_unit=rows: no whole episode was held out
+        raise SystemExit(f"error: the S-MDP of {data.dataset_id} held out random rows, so no real trajectory is "
+                         f"unseen; train it with model.train.holdout_unit=episodes (or auto) to score it")
+    rows = data.data[:]
+    rows = rows[torch.isin(rows["episode"].reshape(-1), torch.tensor(episodes))]
+    return rows, f"{len(episodes)} episodes of {data.dataset_id} held out of the S-MDP's training"
+
+
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     try:  # every value checked before any work: one line naming the key and its range
@@ -47,14 +64,12 @@ def main(cfg: DictConfig) -> None:
     t0 = time.perf_counter()
     model, info = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
     t_model = time.perf_counter() - t0
-    # Held-out real trajectories: the same level, another generation seed
-    heldout = load_offline_data(cfg.env.name, cfg.data.level, cfg.data.source, seed=cfg.data.seed + 1000,
-                                num_steps=min(cfg.data.num_steps, 100_000), progress=cfg.progress) \
-        if cfg.data.source == "generated" else data
+    # Held-out real trajectories: the same level, another generation seed; else the episodes training held out
+    heldout, heldout_from = heldout_rows(cfg, data, info)
     quality = {}
     for horizon in (100, 10):  # the longest windows the held-out episodes allow
         try:
-            segments = real_segments(heldout.data[:], horizon=horizon, max_segments=512, seed=cfg.seed)
+            segments = real_segments(heldout, horizon=horizon, max_segments=512, seed=cfg.seed)
         except ValueError as err:
             log.warning("%s", err)
             continue
@@ -63,7 +78,7 @@ def main(cfg: DictConfig) -> None:
     report = {"dataset": data.dataset_id, "transitions": len(data), "data_s": t_data, "smdp_s": t_model,
               "cache_hit": info["cache_hit"], "epochs": info["epochs"], "train_wall_s": info["wall_time_s"],
               "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],
-              "open_loop": quality, "threads": threads}
+              "open_loop": quality, "open_loop_data": heldout_from, "threads": threads}
     out = Path(HydraConfig.get().runtime.output_dir) / "smdp_report.json"
     write_json(report, out)
     print(json.dumps(report, indent=1))

@@ -30,10 +30,25 @@ def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_si
                              batch_size=batch_size)
 
 
-def ensemble_configs(cfg: DictConfig, seed: int) -> tuple[EnsembleConfig, TrainConfig]:
-    """``(EnsembleConfig, TrainConfig)`` from ``cfg.model``; the training seed is the run's seed."""
+def holdout_unit(setting: str, source: str) -> str:
+    """``model.train.holdout_unit`` resolved: ``auto`` holds out random rows for ``generated`` data (its
+    open-loop quality is scored on a dataset generated with another seed) and whole episodes for every
+    other source (so that the held-out episodes are the unseen trajectories the quality report uses).
+
+    >>> holdout_unit("auto", "generated"), holdout_unit("auto", "minari"), holdout_unit("rows", "d4rl")
+    ('rows', 'episodes', 'rows')
+    """
+    if setting == "auto":
+        return "rows" if source == "generated" else "episodes"
+    return setting
+
+
+def ensemble_configs(cfg: DictConfig, seed: int, source: str = "generated") -> tuple[EnsembleConfig, TrainConfig]:
+    """``(EnsembleConfig, TrainConfig)`` from ``cfg.model``; the training seed is the run's seed and
+    ``holdout_unit: auto`` is resolved for the data ``source``."""
     ens = OmegaConf.to_container(cfg.ensemble, resolve=True)
     train = OmegaConf.to_container(cfg.train, resolve=True)
+    train["holdout_unit"] = holdout_unit(train.get("holdout_unit", "rows"), source)
     return EnsembleConfig(**ens), TrainConfig(**train, seed=seed)
 
 
@@ -117,7 +132,7 @@ def run_hparams(cfg: DictConfig) -> dict:
 def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str = "cpu",
                     progress: bool = True) -> tuple[GaussianEnsemble, dict]:
     """The S-MDP ensemble of ``data`` (trained, or loaded from the cache) from ``cfg.model``."""
-    model_cfg, train_cfg = ensemble_configs(cfg, seed)
+    model_cfg, train_cfg = ensemble_configs(cfg, seed, data.source)
     return GaussianEnsemble.fit(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache)
 
 

@@ -76,6 +76,7 @@ RULES: dict[str, tuple[Callable, str]] = {
     "model.train.lr": (_positive, "must be > 0"),
     "model.train.batch_size": (_positive_int, "must be a positive integer"),
     "model.train.holdout_ratio": (lambda x: _num(x) and 0 < x < 1, "must be in (0, 1)"),
+    "model.train.holdout_unit": (lambda x: x in ("auto", "rows", "episodes"), "must be one of auto, rows, episodes"),
     "model.train.max_epochs": (lambda x: x is None or _positive_int(x), "must be null or a positive integer"),
     "model.train.max_gradient_steps": (lambda x: x is None or _positive_int(x), "must be null or a positive integer"),
     "model.train.max_time_s": (lambda x: x is None or _positive(x), "must be null or > 0"),

@@ -13,6 +13,7 @@ train:
   holdout_ratio: 0.2
   max_holdout: 5000     # MOPO uses 1000; 5000 gives a steadier early-stopping signal on 1M rows
   bootstrap: bootstrap  # bootstrap | permutation
+  holdout_unit: auto    # rows | episodes | auto (rows for generated data, scored on another seed's dataset; episodes otherwise)
   max_epochs: 40        # 2-core budget (hopper-medium: ~0.5 %/epoch holdout gain left at 33); null: until early stopping
   max_gradient_steps: 155480  # 40 epochs of a 1M-row dataset: mixed (3M) and medium-expert (2M) cost the same (whole epochs)
   max_time_s: null      # wall-time cap in seconds

@@ -45,6 +45,29 @@ def test_train_smdp_script(root, tmp_path):
     assert json.loads((run_dir / "smdp_report.json").read_text())["cache_hit"]
 
 
+def test_train_smdp_scores_a_minari_dataset_on_episodes_it_held_out(root, tmp_path):
+    """For a source without a second generated dataset, the open-loop report uses the whole episodes the
+    S-MDP's training held out (``holdout_unit: auto``), never its training rows."""
+    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.data.minari_io import write_minari_dataset
+
+    episodes = collect_episodes("hopper", RandomBehavior(), num_steps=3000, seed=0, num_envs=4, progress=False)
+    write_minari_dataset("mine/hopper/tiny-v0", episodes, root / "minari", "hopper", (0.0, 100.0))
+    run_dir = tmp_path / "run"
+    _run([str(REPO / "examples" / "train_smdp.py"), "env=hopper", "data=random", "data.source=minari",
+          "data.dataset_id=mine/hopper/tiny-v0", "model=tiny", "progress=false", f"hydra.run.dir={run_dir}"],
+         root, tmp_path)
+    report = json.loads((run_dir / "smdp_report.json").read_text())
+    assert "episodes of mine/hopper/tiny-v0 held out of the S-MDP's training" in report["open_loop_data"]
+    assert report["open_loop"]["mse"]["1"] > 0
+    env = {**os.environ, "TORCHRL_BIES_DATA": str(root), "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, str(REPO / "examples" / "train_smdp.py"), "env=hopper", "data=random",
+                           "data.source=minari", "data.dataset_id=mine/hopper/tiny-v0", "model=tiny",
+                           "model.train.holdout_unit=rows", "progress=false", f"hydra.run.dir={run_dir}"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode != 0 and "train it with model.train.holdout_unit=episodes" in proc.stderr
+
+
 TINY_BIES = ["env=hopper", "data=random", "+experiment=quick", "model=tiny", "data.num_steps=5000",
              "algo.iterations=4", "algo.eval.every=2", "algo.bc.steps=200", "algo.horizon=30", "progress=false"]
 

@@ -101,3 +101,37 @@ def test_killed_training_resumes_to_the_same_model(tmp_path, monkeypatch, caplog
     assert "resumes after epoch 3" in caplog.text  # the user is told the run continues
     for (k, v), (_, w) in zip(full.state_dict().items(), resumed.state_dict().items()):
         torch.testing.assert_close(v, w, msg=k)
+
+
+def test_episode_holdout_holds_out_whole_episodes_and_reports_them():
+    rows = _toy_rows(n=2000)
+    rows["episode"] = torch.arange(2000) // 100  # 20 episodes of 100 rows
+    report = fit_ensemble(_small(), rows, TrainConfig(max_epochs=1, max_holdout=450, holdout_unit="episodes"),
+                          progress=False)
+    assert len(report.holdout_episodes) == 4 and report.num_holdout == 400  # whole episodes, at most the cap
+    assert report.num_train == 1600
+    again = fit_ensemble(_small(), rows, TrainConfig(max_epochs=1, max_holdout=450, holdout_unit="episodes"),
+                         progress=False)
+    assert again.holdout_episodes == report.holdout_episodes  # seeded
+    with pytest.raises(ValueError, match="needs an 'episode' entry"):
+        fit_ensemble(_small(), _toy_rows(), TrainConfig(max_epochs=1, holdout_unit="episodes"), progress=False)
+    with pytest.raises(ValueError, match="valid choices: rows, episodes"):
+        TrainConfig(holdout_unit="trajectories")
+
+
+def test_row_holdout_is_the_split_it_always_was():
+    """``holdout_unit="rows"`` draws exactly as before the option existed (cached S-MDPs stay valid)."""
+    from torchrl_bies.data.offline import OfflineData
+    from torchrl_bies.models.cache import ensemble_cache_path
+    from torchrl_bies.models.ensemble import EnsembleConfig
+
+    torch.manual_seed(0)
+    a = fit_ensemble(_small(), _toy_rows(), TrainConfig(max_epochs=1), progress=False)
+    torch.manual_seed(0)
+    b = fit_ensemble(_small(), _toy_rows(), TrainConfig(max_epochs=1, holdout_unit="rows"), progress=False)
+    assert a.holdout_mse == b.holdout_mse and a.holdout_episodes is None
+    data = OfflineData(buffer=range(1000), stats=None, env="hopper", level="medium", source="generated",
+                       dataset_id="x/hopper/y-v0", dropped={}, fingerprint="f")
+    key = lambda cfg: ensemble_cache_path(data, EnsembleConfig(), cfg, root="/r")  # noqa: E731
+    assert key(TrainConfig(max_gradient_steps=None)) == key(TrainConfig(holdout_unit="rows"))
+    assert key(TrainConfig(holdout_unit="episodes")) != key(TrainConfig())

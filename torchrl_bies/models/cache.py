@@ -50,6 +50,8 @@ def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg:
     train = _config_dict(train_cfg.epoch_budget(len(data)))  # as trained; a wall-time cap is part of it
     if train.get("max_gradient_steps") is None:  # (a step cap that became epochs leaves the key unchanged)
         train.pop("max_gradient_steps", None)
+    if train.get("holdout_unit") == "rows":  # (the default split, as before the option existed: the same key)
+        train.pop("holdout_unit")
     key = json.dumps({"data": data.dataset_id, "fingerprint": data.fingerprint,
                       "model": _config_dict(model_cfg), "train": train}, sort_keys=True)
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]

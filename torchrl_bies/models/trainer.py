@@ -2,7 +2,9 @@
 
 - inputs ``(s, a)``, targets ``[s' − s, r]``; only rows with a real next
   observation (the offline loader keeps only those);
-- a holdout split of ``min(holdout_ratio · N, max_holdout)`` rows;
+- a holdout split of ``min(holdout_ratio · N, max_holdout)`` rows: random rows
+  (``holdout_unit="rows"``, MOPO's) or whole episodes (``"episodes"``: the held-out
+  episodes are unseen trajectories, on which open-loop quality can be scored);
 - every member trains on its own bootstrap resample (or permutation) of the
   training rows, in one batched step per minibatch for all members;
 - early stopping: stop after ``patience`` epochs in which no member improved its
@@ -40,6 +42,10 @@ __all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "model_inputs_targets"]
 log = logging.getLogger(__name__)
 
 
+#: how :func:`fit_ensemble` holds rows out (``auto`` is resolved by the builder from the data source)
+HOLDOUT_UNITS = ("rows", "episodes")
+
+
 @dataclasses.dataclass
 class TrainConfig:
     """Ensemble training settings."""
@@ -49,6 +55,7 @@ class TrainConfig:
     holdout_ratio: float = 0.2
     max_holdout: int = 1000  # MOPO's cap; raise it for large datasets
     bootstrap: str = "bootstrap"  # "bootstrap" (resample with replacement) | "permutation"
+    holdout_unit: str = "rows"  # "rows" (random rows, MOPO) | "episodes" (whole episodes, needs rows["episode"])
     max_epochs: int | None = None  # None: until early stopping
     max_gradient_steps: int | None = None  # a budget that does not grow with the dataset (see epoch_budget)
     max_time_s: float | None = None  # wall-time cap
@@ -59,6 +66,8 @@ class TrainConfig:
     def __post_init__(self):
         if self.bootstrap not in ("bootstrap", "permutation"):
             raise ValueError(f"unknown bootstrap mode {self.bootstrap!r}; valid choices: bootstrap, permutation")
+        if self.holdout_unit not in HOLDOUT_UNITS:
+            raise ValueError(f"unknown holdout_unit {self.holdout_unit!r}; valid choices: {', '.join(HOLDOUT_UNITS)}")
 
     def split(self, n: int) -> tuple[int, int]:
         """``(n_train, n_holdout)`` for a dataset of ``n`` rows."""
@@ -99,6 +108,7 @@ class TrainReport:
     history: list[dict]
     num_train: int
     num_holdout: int
+    holdout_episodes: list[int] | None = None  # the held-out episode ids (``holdout_unit="episodes"``)
 
 
 def model_inputs_targets(rows: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
@@ -138,7 +148,11 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
                          f"max_holdout={cfg.max_holdout}): early stopping and elites need held-out rows")
     if n - n_hold < cfg.batch_size:
         raise ValueError(f"too few rows to train: {n} rows, {n_hold} held out, batch {cfg.batch_size}")
-    perm = torch.randperm(n, generator=gen)
+    held_episodes = None
+    if cfg.holdout_unit == "episodes":
+        perm, n_hold, held_episodes = _episode_holdout(rows, n_hold, gen)
+    else:
+        perm = torch.randperm(n, generator=gen)
     x, y = x[perm].to(device), y[perm].to(device)
     x_hold, y_hold = x[:n_hold], y[:n_hold]
     x_train, y_train = x[n_hold:], y[n_hold:]
@@ -229,4 +243,24 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     model.elites.copy_(elites.sort().values.to(model.elites.device))
     return TrainReport(holdout_mse=final.tolist(), elites=model.elites.tolist(), epochs=epoch,
                        wall_time_s=time.perf_counter() - t0, stopped_by=stopped_by, history=history,
-                       num_train=n_train, num_holdout=n_hold)
+                       num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)
+
+
+def _episode_holdout(rows: TensorDict, n_hold: int, gen: torch.Generator) -> tuple[torch.Tensor, int, list[int]]:
+    """A row order whose first rows are whole episodes (drawn at random until ``n_hold`` rows, at least one
+    episode, never all of them), then the other rows shuffled: ``(order, rows held out, held-out episode ids)``."""
+    if "episode" not in rows.keys():
+        raise ValueError("holdout_unit='episodes' needs an 'episode' entry in the rows; use holdout_unit='rows'")
+    episode = rows["episode"].reshape(-1)
+    ids, counts = torch.unique(episode, return_counts=True)
+    if ids.numel() < 2:
+        raise ValueError(f"holdout_unit='episodes' needs at least 2 episodes, the data has {ids.numel()}; "
+                         f"use holdout_unit='rows'")
+    order = torch.randperm(ids.numel(), generator=gen)
+    taken = torch.cumsum(counts[order], 0)
+    k = int(torch.clamp((taken <= n_hold).sum(), 1, ids.numel() - 1))
+    held = ids[order[:k]]
+    mask = torch.isin(episode, held)
+    hold_rows, train_rows = mask.nonzero().squeeze(-1), (~mask).nonzero().squeeze(-1)
+    train_rows = train_rows[torch.randperm(train_rows.numel(), generator=gen)]
+    return torch.cat([hold_rows, train_rows]), int(hold_rows.numel()), held.sort().values.tolist()
