@@ -92,7 +92,7 @@ def main(cfg: DictConfig) -> dict:
 
     def evaluate(p):
         return evaluate_policy(cfg.env.name, p, episodes=cfg.algo.eval.episodes, seed=10_000 + cfg.seed,
-                               ref_scores=ref)
+                               ref_scores=ref, progress=cfg.progress)
 
     loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
                   eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,

@@ -127,7 +127,7 @@ def main(cfg: DictConfig) -> dict:
                "eval_score": None, "eval_score_std": None}
         if epoch % m.eval_every == 0 or epoch == m.epochs:
             ev = evaluate_policy(cfg.env.name, policy, episodes=m.eval_episodes, seed=10_000 + cfg.seed,
-                                 ref_scores=data.stats.ref_scores)
+                                 ref_scores=data.stats.ref_scores, progress=cfg.progress)
             row.update(eval_score=ev["score_mean"], eval_score_std=ev["score_std"])
             bar.set_postfix(score=f"{ev['score_mean']:.1f}", alpha=f"{losses['alpha']:.3f}")
         history.append(row)

@@ -112,3 +112,21 @@ def test_figure2_accuracy_and_plot(tmp_path):
     path = plot_model_accuracy(runs, "hopper", "medium", ["bies", "es_wp"], tmp_path / "fig2.png")
     assert path is not None and path.stat().st_size > 10_000
     assert plot_model_accuracy(runs, "walker2d", "medium", ["bies"], tmp_path / "none.png") is None
+
+
+def test_curves_lying_on_each_other_stay_distinguishable(tmp_path, monkeypatch):
+    """bies_no_bc and MOPO both at 0 used to draw one line: every method gets its own colour, style, marker."""
+    import matplotlib.axes
+
+    from torchrl_bies.evaluation.results import plot_task_curves
+
+    drawn = []
+    original = matplotlib.axes.Axes.plot
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot",
+                        lambda self, *a, **k: drawn.append(k) or original(self, *a, **k))
+    flat = [(10, 0.0), (50, 0.0), (100, 0.0)]
+    runs = [{"env": "hopper", "level": "medium", "algo": m, "seed": 0, "curve": flat} for m in ("bies_no_bc", "mopo")]
+    (path,) = plot_task_curves(runs, tmp_path)
+    assert path.is_file() and len(drawn) == 2
+    styles = [(k["color"], k["linestyle"], k["marker"], k["markevery"]) for k in drawn]
+    assert all(a != b for a, b in zip(*styles))  # colour, style, marker and marker phase all differ

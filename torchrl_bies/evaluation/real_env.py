@@ -16,7 +16,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
+from torchrl_bies.runtime import show_bars
 from torchrl_bies.tasks import gym_id, normalized_score
 
 __all__ = ["evaluate_policy"]
@@ -24,14 +26,21 @@ __all__ = ["evaluate_policy"]
 
 @torch.no_grad()
 def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed: int = 0,
-                    max_steps: int = 1000, ref_scores: tuple[float, float] | None = None) -> dict:
-    """Undiscounted returns and normalised scores of ``policy`` (obs -> action) over ``episodes`` episodes."""
+                    max_steps: int = 1000, ref_scores: tuple[float, float] | None = None,
+                    progress: bool = False) -> dict:
+    """Undiscounted returns and normalised scores of ``policy`` (obs -> action) over ``episodes`` episodes.
+
+    ``progress`` shows a transient bar (real-env steps of all episodes, with the episodes still running)
+    on a terminal; it leaves no line behind, so it nests under the ES bar.
+    """
     envs = [gym.make(gym_id(env), max_episode_steps=max_steps) for _ in range(episodes)]
     obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(envs)]).astype(np.float32)
     returns = np.zeros(episodes)
     length = np.zeros(episodes, dtype=np.int64)
     running = np.ones(episodes, dtype=bool)
     device = next((b.device for b in policy.buffers()), torch.device("cpu"))
+    bar = tqdm(total=episodes * max_steps, desc=f"real-env eval ({episodes} episodes)", unit="step", leave=False,
+               disable=not show_bars(progress), smoothing=0.1)
     while running.any():
         live = np.flatnonzero(running)
         actions = policy(torch.as_tensor(obs[live], device=device)).cpu().numpy()
@@ -42,6 +51,10 @@ def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed:
             obs[i] = o
             if term or trunc:
                 running[i] = False
+                bar.total -= max_steps - int(length[i])  # an episode that ended early shortens the total
+        bar.update(live.size)
+        bar.set_postfix(running=int(running.sum()), refresh=False)
+    bar.close()
     for e in envs:
         e.close()
     scores = normalized_score(env, returns, ref_scores)

@@ -160,6 +160,25 @@ def curve_mean_std(curves: list[list[tuple[float, float]]], grid):
     return ys.mean(0), ys.std(0)
 
 
+_LINESTYLES = ("-", "--", "-.", ":")
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "h", "<", ">")
+
+
+def method_style(i: int) -> dict:
+    """Matplotlib line keywords of the ``i``-th method: a colour, a line style and a marker that together are
+    unique per method (up to 44), markers staggered along the line, so that curves lying on top of each
+    other (two runs both at 0) stay distinguishable.
+
+    >>> len({tuple(sorted(method_style(i).items())) for i in range(44)})
+    44
+    """
+    import matplotlib.pyplot as plt
+
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {"color": colors[i % len(colors)], "linestyle": _LINESTYLES[i % len(_LINESTYLES)],
+            "marker": _MARKERS[i % len(_MARKERS)], "markevery": (i % 5, 5), "markersize": 4}
+
+
 def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
     """One PNG per task: evaluation score against training progress (0–1), one line per method
     (mean over seeds, shaded ± std)."""
@@ -174,7 +193,7 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
     paths = []
     for level, env in sorted({(r["level"], r["env"]) for r in runs}):
         fig, ax = plt.subplots(figsize=(9, 4.5))
-        for m in _methods(runs):
+        for i, m in enumerate(_methods(runs)):
             curves = [r["curve"] for r in runs if (r["level"], r["env"], r["algo"]) == (level, env, m) and r["curve"]]
             if not curves:
                 continue
@@ -186,8 +205,9 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
                 continue
             curves = [cv for cv in curves if max(c[0] for c in cv) > 0]
             mean, std = curve_mean_std(curves, grid)
-            ax.plot(grid, mean, label=f"{m} ({len(curves)})")
-            ax.fill_between(grid, mean - std, mean + std, alpha=0.2)
+            style = method_style(i)
+            ax.plot(grid, mean, label=f"{m} ({len(curves)})", **style)
+            ax.fill_between(grid, mean - std, mean + std, alpha=0.15, color=style["color"])
         ax.set_xlabel("training progress (ES: fraction of the iterations; MOPO: of the SAC epochs)")
         ax.set_ylabel("normalised score")
         ax.set_title(f"{env}-{level}")
