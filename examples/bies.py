@@ -32,7 +32,7 @@ from torchrl_bies.policies import BCConfig, behavior_cloning
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
 from torchrl_bies.validation import ConfigError, validate_run_config
-from torchrl_bies.seeding import derive_seeds
+from torchrl_bies.seeding import run_seeds
 from torchrl_bies.trainers.loop import ESLoop
 
 log = logging.getLogger(__name__)
@@ -47,7 +47,8 @@ def main(cfg: DictConfig) -> dict:
         raise SystemExit(f"error: {err}") from None
     threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
     flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
-    torch.manual_seed(cfg.seed)
+    seeds = run_seeds(cfg.seed)  # every random stream of the run, in one place
+    torch.manual_seed(seeds.run)
     times = {}
     if not cfg.resume:
         (run_dir / "checkpoint.pt").unlink(missing_ok=True)
@@ -62,9 +63,8 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the S-MDP (trained once per dataset, seed and model config; cached)
     t0 = time.perf_counter()
-    model, smdp_info = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
-    searcher_seed, smdp_seed, policy_seed = derive_seeds(cfg.seed, "searcher", "smdp", "policy")
-    env = make_smdp_env(model, data, device=cfg.device, next_state=cfg.model.next_state, seed=smdp_seed,
+    model, smdp_info = make_smdp_model(cfg.model, data, seeds.model, cfg.device, progress=cfg.progress)
+    env = make_smdp_env(model, data, device=cfg.device, next_state=cfg.model.next_state, seed=seeds.smdp,
                         uncertainty_members=cfg.model.uncertainty_members)
     times["smdp_s"] = time.perf_counter() - t0
     log.info("S-MDP: %s, holdout MSE %.4f (mean over members) (%.0f s)",
@@ -73,25 +73,25 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the policy: behaviour cloning gives theta_0 (unless resuming or ablated)
     t0 = time.perf_counter()
-    torch.manual_seed(policy_seed)  # theta_0 must not depend on whether the S-MDP came from the cache
+    torch.manual_seed(seeds.policy)  # theta_0 must not depend on whether the S-MDP came from the cache
     policy = make_policy(cfg.algo.policy, data).to(cfg.device)
     bc_report = None
     if cfg.algo.bc.enabled and not resuming:
         bc_cfg = BCConfig(steps=cfg.algo.bc.steps, batch_size=cfg.algo.bc.batch_size, lr=cfg.algo.bc.lr,
-                          holdout=cfg.algo.bc.holdout, seed=cfg.seed)
+                          holdout=cfg.algo.bc.holdout, seed=seeds.bc)
         bc_report = behavior_cloning(policy, data, bc_cfg, device=cfg.device, progress=cfg.progress)
         log.info("behaviour cloning: held-out MSE %.4f", bc_report["holdout_loss"])
     times["bc_s"] = time.perf_counter() - t0
 
     # Create the searcher, the problem and the loop
-    searcher = make_searcher(cfg.algo, policy.flat_parameters(), searcher_seed)
+    searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
     problem = make_problem(cfg.algo, env, policy)
     logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{cfg.algo.name}-s{cfg.seed}")
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     ref = data.stats.ref_scores
 
     def evaluate(p):
-        return evaluate_policy(cfg.env.name, p, episodes=cfg.algo.eval.episodes, seed=10_000 + cfg.seed,
+        return evaluate_policy(cfg.env.name, p, episodes=cfg.algo.eval.episodes, seed=seeds.eval,
                                ref_scores=ref, progress=cfg.progress)
 
     loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,

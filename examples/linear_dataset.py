@@ -23,7 +23,7 @@ import numpy as np
 
 from torchrl_bies.behavior.linear import fit_linear, random_search
 from torchrl_bies.data import D4RL_REF_SCORES, data_root, load_offline_data, normalized_score
-from torchrl_bies.data.collect import LinearBehavior, collect_sharded
+from torchrl_bies.behavior.collect import LinearBehavior, collect_sharded
 from torchrl_bies.data.minari_io import minari_dataset_path, write_minari_dataset
 
 

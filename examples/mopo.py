@@ -34,11 +34,12 @@ from torchrl.envs import StepCounter, TransformedEnv
 from tqdm.auto import tqdm
 
 from torchrl_bies.agents import DeterministicPolicy, SACAgent
-from torchrl_bies.behavior.actor import ActorSpec
+from torchrl_bies.policies.actor import ActorSpec
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_json
 from torchrl_bies.builders import make_offline_data, make_smdp_model, run_config_key
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
+from torchrl_bies.seeding import run_seeds
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
 from torchrl_bies.validation import ConfigError, validate_run_config
 
@@ -62,15 +63,16 @@ def main(cfg: DictConfig) -> dict:
         raise SystemExit(f"error: {err}") from None
     threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
     flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
-    torch.manual_seed(cfg.seed)
+    seeds = run_seeds(cfg.seed)  # every random stream of the run, in one place
+    torch.manual_seed(seeds.run)
     m = cfg.mopo
     horizon, penalty = mopo_task_choice(cfg, cfg.env.name, cfg.data.level)
 
     # Create the dataset and the S-MDP (shared cache with BiES)
     n_real = max(1, int(round(m.real_ratio * m.batch_size)))  # real rows per SAC batch, the rest from the model
     data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress, batch_size=n_real)
-    model, _ = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
-    smdp = make_smdp_env(model, data, batch_size=[m.rollout_batch], device=cfg.device, seed=cfg.seed,
+    model, _ = make_smdp_model(cfg.model, data, seeds.model, cfg.device, progress=cfg.progress)
+    smdp = make_smdp_env(model, data, batch_size=[m.rollout_batch], device=cfg.device, seed=seeds.smdp,
                          init_states=data.data["observation"][:], uncertainty_members=cfg.model.uncertainty_members)
     env = TransformedEnv(smdp, PenalizedReward(penalty))
     env.append_transform(StepCounter(max_steps=horizon))
@@ -126,7 +128,7 @@ def main(cfg: DictConfig) -> dict:
         row = {"epoch": epoch, **losses, "model_transitions": len(model_rb), "wall_time_s": time.perf_counter() - t0,
                "eval_score": None, "eval_score_std": None}
         if epoch % m.eval_every == 0 or epoch == m.epochs:
-            ev = evaluate_policy(cfg.env.name, policy, episodes=m.eval_episodes, seed=10_000 + cfg.seed,
+            ev = evaluate_policy(cfg.env.name, policy, episodes=m.eval_episodes, seed=seeds.eval,
                                  ref_scores=data.stats.ref_scores, progress=cfg.progress)
             row.update(eval_score=ev["score_mean"], eval_score_std=ev["score_std"])
             bar.set_postfix(score=f"{ev['score_mean']:.1f}", alpha=f"{losses['alpha']:.3f}")

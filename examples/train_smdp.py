@@ -26,6 +26,7 @@ from torchrl_bies.builders import make_offline_data, make_smdp_model
 from torchrl_bies.data import load_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
 from torchrl_bies.checkpoint import write_json
+from torchrl_bies.seeding import run_seeds
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
 from torchrl_bies.validation import ConfigError, validate_run_config
 
@@ -55,14 +56,15 @@ def main(cfg: DictConfig) -> None:
         raise SystemExit(f"error: {err}") from None
     threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
     flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
-    torch.manual_seed(cfg.seed)
+    seeds = run_seeds(cfg.seed)
+    torch.manual_seed(seeds.run)
     # Create the dataset
     t0 = time.perf_counter()
     data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress)
     t_data = time.perf_counter() - t0
     # Create (or load) the S-MDP
     t0 = time.perf_counter()
-    model, info = make_smdp_model(cfg.model, data, cfg.seed, cfg.device, progress=cfg.progress)
+    model, info = make_smdp_model(cfg.model, data, seeds.model, cfg.device, progress=cfg.progress)
     t_model = time.perf_counter() - t0
     # Held-out real trajectories: the same level, another generation seed; else the episodes training held out
     heldout, heldout_from = heldout_rows(cfg, data, info)

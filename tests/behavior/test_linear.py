@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from torchrl_bies.behavior.linear import fit_linear, random_search
-from torchrl_bies.data.collect import LinearBehavior
+from torchrl_bies.behavior.collect import LinearBehavior
 
 
 def test_fit_linear_recovers_a_linear_map():

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_bies.behavior.actor import ActorSpec, load_snapshot, make_actor, save_snapshot
+from torchrl_bies.policies.actor import ActorSpec, load_snapshot, make_actor, save_snapshot
 from torchrl_bies.behavior.snapshots import export_snapshots, read_package_index, select_levels
 from torchrl_bies.data import load_offline_data
 from torchrl_bies.data.generate import generate_dataset

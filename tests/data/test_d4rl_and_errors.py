@@ -145,7 +145,7 @@ def test_minari_source_reads_the_projects_local_minari_root_offline(root, monkey
     the minari package's own root or network."""
     import minari
 
-    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.behavior.collect import RandomBehavior, collect_episodes
     from torchrl_bies.data.minari_io import write_minari_dataset
 
     monkeypatch.setattr(minari, "load_dataset", lambda *a, **k: pytest.fail("asked minari's own root"))

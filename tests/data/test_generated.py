@@ -8,7 +8,7 @@ import torch
 from tensordict import MemoryMappedTensor
 
 from torchrl_bies.data import load_offline_data
-from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+from torchrl_bies.behavior.collect import RandomBehavior, collect_episodes
 from torchrl_bies.data.generate import generate_dataset, generated_dataset_path
 from torchrl_bies.data.minari_io import read_minari_dataset, write_minari_dataset
 
@@ -121,7 +121,7 @@ def test_killed_generation_leaves_no_dataset(root, monkeypatch):
 
 
 def test_sharded_collection_independent_of_workers():
-    from torchrl_bies.data.collect import collect_sharded
+    from torchrl_bies.behavior.collect import collect_sharded
 
     a = collect_sharded("hopper", RandomBehavior(), 20_002, seed=5, num_envs=8, shards=2, workers=1, progress=False)
     b = collect_sharded("hopper", RandomBehavior(), 20_002, seed=5, num_envs=8, shards=2, workers=2, progress=False)

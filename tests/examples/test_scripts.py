@@ -48,7 +48,7 @@ def test_train_smdp_script(root, tmp_path):
 def test_train_smdp_scores_a_minari_dataset_on_episodes_it_held_out(root, tmp_path):
     """For a source without a second generated dataset, the open-loop report uses the whole episodes the
     S-MDP's training held out (``holdout_unit: auto``), never its training rows."""
-    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.behavior.collect import RandomBehavior, collect_episodes
     from torchrl_bies.data.minari_io import write_minari_dataset
 
     episodes = collect_episodes("hopper", RandomBehavior(), num_steps=3000, seed=0, num_envs=4, progress=False)

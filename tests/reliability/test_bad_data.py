@@ -61,7 +61,7 @@ def test_an_ensemble_with_nan_weights_is_refused(tmp_path):
 def test_minari_dataset_without_reference_scores_says_so(tmp_path, caplog):
     import json
 
-    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.behavior.collect import RandomBehavior, collect_episodes
     from torchrl_bies.data.minari_io import write_minari_dataset
 
     root = tmp_path / "root"
@@ -80,7 +80,7 @@ def test_minari_dataset_without_reference_scores_says_so(tmp_path, caplog):
 def test_minari_dataset_of_the_other_17_6_env_is_refused(tmp_path):
     """walker2d and halfcheetah share their dims: the dataset's recorded env tells them apart."""
     from torchrl_bies.data import OfflineDataError
-    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.behavior.collect import RandomBehavior, collect_episodes
     from torchrl_bies.data.minari_io import write_minari_dataset
 
     root = tmp_path / "root"

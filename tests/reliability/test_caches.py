@@ -67,7 +67,7 @@ def test_temporaries_of_dead_writers_are_removed(tmp_path):
 
 
 def test_minari_writer_cleans_up_after_a_killed_generation(tmp_path):
-    from torchrl_bies.data.collect import RandomBehavior, collect_episodes
+    from torchrl_bies.behavior.collect import RandomBehavior, collect_episodes
     from torchrl_bies.data.minari_io import write_minari_dataset
 
     debris = tmp_path / ".tmp-999999999-left-by-a-kill"

@@ -5,7 +5,7 @@ learned temperature), its ``SoftUpdate`` and the three Adam optimisers, and does
 one gradient step per :meth:`SACAgent.update`.
 
 Example:
-    >>> from torchrl_bies.behavior.actor import ActorSpec
+    >>> from torchrl_bies.policies.actor import ActorSpec
     >>> from torchrl.data import Bounded
     >>> spec = ActorSpec(obs_dim=11, act_dim=3, low=[-1.0] * 3, high=[1.0] * 3, hidden=(32, 32))
     >>> agent = SACAgent(spec, Bounded(-1.0, 1.0, shape=(3,)))
@@ -25,7 +25,7 @@ from torch import nn
 from torchrl.modules import MLP, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
-from torchrl_bies.behavior.actor import ActorSpec, make_actor
+from torchrl_bies.policies.actor import ActorSpec, make_actor
 
 __all__ = ["SACAgent", "make_qvalue", "DeterministicPolicy"]
 
@@ -40,7 +40,7 @@ class SACAgent:
     """Actor, critics, ``SACLoss``, target updater and optimisers.
 
     Args:
-        spec: the actor's :class:`~torchrl_bies.behavior.actor.ActorSpec` (critics use its hidden sizes).
+        spec: the actor's :class:`~torchrl_bies.policies.actor.ActorSpec` (critics use its hidden sizes).
         action_spec: the env's action spec (for the target entropy).
         lr, gamma, tau, alpha_init: SAC hyperparameters.
         device: where the networks live (batches passed to :meth:`update` must be there too).

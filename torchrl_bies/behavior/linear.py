@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from torchrl_bies.seeding import EVAL_SEED_OFFSET
 from torchrl_bies.tasks import gym_id, normalized_score
 
 __all__ = ["fit_linear", "episode_return", "random_search"]
@@ -54,7 +55,7 @@ def random_search(env_name: str, weight: np.ndarray, bias: np.ndarray, target: f
         return episode_return(env, t[:, :-1], t[:, -1], s)
 
     def score(t):
-        return float(normalized_score(env_name, np.mean([ret(t, 10_000 + i) for i in range(5)])))
+        return float(normalized_score(env_name, np.mean([ret(t, EVAL_SEED_OFFSET + i) for i in range(5)])))
 
     current = score(theta)
     for it in range(max_iterations):

@@ -38,9 +38,10 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.agents.sac import SACAgent
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_json
-from torchrl_bies.behavior.actor import ActorSpec, save_snapshot
+from torchrl_bies.policies.actor import ActorSpec, save_snapshot
 from torchrl_bies.tasks import gym_id
 from torchrl_bies.runtime import show_bars
+from torchrl_bies.seeding import EVAL_SEED_OFFSET
 
 __all__ = ["SACConfig", "train_sac", "make_gym_env", "read_index"]
 
@@ -114,7 +115,7 @@ def train_sac(cfg: SACConfig, run_dir: str | Path, progress: bool = True) -> dic
 
     torch.manual_seed(cfg.seed)
     env = make_gym_env(cfg.env, cfg.seed)
-    eval_env = make_gym_env(cfg.env, cfg.seed + 10_000)
+    eval_env = make_gym_env(cfg.env, EVAL_SEED_OFFSET + cfg.seed)
     obs_dim = env.observation_spec["observation"].shape[-1]
     act_spec = env.action_spec
     spec = ActorSpec(obs_dim=obs_dim, act_dim=act_spec.shape[-1],

@@ -78,8 +78,8 @@ def reevaluate(env: str, path: str | Path, episodes: int = 20, seed: int = 777) 
     acting as in the datasets (TanhNormal sampled)."""
     import numpy as np
 
-    from torchrl_bies.behavior.actor import load_snapshot
-    from torchrl_bies.data.collect import PolicyBehavior, collect_episodes
+    from torchrl_bies.policies.actor import load_snapshot
+    from torchrl_bies.behavior.collect import PolicyBehavior, collect_episodes
 
     actor, _ = load_snapshot(path)
     eps = collect_episodes(env, PolicyBehavior(actor), episodes * 1000, seed=seed, num_envs=episodes,

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import torch
 
-from torchrl_bies.behavior.actor import load_snapshot
+from torchrl_bies.policies.actor import load_snapshot
 from torchrl_bies.behavior.snapshots import read_package_index
-from torchrl_bies.data.collect import PolicyBehavior, RandomBehavior, collect_sharded
+from torchrl_bies.behavior.collect import PolicyBehavior, RandomBehavior, collect_sharded
 from torchrl_bies.data.minari_io import minari_dataset_path, read_minari_dataset, write_minari_dataset
 from torchrl_bies.tasks import COMPOSITE_LEVELS, D4RL_REF_SCORES, check_env, check_level
 from torchrl_bies.checkpoint import file_lock

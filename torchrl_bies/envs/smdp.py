@@ -119,7 +119,7 @@ class SMDPWorldModel(nn.Module):
             mean_u, logvar_u = mean_all, logvar_all
         else:
             mean_u, logvar_u = mean_all[elites], logvar_all[elites]
-        reward = mean_u[..., -1].mean(0)
+        reward = GaussianEnsemble.reward(mean_u).mean(0)  # the encoding of the targets lives with the model
         mu = mean_u.transpose(0, 1)  # [B, M, D]
         # direct differences (not |a|²+|b|²−2ab, which loses the small disagreements to float32 rounding)
         q = -torch.cdist(mu, mu, compute_mode="donot_use_mm_for_euclid_dist").flatten(1).amax(-1).square()
@@ -130,7 +130,7 @@ class SMDPWorldModel(nn.Module):
             delta = mean_all[pick, idx] + torch.exp(0.5 * logvar_all[pick, idx]) * noise
         else:
             delta = mean_all[elites].mean(0)
-        next_obs = s + delta[..., :-1]
+        next_obs = GaussianEnsemble.next_state(s, delta)
         terminated = self.termination_fn(s, a, next_obs).reshape(B, 1)
         u = logvar_u.exp().sum(-1).amax(0).sqrt()  # MOPO: max over members of ||σ||₂
         signals = torch.stack([reward, q, u], -1)  # [B, 3]: one finiteness check, one mask

@@ -115,6 +115,29 @@ class GaussianEnsemble(nn.Module):
     def num_members(self) -> int:
         return self.config.num_members
 
+    # The S-MDP's encoding of a transition, in one place: inputs (s, a), standardised inside the model
+    # (``set_input_stats``); targets [s' − s, r]; ``next_state``/``reward`` invert the targets.
+
+    @staticmethod
+    def inputs_targets(rows) -> tuple[torch.Tensor, torch.Tensor]:
+        """``x = [s, a]``, ``y = [s' − s, r]`` from TorchRL-layout transitions (``observation``, ``action``,
+        ``("next", "observation")``, ``("next", "reward")``)."""
+        obs = rows["observation"].float()
+        x = torch.cat([obs, rows["action"].float()], dim=-1)
+        y = torch.cat([rows["next", "observation"].float() - obs, rows["next", "reward"].float().reshape(-1, 1)],
+                      dim=-1)
+        return x, y
+
+    @staticmethod
+    def next_state(obs: torch.Tensor, prediction: torch.Tensor) -> torch.Tensor:
+        """``s' = s + Δs`` from a prediction ``[..., obs_dim + 1]`` of the targets."""
+        return obs + prediction[..., :-1]
+
+    @staticmethod
+    def reward(prediction: torch.Tensor) -> torch.Tensor:
+        """``r`` from a prediction ``[..., obs_dim + 1]`` of the targets."""
+        return prediction[..., -1]
+
     def set_input_stats(self, inputs: torch.Tensor) -> None:
         """Standardisation of ``(s, a)`` from training inputs ``[N, obs_dim + act_dim]``."""
         self.input_mean.copy_(inputs.mean(0))

@@ -37,7 +37,7 @@ from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.runtime import show_bars
 
-__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "model_inputs_targets"]
+__all__ = ["TrainConfig", "TrainReport", "fit_ensemble"]
 
 log = logging.getLogger(__name__)
 
@@ -111,15 +111,6 @@ class TrainReport:
     holdout_episodes: list[int] | None = None  # the held-out episode ids (``holdout_unit="episodes"``)
 
 
-def model_inputs_targets(rows: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
-    """``x = [s, a]``, ``y = [s' − s, r]`` from TorchRL-layout transitions."""
-    obs = rows["observation"].float()
-    x = torch.cat([obs, rows["action"].float()], dim=-1)
-    y = torch.cat([rows["next", "observation"].float() - obs, rows["next", "reward"].float().reshape(-1, 1)],
-                  dim=-1)
-    return x, y
-
-
 def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | None = None,
                  device: str | torch.device | None = None, progress: bool = True,
                  checkpoint: str | Path | None = None) -> TrainReport:
@@ -139,7 +130,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     device = torch.device(device) if device is not None else next(model.parameters()).device
     model.to(device)
     gen = torch.Generator().manual_seed(cfg.seed)
-    x, y = model_inputs_targets(rows)
+    x, y = model.inputs_targets(rows)
     n = x.shape[0]
     cfg = cfg.epoch_budget(n)
     n_hold = cfg.split(n)[1]

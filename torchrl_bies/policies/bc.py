@@ -7,13 +7,16 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import torch
 from tqdm.auto import tqdm
 
-from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.policies.mlp import MLPPolicy
 from torchrl_bies.runtime import show_bars
+
+if TYPE_CHECKING:  # policies/ sits below data/: the type only
+    from torchrl_bies.data.offline import OfflineData
 
 __all__ = ["BCConfig", "behavior_cloning"]
 
@@ -27,7 +30,7 @@ class BCConfig:
     seed: int = 0
 
 
-def behavior_cloning(policy: MLPPolicy, data: OfflineData, cfg: BCConfig | None = None, device=None,
+def behavior_cloning(policy: MLPPolicy, data: "OfflineData", cfg: BCConfig | None = None, device=None,
                      progress: bool = True) -> dict:
     """Fits ``policy`` to the dataset's actions in place; returns train and held-out MSE."""
     cfg = cfg or BCConfig()
