@@ -32,6 +32,7 @@ from torchrl_bies.policies import BCConfig, behavior_cloning
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
 from torchrl_bies.validation import ConfigError, validate_run_config
+from torchrl_bies.deploy import uncertainty_stop
 from torchrl_bies.seeding import run_seeds
 from torchrl_bies.trainers.loop import ESLoop
 
@@ -136,6 +137,8 @@ def main(cfg: DictConfig) -> dict:
         "alpha_q25": alpha_q[0], "alpha_q75": alpha_q[1], "alpha_iqr": alpha_q[1] - alpha_q[0],
         "iterations": len(history), "smdp_cache_hit": smdp_info["cache_hit"], "bc": loop.extra.get("bc"), "times": times,
         "es_wall_time_s": last["wall_time_s"], "threads": threads,
+        # a model-only deployment rule, reported beside the final θ (never used to choose anything)
+        "deployed_uncertainty_stop": uncertainty_stop(history, start["score_mean"]),
     }
     write_json(summary, run_dir / "summary.json")
     if not math.isfinite(summary["final_score"]):  # a run that produced garbage must not look like a result
@@ -148,6 +151,8 @@ def main(cfg: DictConfig) -> dict:
     rows = [("BC score" if cfg.algo.bc.enabled else "initial score", f"{summary['initial_score']:.1f}"),
             ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
             ("best score", f"{summary['best_score']:.1f}"),
+            *([("deployed (uncertainty_stop)", f"{dep['score']:.1f} (θ of iteration {dep['iteration']})")]
+              if (dep := summary["deployed_uncertainty_stop"]) else []),
             ("model return (θ)", f"{summary['model_return']:.1f} (score {summary['model_score']:.1f})"),
             ("alpha mean [min, max] (IQR)", "–" if not math.isfinite(summary["alpha_mean"]) else
              f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, {summary['alpha_max']:.2f}] "

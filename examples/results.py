@@ -16,7 +16,7 @@ import csv
 from pathlib import Path
 
 from torchrl_bies.evaluation.results import (PAPER_TABLES, alpha_table, collect_runs, details_table, paper_table,
-                                            plot_model_accuracy, plot_task_curves, results_table)
+                                             plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
 
 
 def main() -> None:
@@ -49,6 +49,9 @@ def main() -> None:
         + details_table(runs) + "\n\n"
         "The MGDA weight α over the iterations, per run: its range and interquartile range (adaptive: IQR ≥ "
         "0.05, the α study's rule).\n\n" + alpha_table(runs) + "\n\n"
+        "The model-only safeguard `uncertainty_stop` (declared in the preamble, never used to choose): the real "
+        "score of the θ it deploys, next to the final θ's, per run and per task × method.\n\n"
+        + safeguard_table(runs) + "\n\n"
         "Learning curves: real-environment score against training progress, mean ± std over seeds "
         "(BC as its level); then the paper's Figure 2 per task: E (real score), M (model score of θ) and "
         "A = 1 − |M − E| / |E| on the returns, at each evaluation.\n\n" + images + "\n")

@@ -130,3 +130,28 @@ def test_curves_lying_on_each_other_stay_distinguishable(tmp_path, monkeypatch):
     assert path.is_file() and len(drawn) == 2
     styles = [(k["color"], k["linestyle"], k["marker"], k["markevery"]) for k in drawn]
     assert all(a != b for a, b in zip(*styles))  # colour, style, marker and marker phase all differ
+
+
+def test_safeguard_deploys_by_model_disagreement_never_by_the_real_score():
+    """uncertainty_stop reads model_J_q to choose; a real score that would favour another θ changes nothing."""
+    from torchrl_bies.deploy import uncertainty_stop
+    from torchrl_bies.evaluation.results import safeguard_table
+
+    rows = [{"iteration": str(i), "model_J_q": str(-0.01 * (1 + i / 10)), "eval_score": ""} for i in range(1, 31)]
+    for i, score in ((10, "70"), (20, "90"), (30, "20")):
+        rows[i - 1]["eval_score"] = score
+    dep = uncertainty_stop(rows, initial_score=40.0)  # q1 = -0.011; 2·q1 = -0.022 first crossed at iteration 20
+    assert dep == {"rule": "uncertainty_stop", "iteration": 10, "score": 70.0, "crossed_at": 20}
+    rows[19]["eval_score"] = "0"  # the real score at the crossing does not move the choice
+    assert uncertainty_stop(rows, initial_score=40.0)["iteration"] == 10
+    rows[9]["model_J_q"] = "nan"  # a diverged θ crosses: back to θ₀
+    assert uncertainty_stop(rows, initial_score=40.0) == {"rule": "uncertainty_stop", "iteration": 0, "score": 40.0,
+                                                          "crossed_at": 10}
+    assert uncertainty_stop([], 40.0) is None and uncertainty_stop([{"iteration": 1}], 40.0) is None
+    with pytest.raises(ValueError, match="factor must be > 1"):
+        uncertainty_stop(rows, 40.0, factor=0.5)
+    runs = [{"env": "hopper", "level": "medium", "algo": "bies", "seed": 0, "initial_score": 40.0,
+             "final_score": 20.0, "metrics": rows}, {"env": "hopper", "level": "medium", "algo": "bc", "seed": 0,
+                                                      "initial_score": 40.0, "final_score": 40.0, "metrics": []}]
+    table = safeguard_table(runs)
+    assert "| medium | hopper | bies | 0 | 40.0 | 20.0 | 40.0 | 0 | 10 |" in table and "| bc |" not in table

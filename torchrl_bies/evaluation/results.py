@@ -139,6 +139,31 @@ def details_table(runs: list[dict]) -> str:
     return "\n".join(md)
 
 
+def safeguard_table(runs: list[dict]) -> str:
+    """Markdown: per task × method × seed with ES iterations, the final score next to the score of the θ the
+    model-only rule :func:`~torchrl_bies.deploy.uncertainty_stop` deploys (its iteration, and where θ's model
+    disagreement crossed the threshold); then the mean of both per task × method."""
+    from torchrl_bies.deploy import SAFEGUARD_FACTOR, uncertainty_stop
+
+    order = {m: i for i, m in enumerate(_methods(runs))}
+    md = [f"| dataset | env | method | seed | start score | final score | deployed score | deployed θ of iteration | "
+          f"disagreement × {SAFEGUARD_FACTOR:g} at |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
+    groups = defaultdict(list)
+    for r in sorted(runs, key=lambda r: (r["level"], r["env"], order[r["algo"]], r["seed"])):
+        dep = uncertainty_stop(r.get("metrics") or [], r.get("initial_score"))
+        if dep is None or dep["score"] is None:
+            continue
+        groups[(r["level"], r["env"], r["algo"])].append((float(r["final_score"]), float(dep["score"])))
+        md.append(f"| {r['level']} | {r['env']} | {r['algo']} | {r['seed']} | {float(r['initial_score']):.1f} | "
+                  f"{float(r['final_score']):.1f} | {float(dep['score']):.1f} | {dep['iteration']} | "
+                  f"{'–' if dep['crossed_at'] is None else dep['crossed_at']} |")
+    md += ["", "| dataset | env | method | seeds | final score | deployed score |", "|---|---|---|---:|---:|---:|"]
+    for (level, env, algo), pairs in groups.items():
+        md.append(f"| {level} | {env} | {algo} | {len(pairs)} | {_cell([a for a, _ in pairs])} | "
+                  f"{_cell([b for _, b in pairs])} |")
+    return "\n".join(md)
+
+
 def curve_mean_std(curves: list[list[tuple[float, float]]], grid):
     """Mean and std over seeds of ``(step, score)`` curves on ``grid`` (progress in [0, 1]).
 
