@@ -34,6 +34,13 @@ VARIANTS = {
     # l2_alive_adam is algo=bies_l2_alive (archived in docs/results_runs), and none_horizon_adam is bies_paper
 }
 ARCHIVED = ("summary.json", "metrics.csv", "plots/learning_curves.png")
+#: tasks whose env never terminates: there a ``horizon`` variant is its ``alive`` twin (every rollout lives H steps,
+#: so Σq/H = Σq/L bit for bit: tests/es/test_problem.py), so only the twin runs and the selection reads it for both
+NO_TERMINATION = ("halfcheetah-medium",)
+
+
+def alive_twin(variant: str) -> str:
+    return variant.replace("_horizon_", "_alive_")
 
 
 def run_name(variant: str) -> str:
@@ -84,6 +91,13 @@ def select(archive: Path, seed: int = 0) -> str:
         st = alpha_statistics(r["metrics"]) or {"iqr": 0.0}
         table.setdefault(names[r["algo"]], {})[task] = (float(r["final_score"]), st["iqr"],
                                                         float(r["initial_score"]))
+    twins = []
+    for task in NO_TERMINATION:
+        for v in [*VARIANTS, *ARCHIVED_POINTS]:
+            twin = table.get(alive_twin(v), {}).get(task)
+            if "_horizon_" in v and task not in table.get(v, {}) and twin is not None:
+                table.setdefault(v, {})[task] = twin
+                twins.append(f"{v} on {task} = {alive_twin(v)} (no termination: the same objective)")
     lines = [f"seed {seed}: variant | " + " | ".join(TASKS) + " | adaptive tasks | above BC on all | mean final"]
     complete, candidates = True, []
     for v in [*VARIANTS, *ARCHIVED_POINTS]:
@@ -105,6 +119,7 @@ def select(archive: Path, seed: int = 0) -> str:
     else:
         ranked = sorted(candidates, reverse=True)
         lines.append("best two adaptive variants (to run on seeds 1-2): " + ", ".join(c[3] for c in ranked[:2]))
+    lines += twins
     lines.append(f"BC starts: {json.dumps(bc)}")
     return "\n".join(lines)
 
@@ -129,6 +144,9 @@ def main() -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     for seed in args.seeds:
         for variant in [*args.baselines, *args.variants]:
+            if label in NO_TERMINATION and "_horizon_" in variant:
+                print(f"[alpha_study] {label} {variant}: not run, it is {alive_twin(variant)} (no termination)")
+                continue
             out = run_dir(label, variant, seed)
             dst = args.archive / label / run_name(variant) / f"seed{seed}"
             if not (out / "summary.json").is_file():

@@ -197,3 +197,21 @@ def test_a_diverged_rollout_makes_its_candidate_worst_on_every_objective(rollout
     for key in ("J_r", "J_q", "J_pen"):
         assert torch.isneginf(out[key][1]) and torch.isfinite(out[key][[0, 2, 3]]).all(), key
     assert out["diverged"].tolist() == [0.0, 1.0, 0.0, 0.0]
+
+
+def test_without_termination_horizon_and_alive_are_the_same_objective():
+    """halfcheetah never terminates: every rollout lives H steps, so Σq/H and Σq/L are one number, bit for
+    bit (the α study runs only the ``alive`` twin there)."""
+    from torchrl_bies.models.termination import halfcheetah
+
+    out = {}
+    for q_average in ("horizon", "alive"):
+        torch.manual_seed(0)
+        model = GaussianEnsemble(OBS, ACT, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0.0, 0.0))
+        env = SMDPEnv(model, torch.randn(30, OBS), halfcheetah, -1.0, 1.0, next_state="sample", seed=0)
+        policy = MLPPolicy(OBS, ACT, hidden=(8,))
+        problem = SMDPProblem(env, PolicyPopulation(policy), horizon=20, num_starts=3, q_average=q_average)
+        out[q_average] = problem.evaluate(policy.flat_parameters() + 0.3 * torch.randn(6, policy.num_parameters))
+    assert torch.equal(out["horizon"]["length"], torch.full((6,), 20.0))
+    for key in ("J_r", "J_q", "J_pen"):
+        assert torch.equal(out["horizon"][key], out["alive"][key]), key
