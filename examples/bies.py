@@ -23,12 +23,12 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchrl_bies.builders import (make_logger, make_offline_data, make_policy, make_problem, make_searcher,
-                                   make_smdp_model, run_config_key, run_hparams, search_iterations)
+from torchrl_bies.builders import (make_bc_config, make_evaluator, make_logger, make_offline_data, make_policy,
+                                   make_problem, make_searcher, make_smdp_model, run_config_key, run_hparams,
+                                   search_iterations)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
-from torchrl_bies.evaluation.real_env import evaluate_policy
-from torchrl_bies.policies import BCConfig, behavior_cloning
+from torchrl_bies.policies import behavior_cloning
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
 from torchrl_bies.validation import ConfigError, validate_run_config
@@ -78,9 +78,7 @@ def main(cfg: DictConfig) -> dict:
     policy = make_policy(cfg.algo.policy, data).to(cfg.device)
     bc_report = None
     if cfg.algo.bc.enabled and not resuming:
-        bc_cfg = BCConfig(steps=cfg.algo.bc.steps, batch_size=cfg.algo.bc.batch_size, lr=cfg.algo.bc.lr,
-                          holdout=cfg.algo.bc.holdout, seed=seeds.bc)
-        bc_report = behavior_cloning(policy, data, bc_cfg, device=cfg.device, progress=cfg.progress)
+        bc_report = behavior_cloning(policy, data, make_bc_config(cfg.algo.bc, seeds.bc), device=cfg.device, progress=cfg.progress)
         log.info("behaviour cloning: held-out MSE %.4f", bc_report["holdout_loss"])
     times["bc_s"] = time.perf_counter() - t0
 
@@ -91,9 +89,7 @@ def main(cfg: DictConfig) -> dict:
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     ref = data.stats.ref_scores
 
-    def evaluate(p):
-        return evaluate_policy(cfg.env.name, p, episodes=cfg.algo.eval.episodes, seed=seeds.eval,
-                               ref_scores=ref, progress=cfg.progress)
+    evaluate = make_evaluator(cfg.algo.eval, cfg.env.name, seeds.eval, ref, progress=cfg.progress)
 
     loop = ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
                   eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,

@@ -44,3 +44,26 @@ def test_every_algo_config_composes_and_builds_its_searcher(algo):
     assert cfg.algo.name == algo
     searcher = make_searcher(cfg.algo, torch.zeros(10), seed=0)
     assert searcher.ask().shape[-1] == 10
+
+
+def test_the_parts_of_a_method_are_groups_a_user_swaps():
+    """``algo/bc=none`` is Table 4's ablation as a swap: the same config as ``algo=bies_no_bc`` but the name;
+    a choice that does not exist is refused naming the valid ones."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from hydra.errors import MissingConfigException
+
+    conf = str(Path(__file__).resolve().parents[1] / "conf")
+    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+        swapped = compose("config", overrides=["algo=bies", "algo/bc=none"])
+        ablation = compose("config", overrides=["algo=bies_no_bc"])
+        assert swapped.algo.bc.enabled is False
+        swapped.algo.name = ablation.algo.name
+        assert swapped == ablation
+        with pytest.raises(MissingConfigException, match="Available options in 'algo/bc'"):
+            compose("config", overrides=["algo/bc=maybe"])
+    from torchrl_bies.builders import make_bc_config, make_evaluator
+
+    assert make_bc_config(ablation.algo.bc, seed=3).seed == 3 and make_bc_config(ablation.algo.bc, 3).steps == 20000
+    assert callable(make_evaluator(ablation.algo.eval, "hopper", seed=10_003))

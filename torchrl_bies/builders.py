@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 
-__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_searcher", "make_problem",
+__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_bc_config", "make_evaluator", "make_searcher", "make_problem",
            "make_logger", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
@@ -134,6 +134,25 @@ def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str =
     """The S-MDP ensemble of ``data`` (trained, or loaded from the cache) from ``cfg.model``."""
     model_cfg, train_cfg = ensemble_configs(cfg, seed, data.source)
     return GaussianEnsemble.fit(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache)
+
+
+def make_bc_config(cfg: DictConfig, seed: int):
+    """The :class:`~torchrl_bies.policies.BCConfig` of ``cfg.algo.bc`` (``enabled`` is the caller's switch)."""
+    from torchrl_bies.policies import BCConfig
+
+    fields = {f.name for f in dataclasses.fields(BCConfig)} - {"seed"}
+    return BCConfig(**{k: cfg[k] for k in fields}, seed=seed)
+
+
+def make_evaluator(cfg: DictConfig, env: str, seed: int, ref_scores=None, progress: bool = False):
+    """``policy -> scores`` in the real env from ``cfg.algo.eval``: ``episodes`` episodes reset with seeds
+    ``seed, seed + 1, …`` (the run's ``run_seeds(k).eval``)."""
+    from torchrl_bies.evaluation.real_env import evaluate_policy
+
+    def evaluate(policy):
+        return evaluate_policy(env, policy, episodes=cfg.episodes, seed=seed, ref_scores=ref_scores,
+                               progress=progress)
+    return evaluate
 
 
 def make_policy(cfg: DictConfig, data: OfflineData):

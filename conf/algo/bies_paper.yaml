@@ -1,6 +1,13 @@
 # BiES read literally (Algorithm 2 as printed): bi-objective ES on (J^r, J^q) with per-objective elites and the
 # MGDA weight alpha, unscaled objective gradients, J^q = sum(q)/H, Adam. One set of hyperparameters for all tasks.
 # The baselines (es_wp, como_cma_es, bc, bies_l2_alive, bies_fixed_alpha) share its machinery.
+# The parts a user swaps inside a method are groups of their own: algo/policy, algo/bc (default | none), algo/eval,
+# e.g. python examples/bies.py algo=bies algo/bc=none (Table 4's ablation).
+defaults:
+  - policy: mlp
+  - bc: default
+  - eval: default
+  - _self_
 name: bies_paper
 searcher: bies            # bies | como_cma_es
 objective: bi             # bi: tell(J_r, J_q) | penalized: single objective sum(r - lambda*u) (ES w/p, Eq. 2)
@@ -18,16 +25,4 @@ horizon: 1000             # H, S-MDP rollout length
 num_starts: 4             # start states per candidate (shared by each antithetic pair)
 rollout: fused            # fused (direct batched loop) | env (SMDPEnv.rollout)
 compile: false            # torch.compile the fused step (~17 % faster per step on CPU, 10-20 s to compile)
-policy:
-  hidden: [64, 64]
-  activation: tanh
-bc:
-  enabled: true           # false: random initialisation (ablation bies_no_bc)
-  steps: 20000
-  batch_size: 256
-  lr: 1.0e-3
-  holdout: 5000
-eval:
-  every: 10               # real-env evaluation period (iterations)
-  episodes: 10
 cloud_every: 10           # population-cloud record period (iterations)
