@@ -21,7 +21,9 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import csv
 import fcntl
+import io
 import json
 import math
 import os
@@ -32,8 +34,8 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["atomic_save", "load_checkpoint", "CheckpointError", "write_json", "json_safe", "file_lock",
-           "remove_stale_temporaries"]
+__all__ = ["atomic_save", "atomic_write_text", "load_checkpoint", "CheckpointError", "write_csv", "write_json",
+           "json_safe", "file_lock", "remove_stale_temporaries"]
 
 
 class CheckpointError(RuntimeError):
@@ -102,13 +104,29 @@ def json_safe(obj):
     return obj
 
 
-def write_json(obj, path: str | os.PathLike) -> None:
-    """Strict JSON (non-finite numbers as ``null``), written atomically."""
+def atomic_write_text(text: str, path: str | os.PathLike) -> None:
+    """``text`` to ``path`` through a temporary file next to it and ``os.replace``: a reader sees the old
+    file or the new one, never half of one (the text twin of :func:`atomic_save`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(json_safe(obj), indent=1, allow_nan=False))
+    tmp.write_text(text)
     os.replace(tmp, path)
+
+
+def write_csv(rows: list[dict], path: str | os.PathLike, fieldnames: list[str] | None = None) -> None:
+    """``rows`` as CSV with a header (``fieldnames``: the columns, default the first row's keys; keys not in
+    them are left out), written atomically."""
+    buf = io.StringIO(newline="")
+    writer = csv.DictWriter(buf, fieldnames=fieldnames or list(rows[0]), extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(buf.getvalue(), path)
+
+
+def write_json(obj, path: str | os.PathLike) -> None:
+    """Strict JSON (non-finite numbers as ``null``), written atomically."""
+    atomic_write_text(json.dumps(json_safe(obj), indent=1, allow_nan=False), path)
 
 
 @contextlib.contextmanager

@@ -48,7 +48,7 @@ from torchrl_bies.data.d4rl import OfflineDataError, load_d4rl_replay, read_d4rl
 from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
 from torchrl_bies.data.minari_io import (_minari_root, episodes_to_tensordict, minari_dataset_path,
                                         read_minari_dataset)
-from torchrl_bies.checkpoint import file_lock
+from torchrl_bies.checkpoint import atomic_write_text, file_lock
 from torchrl_bies.tasks import (D4RL_REF_SCORES, ENVS, action_bounds, check_dims, check_env,
                                         check_level, gym_id, normalized_score)
 from torchrl_bies.data.root import data_root
@@ -152,10 +152,7 @@ def _fingerprint(path: Path, memo: Path | None = None) -> str:
                 h.update(block)
     digest = h.hexdigest()
     if memo is not None:
-        memo.parent.mkdir(parents=True, exist_ok=True)
-        tmp = memo.with_name(memo.name + f".tmp-{uuid.uuid4().hex[:8]}")
-        tmp.write_text(json.dumps({"signature": signature, "digest": digest}))
-        os.replace(tmp, memo)
+        atomic_write_text(json.dumps({"signature": signature, "digest": digest}), memo)
     return digest
 
 

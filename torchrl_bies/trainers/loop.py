@@ -17,9 +17,7 @@ Example:
 """
 from __future__ import annotations
 
-import csv
 import logging
-import os
 import time
 from pathlib import Path
 from typing import Callable
@@ -27,7 +25,7 @@ from typing import Callable
 import torch
 from tqdm.auto import tqdm
 
-from torchrl_bies.checkpoint import atomic_save, load_checkpoint
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_csv
 from torchrl_bies.es.problem import SMDPProblem
 from torchrl_bies.es.searcher import Searcher
 from torchrl_bies.policies.mlp import MLPPolicy
@@ -212,11 +210,4 @@ class ESLoop:
         return self.history
 
     def _write_csv(self) -> None:
-        path = self.run_dir / "metrics.csv"
-        tmp = path.with_name("metrics.csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=CSV_FIELDS, extrasaction="ignore")
-            writer.writeheader()
-            for row in self.history:
-                writer.writerow(row)
-        os.replace(tmp, path)
+        write_csv(self.history, self.run_dir / "metrics.csv", CSV_FIELDS)

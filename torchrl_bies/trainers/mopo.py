@@ -20,7 +20,6 @@ Example:
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
 import time
 from pathlib import Path
@@ -32,7 +31,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from tqdm.auto import tqdm
 
 from torchrl_bies.agents import DeterministicPolicy, SACAgent
-from torchrl_bies.checkpoint import atomic_save, load_checkpoint
+from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_csv
 from torchrl_bies.runtime import show_bars
 
 __all__ = ["MOPOConfig", "MOPOTrainer", "SAC_KEYS"]
@@ -163,8 +162,5 @@ class MOPOTrainer:
 
     def write_metrics(self) -> Path:
         path = self.run_dir / "metrics.csv"
-        with open(path, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(self.history[0]))
-            writer.writeheader()
-            writer.writerows(self.history)
+        write_csv(self.history, path)
         return path
