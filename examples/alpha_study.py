@@ -3,8 +3,9 @@
     python examples/alpha_study.py --task hopper --seeds 0                      # screening, every variant
     python examples/alpha_study.py --task walker2d --seeds 1 2 --variants ars_alive_sgd ars_alive_adam
     python examples/alpha_study.py --select                     # apply the declared selection rule to the archive
-    python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \
-        --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0
+    python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \\
+        --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
+        model.train.holdout_unit=rows
 
 Runs ``examples/bies.py`` once per (variant, seed) in turn, one torch thread each
 (``OMP_NUM_THREADS=1``), skips runs whose ``summary.json`` exists (a killed study
@@ -144,7 +145,7 @@ def main() -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     for seed in args.seeds:
         for variant in [*args.baselines, *args.variants]:
-            if label in NO_TERMINATION and "_horizon_" in variant:
+            if f"{args.task}-medium" in NO_TERMINATION and "_horizon_" in variant:
                 print(f"[alpha_study] {label} {variant}: not run, it is {alive_twin(variant)} (no termination)")
                 continue
             out = run_dir(label, variant, seed)

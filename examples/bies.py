@@ -24,8 +24,8 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from torchrl_bies.builders import (make_bc_config, make_evaluator, make_logger, make_offline_data, make_policy,
-                                   make_problem, make_searcher, make_smdp_model, run_config_key, run_hparams,
-                                   search_iterations)
+                                   make_problem, make_searcher, make_smdp_model, method_name, run_config_key,
+                                   run_hparams, search_iterations)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.policies import behavior_cloning
@@ -49,6 +49,7 @@ def main(cfg: DictConfig) -> dict:
     threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
     flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
     seeds = run_seeds(cfg.seed)  # every random stream of the run, in one place
+    method = method_name(cfg.algo)  # algo.name, '_no_bc' added when algo/bc=none turned BC off
     torch.manual_seed(seeds.run)
     times = {}
     if not cfg.resume:
@@ -85,7 +86,7 @@ def main(cfg: DictConfig) -> dict:
     # Create the searcher, the problem and the loop
     searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
     problem = make_problem(cfg.algo, env, policy)
-    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{cfg.algo.name}-s{cfg.seed}")
+    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}")
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     ref = data.stats.ref_scores
 
@@ -95,7 +96,7 @@ def main(cfg: DictConfig) -> dict:
                   eval_every=cfg.algo.eval.every, cloud_every=cfg.algo.cloud_every,
                   log=lambda m, step: [logger.log_scalar(k, float(v), step=step) for k, v in m.items()],
                   progress=cfg.progress, config_key=run_config_key(cfg), extra={"bc": bc_report},
-                  name=cfg.algo.name)
+                  name=method)
 
     # A resumed run under another logger (logger=wandb after a csv run) replays its history into it first,
     # so the new logger's run holds the whole curve, not only the iterations still to come
@@ -112,7 +113,7 @@ def main(cfg: DictConfig) -> dict:
     times["es_s"] = time.perf_counter() - t0
 
     # Report
-    title = f"{cfg.env.name}-{cfg.data.level} {cfg.algo.name} seed {cfg.seed}"
+    title = f"{cfg.env.name}-{cfg.data.level} {method} seed {cfg.seed}"
     if history:
         plot_learning_curves(history, run_dir / "plots" / "learning_curves.png", title, initial=loop.initial_eval)
         plot_population_cloud(loop.clouds, run_dir / "plots" / "population_cloud.png", title)
@@ -123,7 +124,7 @@ def main(cfg: DictConfig) -> dict:
     alpha_q = torch.quantile(alphas, torch.tensor([0.25, 0.75], dtype=torch.float64)).tolist()
     last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
     summary = {
-        "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name, "seed": cfg.seed,
+        "env": cfg.env.name, "level": cfg.data.level, "algo": method, "seed": cfg.seed,
         "dataset": data.dataset_id, "ref_source": data.stats.ref_source,
         "dataset_score": float(data.stats.normalized_score(data.stats.episode_returns.mean())), "initial_score": start["score_mean"],
         "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,
@@ -141,7 +142,7 @@ def main(cfg: DictConfig) -> dict:
         raise SystemExit(f"error: the final score is not finite ({summary['final_score']}) after "
                          f"{summary['iterations']} iterations; see {run_dir / 'metrics.csv'}")
     log.info("%s: final score %.1f ± %.1f from %.1f (%s), best %.1f, model return %.1f, α mean %.2f, IQR %.2f; %s",
-             cfg.algo.name, summary["final_score"], summary["final_score_std"], summary["initial_score"],
+             method, summary["final_score"], summary["final_score_std"], summary["initial_score"],
              "BC" if cfg.algo.bc.enabled else "random θ₀", summary["best_score"], summary["model_return"],
              summary["alpha_mean"], summary["alpha_iqr"], run_dir)
     rows = [("BC score" if cfg.algo.bc.enabled else "initial score", f"{summary['initial_score']:.1f}"),

@@ -11,7 +11,8 @@ top-b, step divided by the return spread, as ARS) until its deterministic score 
 ``torchrl_bies/<env>/linear-noise<100σ>pct-n<steps>-v0`` under the data root. Use it with
 
     python examples/bies.py env=hopper data=medium data.source=minari \\
-        data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0
+        data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
+        model.train.holdout_unit=rows
 
 (``data=medium`` only names the level in the run directory; the rows are the linear policy's.)
 """

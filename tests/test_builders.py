@@ -59,6 +59,9 @@ def test_the_parts_of_a_method_are_groups_a_user_swaps():
         swapped = compose("config", overrides=["algo=bies", "algo/bc=none"])
         ablation = compose("config", overrides=["algo=bies_no_bc"])
         assert swapped.algo.bc.enabled is False
+        from torchrl_bies.builders import method_name
+
+        assert method_name(swapped.algo) == method_name(ablation.algo) == "bies_no_bc"  # grouped as the ablation
         swapped.algo.name = ablation.algo.name
         assert swapped == ablation
         with pytest.raises(MissingConfigException, match="Available options in 'algo/bc'"):
@@ -67,3 +70,17 @@ def test_the_parts_of_a_method_are_groups_a_user_swaps():
 
     assert make_bc_config(ablation.algo.bc, seed=3).seed == 3 and make_bc_config(ablation.algo.bc, 3).steps == 20000
     assert callable(make_evaluator(ablation.algo.eval, "hopper", seed=10_003))
+
+
+def test_a_run_from_before_holdout_unit_keeps_its_resume_key():
+    """Generated data resolves ``holdout_unit: auto`` to ``rows``, which leaves the run key as it was, so runs
+    checkpointed before the option existed still resume; Minari data (episodes) gets another key."""
+    from omegaconf import OmegaConf
+
+    from torchrl_bies.builders import run_config_key
+
+    old = OmegaConf.create({"seed": 0, "data": {"source": "generated"}, "model": {"train": {"lr": 1e-3}}})
+    new = OmegaConf.merge(old, {"model": {"train": {"holdout_unit": "auto"}}})
+    assert run_config_key(new) == run_config_key(old)
+    minari = OmegaConf.merge(new, {"data": {"source": "minari"}})
+    assert run_config_key(minari) != run_config_key(OmegaConf.merge(old, {"data": {"source": "minari"}}))

@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 
-__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_bc_config", "make_evaluator", "make_searcher", "make_problem",
+__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
            "make_logger", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
@@ -98,11 +98,20 @@ register_resolvers()
 
 
 def run_config_key(cfg: DictConfig) -> str:
-    """A hash of the resolved config without :data:`RESUMABLE_CHANGES`: a checkpoint only resumes its own run."""
+    """A hash of the resolved config without :data:`RESUMABLE_CHANGES`: a checkpoint only resumes its own run.
+
+    ``model.train.holdout_unit`` enters resolved for the data source, and not at all when it is ``rows`` (the
+    only split before the option existed), so the runs of that time still resume.
+    """
     import hashlib
     import json
 
     c = OmegaConf.to_container(cfg, resolve=True)
+    train = c.get("model", {}).get("train", {})
+    if "holdout_unit" in train:
+        source = c.get("data", {}).get("source", "generated")
+        if holdout_unit(train["holdout_unit"], source) == "rows":
+            train.pop("holdout_unit")
     for key in RESUMABLE_CHANGES:
         *parents, leaf = key.split(".")
         node = c
@@ -134,6 +143,20 @@ def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str =
     """The S-MDP ensemble of ``data`` (trained, or loaded from the cache) from ``cfg.model``."""
     model_cfg, train_cfg = ensemble_configs(cfg, seed, data.source)
     return GaussianEnsemble.fit(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache)
+
+
+def method_name(cfg: DictConfig) -> str:
+    """The name a run's results are grouped under: ``algo.name``, with ``_no_bc`` added when a swap of
+    ``algo/bc=none`` turned behaviour cloning off in a method whose name does not say so.
+
+    >>> method_name(OmegaConf.create({"name": "bies", "searcher": "bies", "bc": {"enabled": False}}))
+    'bies_no_bc'
+    >>> method_name(OmegaConf.create({"name": "bies_no_bc", "searcher": "bies", "bc": {"enabled": False}}))
+    'bies_no_bc'
+    """
+    if cfg.bc.enabled or cfg.name.endswith("_no_bc") or cfg.searcher == "bc":
+        return cfg.name
+    return f"{cfg.name}_no_bc"
 
 
 def make_bc_config(cfg: DictConfig, seed: int):

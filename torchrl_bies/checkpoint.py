@@ -30,6 +30,7 @@ import os
 import pickle
 import shutil
 import time
+import uuid
 from pathlib import Path
 
 import torch
@@ -109,9 +110,12 @@ def atomic_write_text(text: str, path: str | os.PathLike) -> None:
     file or the new one, never half of one (the text twin of :func:`atomic_save`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")  # unique per writer
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def write_csv(rows: list[dict], path: str | os.PathLike, fieldnames: list[str] | None = None) -> None:

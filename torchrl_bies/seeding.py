@@ -26,7 +26,8 @@ import numpy as np
 __all__ = ["EVAL_SEED_OFFSET", "RunSeeds", "derive_seeds", "run_seeds"]
 
 #: real-env evaluation episode ``i`` of a run with seed ``k`` is reset with ``EVAL_SEED_OFFSET + k + i``: the same
-#: episodes for every method of a seed, and never the seeds a dataset was generated with (0, 1, 1000, …)
+#: episodes for every method of a seed, away from the first reset seeds of dataset generation (a large random
+#: dataset resets enough episodes to reach 10 000 too; one start state in common is harmless)
 EVAL_SEED_OFFSET = 10_000
 
 
@@ -37,7 +38,7 @@ class RunSeeds:
     run: int  # torch's global RNG at the start (anything not listed below)
     model: int  # the S-MDP's training: split, bootstrap, minibatches (shared by every method: one cached S-MDP)
     bc: int  # behaviour cloning's holdout and minibatches (shared: one BC start per seed)
-    eval: int  # the first real-env evaluation episode (shared: the same episodes for every method)
+    eval: int  # the first real-env evaluation episode's reset seed (shared: the same episodes for every method)
     searcher: int  # the searcher's perturbations (BiES) or sampling (COMO-CMA-ES)
     smdp: int  # the S-MDP env's transition noise and start states
     policy: int  # the policy's initial weights (θ₀ without BC; BC starts from them)

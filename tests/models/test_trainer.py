@@ -120,9 +120,13 @@ def test_episode_holdout_holds_out_whole_episodes_and_reports_them():
 
 
 def test_row_holdout_is_the_split_it_always_was():
-    """``holdout_unit="rows"`` draws exactly as before the option existed (cached S-MDPs stay valid)."""
+    """``holdout_unit="rows"`` draws as the default and leaves the cache key as before the option existed
+    (cached and shipped S-MDPs stay valid); ``episodes`` is a new key."""
+    import hashlib
+    import json
+
     from torchrl_bies.data.offline import OfflineData
-    from torchrl_bies.models.cache import ensemble_cache_path
+    from torchrl_bies.models.cache import ensemble_cache_key
     from torchrl_bies.models.ensemble import EnsembleConfig
 
     torch.manual_seed(0)
@@ -132,6 +136,24 @@ def test_row_holdout_is_the_split_it_always_was():
     assert a.holdout_mse == b.holdout_mse and a.holdout_episodes is None
     data = OfflineData(buffer=range(1000), stats=None, env="hopper", level="medium", source="generated",
                        dataset_id="x/hopper/y-v0", dropped={}, fingerprint="f")
-    key = lambda cfg: ensemble_cache_path(data, EnsembleConfig(), cfg, root="/r")  # noqa: E731
-    assert key(TrainConfig(max_gradient_steps=None)) == key(TrainConfig(holdout_unit="rows"))
-    assert key(TrainConfig(holdout_unit="episodes")) != key(TrainConfig())
+    rows_key = ensemble_cache_key(data, EnsembleConfig(), TrainConfig(holdout_unit="rows"))
+    assert "holdout_unit" not in json.loads(rows_key)["train"]
+    # the key of the defaults, frozen: a change here renames (and retrains) every cached S-MDP
+    assert hashlib.sha1(rows_key.encode()).hexdigest()[:16] == FROZEN_DEFAULT_KEY
+    episodes_key = ensemble_cache_key(data, EnsembleConfig(), TrainConfig(holdout_unit="episodes"))
+    assert json.loads(episodes_key)["train"]["holdout_unit"] == "episodes"
+
+
+FROZEN_DEFAULT_KEY = "c67ecd5a679abb8d"  # computed with the code from before holdout_unit existed (0854ffb)
+
+
+def test_episode_holdout_skips_an_episode_that_would_overflow_and_keeps_enough_to_train():
+    rows = _toy_rows(n=2000)
+    rows["episode"] = torch.cat([torch.zeros(1900), torch.ones(50), torch.full((50,), 2.0)]).long()
+    report = fit_ensemble(_small(), rows, TrainConfig(max_epochs=1, max_holdout=400, batch_size=64,
+                                                     holdout_unit="episodes"), progress=False)
+    assert report.holdout_episodes == [1, 2] and report.num_holdout == 100  # the 1900-row episode never fits
+    rows["episode"] = torch.cat([torch.zeros(1000), torch.ones(1000)]).long()
+    with pytest.raises(ValueError, match="too few rows to train"):  # 1000 held out (the shortest), 1000 < batch
+        fit_ensemble(_small(), rows, TrainConfig(max_epochs=1, max_holdout=400, batch_size=1024,
+                                                 holdout_unit="episodes"), progress=False)

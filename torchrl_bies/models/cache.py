@@ -44,17 +44,23 @@ def _config_dict(cfg) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+def ensemble_cache_key(data: OfflineData, model_cfg: EnsembleConfig, train_cfg: TrainConfig) -> str:
+    """The JSON whose hash names a trained ensemble: the dataset (id, fingerprint) and the configs as trained.
+    Options at their value from before they existed are left out, so adding an option keeps every cached
+    and shipped S-MDP: a step cap that became epochs, ``holdout_unit="rows"``."""
+    train = _config_dict(train_cfg.epoch_budget(len(data)))  # as trained; a wall-time cap is part of it
+    if train.get("max_gradient_steps") is None:
+        train.pop("max_gradient_steps", None)
+    if train.get("holdout_unit") == "rows":
+        train.pop("holdout_unit")
+    return json.dumps({"data": data.dataset_id, "fingerprint": data.fingerprint,
+                       "model": _config_dict(model_cfg), "train": train}, sort_keys=True)
+
+
 def ensemble_cache_path(data: OfflineData, model_cfg: EnsembleConfig, train_cfg: TrainConfig,
                         root=None) -> Path:
     """Where the ensemble trained on ``data`` with these configs is (or will be) saved."""
-    train = _config_dict(train_cfg.epoch_budget(len(data)))  # as trained; a wall-time cap is part of it
-    if train.get("max_gradient_steps") is None:  # (a step cap that became epochs leaves the key unchanged)
-        train.pop("max_gradient_steps", None)
-    if train.get("holdout_unit") == "rows":  # (the default split, as before the option existed: the same key)
-        train.pop("holdout_unit")
-    key = json.dumps({"data": data.dataset_id, "fingerprint": data.fingerprint,
-                      "model": _config_dict(model_cfg), "train": train}, sort_keys=True)
-    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+    digest = hashlib.sha1(ensemble_cache_key(data, model_cfg, train_cfg).encode()).hexdigest()[:16]
     name = data.dataset_id.replace("/", "__")
     return data_root(root) / "models" / f"{name}-seed{train_cfg.seed}-{digest}" / "ensemble.pt"
 

@@ -142,6 +142,9 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     held_episodes = None
     if cfg.holdout_unit == "episodes":
         perm, n_hold, held_episodes = _episode_holdout(rows, n_hold, gen)
+        if n - n_hold < cfg.batch_size:
+            raise ValueError(f"too few rows to train: {n} rows, {n_hold} held out in whole episodes, "
+                             f"batch {cfg.batch_size}")
     else:
         perm = torch.randperm(n, generator=gen)
     x, y = x[perm].to(device), y[perm].to(device)
@@ -238,8 +241,13 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
 
 
 def _episode_holdout(rows: TensorDict, n_hold: int, gen: torch.Generator) -> tuple[torch.Tensor, int, list[int]]:
-    """A row order whose first rows are whole episodes (drawn at random until ``n_hold`` rows, at least one
-    episode, never all of them), then the other rows shuffled: ``(order, rows held out, held-out episode ids)``."""
+    """A row order whose first rows are whole episodes, then the other rows shuffled:
+    ``(order, rows held out, held-out episode ids)``.
+
+    Episodes are visited in a seeded random order and taken while they fit in ``n_hold`` rows (one that
+    would overflow is skipped, the next ones may still fit); at least one episode is held out and at
+    least one is kept for training.
+    """
     if "episode" not in rows.keys():
         raise ValueError("holdout_unit='episodes' needs an 'episode' entry in the rows; use holdout_unit='rows'")
     episode = rows["episode"].reshape(-1)
@@ -248,9 +256,14 @@ def _episode_holdout(rows: TensorDict, n_hold: int, gen: torch.Generator) -> tup
         raise ValueError(f"holdout_unit='episodes' needs at least 2 episodes, the data has {ids.numel()}; "
                          f"use holdout_unit='rows'")
     order = torch.randperm(ids.numel(), generator=gen)
-    taken = torch.cumsum(counts[order], 0)
-    k = int(torch.clamp((taken <= n_hold).sum(), 1, ids.numel() - 1))
-    held = ids[order[:k]]
+    chosen, total = [], 0
+    for k in order.tolist():  # one pass over episodes (not rows), once per training
+        if total + int(counts[k]) <= n_hold and len(chosen) < ids.numel() - 1:
+            chosen.append(k)
+            total += int(counts[k])
+    if not chosen:  # every episode is longer than the target: the shortest one
+        chosen = [int(torch.argmin(counts))]
+    held = ids[torch.tensor(chosen)]
     mask = torch.isin(episode, held)
     hold_rows, train_rows = mask.nonzero().squeeze(-1), (~mask).nonzero().squeeze(-1)
     train_rows = train_rows[torch.randperm(train_rows.numel(), generator=gen)]
