@@ -107,6 +107,19 @@ def main() -> None:
                   *_table(["rows", "ours [ms]", "OfflineRL-Kit [ms]", "OfflineRL-Kit / ours"],
                           [[k, f"{v['ours_ms']:.2f}", f"{v['peer_ms']:.2f}", f"{v['ratio']:.2f}×"]
                            for k, v in peer["rows"].items()]), ""]
+    waits = [w for w in (_load("wait_policy"), _load("wait_policy_load1")) if w]
+    if waits:
+        lines += ["## OpenMP wait policy (`benchmarks/wait_policy.py`)", "",
+                  "One batch-256 training step of the 7 × 4×200 ensemble, each (threads, `OMP_WAIT_POLICY`) cell in "
+                  "its own process, cells alternating; median over rounds of per-round medians [ms].", ""]
+        for w in waits:
+            by = {(c["threads"], c["policy"]): c["ms"] for c in w["cells"]}
+            lines += [f"{w['machine']}, {w['cpus']} CPUs, {w['load']} busy single-thread process(es) beside it, "
+                      f"load average {w['loadavg']:.1f}, {w['rounds']} rounds × {w['repeats']} steps:", "",
+                      *_table(["torch threads", "default [ms]", "PASSIVE [ms]", "PASSIVE / default"],
+                              [[str(t), f"{by[(t, 'default')]:.1f}", f"{by[(t, 'PASSIVE')]:.1f}",
+                                f"{by[(t, 'PASSIVE')] / by[(t, 'default')]:.2f}"]
+                               for t in sorted({c["threads"] for c in w["cells"]})]), ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))
