@@ -120,6 +120,9 @@ def select(archive: Path, seed: int = 0) -> str:
     else:
         ranked = sorted(candidates, reverse=True)
         lines.append("best two adaptive variants (to run on seeds 1-2): " + ", ".join(c[3] for c in ranked[:2]))
+        if len(ranked) == 1:  # step 3 compares two; with one, it is the winner and seeds 1-2 report it
+            lines.append(f"the only adaptive variant above BC on every task: {ranked[0][3]} is the winner "
+                         f"(algo=bies); seeds 1-2 are its held-out report")
     lines += twins
     lines.append(f"BC starts: {json.dumps(bc)}")
     return "\n".join(lines)

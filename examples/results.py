@@ -56,7 +56,8 @@ def main() -> None:
         "(BC as its level); then the paper's Figure 2 per task: E (real score), M (model score of θ) and "
         "A = 1 − |M − E| / |E| on the returns, at each evaluation.\n\n" + images + "\n")
     if args.paper_tables:
-        tables = "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds).\n\n"
+        tables = "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` runs, " \
+            "which have exactly its configuration.\n\n" + "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds).\n\n"
                                + paper_table(runs, tasks, methods) for title, (tasks, methods) in PAPER_TABLES.items())
         out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
                                           + "\n")

@@ -350,6 +350,11 @@ PAPER_TABLES = {
 }
 
 
+#: runs archived under another name with exactly the configuration of a method: the α study's winner became
+#: ``algo=bies`` (the same config values, checked when it did), so its study runs are ``bies`` runs in the tables
+SAME_AS = {"bies": ("bies_ars_alive_sgd",)}
+
+
 def paper_table(runs: list[dict], tasks, methods) -> str:
     """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
     dataset it used and its behaviour score, then one column per method, each cell ``mean ± std (n)``
@@ -371,7 +376,7 @@ def paper_table(runs: list[dict], tasks, methods) -> str:
         scores = [float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None]
         cells = []
         for m in methods:
-            vals = [float(r["final_score"]) for r in rs if r["algo"] == m]
+            vals = [float(r["final_score"]) for r in rs if r["algo"] == m or r["algo"] in SAME_AS.get(m, ())]
             if vals:
                 mean, std = _mean_std(vals)
                 cells.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
