@@ -155,3 +155,13 @@ def test_safeguard_deploys_by_model_disagreement_never_by_the_real_score():
                                                       "initial_score": 40.0, "final_score": 40.0, "metrics": []}]
     table = safeguard_table(runs)
     assert "| medium | hopper | bies | 0 | 40.0 | 20.0 | 40.0 | 0 | 10 |" in table and "| bc |" not in table
+
+
+def test_paper_table_counts_a_run_of_the_same_configuration_once_per_seed():
+    from torchrl_bies.evaluation.results import paper_table
+
+    runs = [{"env": "hopper", "level": "medium", "algo": "bies", "seed": 0, "final_score": 93.3},
+            {"env": "hopper", "level": "medium", "algo": "bies_ars_alive_sgd", "seed": 0, "final_score": 93.1},
+            {"env": "hopper", "level": "medium", "algo": "bies_ars_alive_sgd", "seed": 1, "final_score": 89.4}]
+    row = paper_table(runs, [("hopper", "medium")], ["bies"]).splitlines()[-1]
+    assert row.endswith("| 91.3 ± 1.9 (2) |"), row  # seed 0 from the bies run itself, seed 1 from the alias

@@ -376,7 +376,11 @@ def paper_table(runs: list[dict], tasks, methods) -> str:
         scores = [float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None]
         cells = []
         for m in methods:
-            vals = [float(r["final_score"]) for r in rs if r["algo"] == m or r["algo"] in SAME_AS.get(m, ())]
+            by_seed = {}  # one run per seed: the method's own run first, then a run of the same configuration
+            for r in sorted((r for r in rs if r["algo"] == m or r["algo"] in SAME_AS.get(m, ())),
+                            key=lambda r: r["algo"] != m):
+                by_seed.setdefault(r.get("seed"), float(r["final_score"]))
+            vals = list(by_seed.values())
             if vals:
                 mean, std = _mean_std(vals)
                 cells.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
