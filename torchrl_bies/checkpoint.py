@@ -43,17 +43,22 @@ class CheckpointError(RuntimeError):
     """A checkpoint that cannot be used: unreadable, unsafe, or written by another configuration."""
 
 
-def atomic_save(obj, path: str | os.PathLike) -> None:
-    """``torch.save`` to a temporary file next to ``path``, then ``os.replace``: a reader (or a run
-    killed mid-write) never sees half a file."""
+def _atomic_write(path: str | os.PathLike, write) -> None:
+    """``write(tmp)`` to a temporary file next to ``path`` (unique per writer), then ``os.replace``: a reader
+    (or a run killed mid-write) sees the old file or the new one, never half of one."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
     try:
-        torch.save(obj, tmp)
+        write(tmp)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def atomic_save(obj, path: str | os.PathLike) -> None:
+    """``torch.save`` of ``obj`` to ``path``, atomically."""
+    _atomic_write(path, lambda tmp: torch.save(obj, tmp))
 
 
 def load_checkpoint(path: str | os.PathLike, map_location="cpu", config_key: str | None = None,
@@ -106,16 +111,8 @@ def json_safe(obj):
 
 
 def atomic_write_text(text: str, path: str | os.PathLike) -> None:
-    """``text`` to ``path`` through a temporary file next to it and ``os.replace``: a reader sees the old
-    file or the new one, never half of one (the text twin of :func:`atomic_save`)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")  # unique per writer
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    """``text`` to ``path``, atomically (the text twin of :func:`atomic_save`)."""
+    _atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def write_csv(rows: list[dict], path: str | os.PathLike, fieldnames: list[str] | None = None) -> None:
