@@ -15,7 +15,8 @@ import argparse
 import csv
 from pathlib import Path
 
-from torchrl_bies.evaluation.results import (PAPER_TABLES, alpha_table, collect_runs, details_table, paper_table,
+from torchrl_bies.evaluation.results import (PAPER_TABLES, alpha_table, claims_table, collect_runs, details_table,
+                                             paper_table,
                                              plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
 
 
@@ -59,6 +60,9 @@ def main() -> None:
         tables = "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` runs, " \
             "which have exactly its configuration.\n\n" + "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds).\n\n"
                                + paper_table(runs, tasks, methods) for title, (tasks, methods) in PAPER_TABLES.items())
+        tables += ("\n\n### What holds of the paper's claims\n\nPer claim, the tasks of its table where it holds, is "
+                   "ahead only within the seed spread (a ≫ claim whose mean leads by no more than the larger seed "
+                   "std), fails, or has no runs on one side yet.\n\n" + claims_table(runs))
         out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
                                           + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:

@@ -165,3 +165,27 @@ def test_paper_table_counts_a_run_of_the_same_configuration_once_per_seed():
             {"env": "hopper", "level": "medium", "algo": "bies_ars_alive_sgd", "seed": 1, "final_score": 89.4}]
     row = paper_table(runs, [("hopper", "medium")], ["bies"]).splitlines()[-1]
     assert row.endswith("| 91.3 ± 1.9 (2) |"), row  # seed 0 from the bies run itself, seed 1 from the alias
+
+
+def test_claims_table_counts_where_each_claim_holds_fails_or_has_no_runs():
+    from torchrl_bies.evaluation.results import claims_table
+
+    def run(env, algo, seed, score):
+        return {"env": env, "level": "medium", "algo": algo, "seed": seed, "final_score": score}
+
+    runs = [run("hopper", "bies", 0, 90.0), run("hopper", "bies", 1, 80.0),          # mean 85 ± 5
+            run("hopper", "es_wp", 0, 82.0), run("hopper", "es_wp", 1, 78.0),        # 80 ± 2: ahead within spread
+            run("hopper", "bc", 0, 40.0),
+            run("walker2d", "bies_ars_alive_sgd", 0, 30.0), run("walker2d", "bc", 0, 35.0),  # below BC: fails
+            run("walker2d", "es_wp", 0, 10.0),                                        # 30 vs 10 (no spread): holds
+            run("halfcheetah", "bies", 0, 40.0), run("halfcheetah", "bies_no_bc", 0, 41.0),
+            run("halfcheetah", "bc", 0, 35.0), run("halfcheetah", "es_wp", 0, 30.0)]
+    lines = claims_table(runs).splitlines()
+    assert lines[2].startswith("| BiES ≥ BC (Table 2) | 2 | 0 | 1 | 9 | walker2d-medium 30.0 vs 35.0 (1/1) |")
+    assert lines[3].startswith("| BiES ≫ ES w/p on hopper and walker2d (Table 3) | 1 | 1 | 0 | 8 | "
+                               "hopper-medium 85.0 vs 80.0 (2/2) (within spread) |")
+    assert lines[4].startswith("| BC initialisation ≫ none (Table 4) | 0 | 0 | 1 | 14 |")
+    # the mean over the tasks with BiES runs compares the methods with runs on all three: bc and es_wp
+    assert "over the 3 task(s) with BiES runs" in lines[-1], lines[-1]
+    assert "bies 51.7, es_wp 40.0, bc 36.7; BiES is first" in lines[-1], lines[-1]
+    assert "left out, without runs on all of them: bies_no_bc, como_cma_es, mopo" in lines[-1], lines[-1]

@@ -20,7 +20,7 @@ from pathlib import Path
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
-           "ADAPTIVE_IQR"]
+           "ADAPTIVE_IQR", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -355,6 +355,17 @@ PAPER_TABLES = {
 SAME_AS = {"bies": ("bies_ars_alive_sgd",)}
 
 
+def seed_scores(runs: list[dict], env: str, level: str, method: str) -> list[float]:
+    """Final scores of ``method`` on ``env-level``, one per seed: the method's own run first, then a run of
+    the same configuration (:data:`SAME_AS`)."""
+    by_seed = {}
+    for r in sorted((r for r in runs if (r["env"], r["level"]) == (env, level)
+                     and (r["algo"] == method or r["algo"] in SAME_AS.get(method, ()))),
+                    key=lambda r: r["algo"] != method):
+        by_seed.setdefault(r.get("seed"), float(r["final_score"]))
+    return list(by_seed.values())
+
+
 def paper_table(runs: list[dict], tasks, methods) -> str:
     """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
     dataset it used and its behaviour score, then one column per method, each cell ``mean ± std (n)``
@@ -376,11 +387,7 @@ def paper_table(runs: list[dict], tasks, methods) -> str:
         scores = [float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None]
         cells = []
         for m in methods:
-            by_seed = {}  # one run per seed: the method's own run first, then a run of the same configuration
-            for r in sorted((r for r in rs if r["algo"] == m or r["algo"] in SAME_AS.get(m, ())),
-                            key=lambda r: r["algo"] != m):
-                by_seed.setdefault(r.get("seed"), float(r["final_score"]))
-            vals = list(by_seed.values())
+            vals = seed_scores(rs, env, level, m)
             if vals:
                 mean, std = _mean_std(vals)
                 cells.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
@@ -388,4 +395,80 @@ def paper_table(runs: list[dict], tasks, methods) -> str:
                 cells.append("– (0)")
         md.append(f"| {env}-{level} | {', '.join(datasets) or '–'} | "
                   f"{f'{scores[0]:.1f}' if scores else '–'} | " + " | ".join(cells) + " |")
+    return "\n".join(md)
+
+
+#: the paper's claims, each ``(claim, method, baseline, strict, tasks)``: ``strict`` claims (≫) hold where the
+#: method's mean beats the baseline's by more than the larger seed std (beyond the seed spread), the others (≥)
+#: where its mean is at least the baseline's
+PAPER_CLAIMS = (
+    ("BiES ≥ BC (Table 2)", "bies", "bc", False, PAPER_TABLES["Table 2: the 12 D4RL-style tasks"][0]),
+    ("BiES ≫ ES w/p on hopper and walker2d (Table 3)", "bies", "es_wp", True,
+     PAPER_TABLES["Table 3: BiES vs ES w/p on hopper and walker2d"][0]),
+    ("BC initialisation ≫ none (Table 4)", "bies", "bies_no_bc", True,
+     PAPER_TABLES["Table 4: BC initialisation, with vs without"][0]),
+)
+
+
+def claim_verdict(method: list[float], baseline: list[float], strict: bool) -> str:
+    """``holds``, ``within spread`` (a strict claim whose mean is ahead but not by more than the larger seed
+    std), ``fails`` or ``missing`` (a side without runs).
+
+    >>> claim_verdict([90.0, 92.0], [40.0, 44.0], strict=True), claim_verdict([50.0, 60.0], [52.0], strict=True)
+    ('holds', 'within spread')
+    >>> claim_verdict([30.0], [35.0], strict=False), claim_verdict([], [35.0], strict=False)
+    ('fails', 'missing')
+    """
+    if not method or not baseline:
+        return "missing"
+    (m, sm), (b, sb) = _mean_std(method), _mean_std(baseline)
+    if not strict:
+        return "holds" if m >= b else "fails"
+    if m - b > max(sm, sb):
+        return "holds"
+    return "within spread" if m > b else "fails"
+
+
+def claims_table(runs: list[dict]) -> str:
+    """Markdown: for each of the paper's claims (:data:`PAPER_CLAIMS`), on how many of its tasks it holds,
+    is ahead within the seed spread, fails, or has no runs yet, and the tasks where it does not hold
+    (method vs baseline mean, seeds); then the paper's "best mean over the 12 tasks" over the tasks where
+    every Table-2 method has runs.
+
+    >>> runs = [{"env": "hopper", "level": "medium", "algo": a, "seed": 0, "final_score": v}
+    ...         for a, v in (("bies", 90.0), ("bc", 40.0), ("es_wp", 95.0))]
+    >>> print(claims_table(runs).splitlines()[2])
+    | BiES ≥ BC (Table 2) | 1 | 0 | 0 | 11 | – |
+    """
+    md = ["| claim | holds | within spread | fails | no runs | where it does not hold (method vs baseline, seeds) |",
+          "|---|---:|---:|---:|---:|---|"]
+    for claim, method, baseline, strict, tasks in PAPER_CLAIMS:
+        counts, where = dict.fromkeys(("holds", "within spread", "fails", "missing"), 0), []
+        for env, level in tasks:
+            a, b = seed_scores(runs, env, level, method), seed_scores(runs, env, level, baseline)
+            verdict = claim_verdict(a, b, strict)
+            counts[verdict] += 1
+            if verdict in ("fails", "within spread"):
+                where.append(f"{env}-{level} {_mean_std(a)[0]:.1f} vs {_mean_std(b)[0]:.1f} ({len(a)}/{len(b)})"
+                             + (" (within spread)" if verdict == "within spread" else ""))
+        md.append(f"| {claim} | {counts['holds']} | {counts['within spread']} | {counts['fails']} | "
+                  f"{counts['missing']} | {'; '.join(where) or '–'} |")
+    tasks, methods = PAPER_TABLES["Table 2: the 12 D4RL-style tasks"]
+    covered = [(e, lv) for e, lv in tasks if seed_scores(runs, e, lv, "bies")]
+    compared = [m for m in methods if covered and all(seed_scores(runs, e, lv, m) for e, lv in covered)]
+    if covered and len(compared) < 2:
+        md.append(f"\nBest mean over the 12 tasks (Table 2): no other method has runs on every one of the "
+                  f"{len(covered)} task(s) with BiES runs.")
+    elif covered:
+        means = {m: sum(_mean_std(seed_scores(runs, e, lv, m))[0] for e, lv in covered) / len(covered)
+                 for m in compared}
+        ranked = sorted(means, key=means.get, reverse=True)
+        place = "first" if ranked[0] == "bies" else f"#{ranked.index('bies') + 1} of {len(ranked)}"
+        left_out = [m for m in methods if m not in compared]
+        md.append(f"\nBest mean over the 12 tasks (Table 2), over the {len(covered)} task(s) with BiES runs "
+                  f"({', '.join(f'{e}-{lv}' for e, lv in covered)}): "
+                  + ", ".join(f"{m} {means[m]:.1f}" for m in ranked) + f"; BiES is {place}"
+                  + (f" (left out, without runs on all of them: {', '.join(left_out)})" if left_out else "") + ".")
+    else:
+        md.append("\nBest mean over the 12 tasks (Table 2): no task has BiES runs yet.")
     return "\n".join(md)
