@@ -3,6 +3,7 @@
     python examples/alpha_study.py --task hopper --seeds 0                      # screening, every variant
     python examples/alpha_study.py --task walker2d --seeds 1 2 --variants ars_alive_sgd ars_alive_adam
     python examples/alpha_study.py --select                     # apply the declared selection rule to the archive
+    python examples/alpha_study.py --acceptance                 # the default over seeds 0-2 (issue #8's acceptance)
     python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \\
         --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
         model.train.holdout_unit=rows
@@ -128,10 +129,56 @@ def select(archive: Path, seed: int = 0) -> str:
     return "\n".join(lines)
 
 
+def acceptance(archive: Path, seeds=(0, 1, 2)) -> str:
+    """Issue #8's acceptance on the archive, as a report: per medium task, the default's (``bies``, with the
+    study's ``bies_ars_alive_sgd`` runs of the same configuration) final score and BC start per seed, its α
+    range and IQR, ES w/p; the 3-seed means, the mean over the held-out seeds 1-2, and the two verdicts (above
+    its BC start on every task; above ES w/p in the mean over the tasks). Says which seeds are missing."""
+    from torchrl_bies.evaluation.results import _mean_std, alpha_statistics, collect_runs, seed_runs
+
+    runs = collect_runs([archive])
+    lines = ["task | seed: bies final (BC start; α range, IQR) | bies mean | BC mean | ES w/p mean (bies's seeds) | "
+             "held-out bies mean (seeds 1-2)"]
+    above_bc, bies_means, es_means, missing = [], [], [], []
+    for task in TASKS:
+        env, level = task.split("-", 1)
+        bies = {k: r for k, r in seed_runs(runs, env, level, "bies").items() if k in seeds}
+        es = {k: r for k, r in seed_runs(runs, env, level, "es_wp").items() if k in seeds}
+        missing += [f"{task} bies seed {k}" for k in seeds if k not in bies]
+        missing += [f"{task} es_wp seed {k}" for k in seeds if k not in es]
+        cells = []
+        for k, r in sorted(bies.items()):
+            st = alpha_statistics(r["metrics"]) or {"min": float("nan"), "max": float("nan"), "iqr": float("nan")}
+            cells.append(f"{k}: {float(r['final_score']):.1f} ({float(r['initial_score']):.1f}; "
+                         f"[{st['min']:.2f}, {st['max']:.2f}], {st['iqr']:.3f})")
+        if not bies:
+            lines.append(f"{task} | – | – | – | – | –")
+            continue
+        final = _mean_std([float(r["final_score"]) for r in bies.values()])[0]
+        start = _mean_std([float(r["initial_score"]) for r in bies.values()])[0]
+        same = [float(r["final_score"]) for k, r in es.items() if k in bies]  # ES w/p on the seeds bies has
+        es_mean = _mean_std(same)[0] if same else float("nan")
+        held = [float(r["final_score"]) for k, r in bies.items() if k != 0]
+        above_bc.append(final > start)
+        bies_means.append(final)
+        es_means.append(es_mean)
+        lines.append(f"{task} | " + "; ".join(cells) + f" | {final:.1f} ({len(bies)}) | {start:.1f} | "
+                     f"{es_mean:.1f} ({len(same)}) | " + (f"{_mean_std(held)[0]:.1f} ({len(held)})" if held else "–"))
+    if bies_means:
+        lines.append(f"above its BC start (mean over seeds) on {sum(above_bc)} of {len(above_bc)} task(s)")
+        lines.append(f"mean over the tasks: bies {sum(bies_means) / len(bies_means):.1f}, "
+                     f"ES w/p {sum(es_means) / len(es_means):.1f}")
+    lines.append("complete: every task has seeds " + ", ".join(map(str, seeds)) if not missing
+                 else "partial: missing " + ", ".join(missing))
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", choices=["hopper", "walker2d", "halfcheetah"])
     parser.add_argument("--select", action="store_true", help="apply the selection rule to --archive and stop")
+    parser.add_argument("--acceptance", action="store_true",
+                        help="report issue #8's acceptance (the default over seeds 0-2) from --archive and stop")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     parser.add_argument("--baselines", nargs="*", default=[], help="config names run as they are (bc, es_wp, ...)")
@@ -141,6 +188,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.select:
         print(select(args.archive))
+        return
+    if args.acceptance:
+        print(acceptance(args.archive))
         return
     if args.task is None:
         parser.error("--task is required (or --select)")

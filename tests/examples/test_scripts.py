@@ -261,3 +261,38 @@ def test_bc_makes_no_search_iterations_even_under_a_preset(root, tmp_path):
     _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo=bc", f"hydra.run.dir={run_dir}"], root, tmp_path)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
+
+
+def test_alpha_study_acceptance_reports_the_default_over_seeds_and_what_is_missing(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("alpha_study", Path(__file__).parents[2] / "examples" / "alpha_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+
+    def archive(task, algo, seed, final, start, alphas=()):
+        env, level = task.split("-", 1)
+        d = tmp_path / task / algo / f"seed{seed}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(json.dumps({"env": env, "level": level, "algo": algo, "seed": seed,
+                                                    "final_score": final, "initial_score": start}))
+        if alphas:
+            (d / "metrics.csv").write_text("iteration,alpha,eval_score\n"
+                                           + "".join(f"{i},{a},\n" for i, a in enumerate(alphas)))
+
+    for seed in (0, 1, 2):
+        archive("hopper-medium", "bies" if seed == 0 else "bies_ars_alive_sgd", seed, 90.0 + seed, 40.0,
+                (0.2, 0.4, 0.5, 0.6))
+        archive("hopper-medium", "es_wp", seed, 50.0, 40.0)
+        archive("walker2d-medium", "bies_ars_alive_sgd", seed, 20.0, 30.0, (0.5,) * 4)  # below its BC start
+        archive("walker2d-medium", "es_wp", seed, 40.0, 30.0)
+    archive("halfcheetah-medium", "bies_ars_alive_sgd", 0, 41.0, 36.0, (0.4, 0.5))
+    for seed in (0, 1, 2):
+        archive("halfcheetah-medium", "es_wp", seed, 40.0 + seed, 36.0)
+    report = study.acceptance(tmp_path).splitlines()
+    assert report[1].startswith("hopper-medium | 0: 90.0 (40.0; [0.20, 0.60], 0.175); 1: 91.0")  # quartiles 0.35, 0.525
+    assert report[1].endswith("| 91.0 (3) | 40.0 | 50.0 (3) | 91.5 (2)")
+    assert report[3].endswith("| 41.0 (1) | 36.0 | 40.0 (1) | –")  # ES w/p on the default's seed only
+    assert "above its BC start (mean over seeds) on 2 of 3 task(s)" in report
+    assert "mean over the tasks: bies 50.7, ES w/p 43.3" in report
+    assert report[-1] == "partial: missing halfcheetah-medium bies seed 1, halfcheetah-medium bies seed 2"

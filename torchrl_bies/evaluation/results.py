@@ -20,7 +20,7 @@ from pathlib import Path
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
-           "ADAPTIVE_IQR", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS"]
+           "ADAPTIVE_IQR", "seed_runs", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -355,15 +355,20 @@ PAPER_TABLES = {
 SAME_AS = {"bies": ("bies_ars_alive_sgd",)}
 
 
-def seed_scores(runs: list[dict], env: str, level: str, method: str) -> list[float]:
-    """Final scores of ``method`` on ``env-level``, one per seed: the method's own run first, then a run of
-    the same configuration (:data:`SAME_AS`)."""
+def seed_runs(runs: list[dict], env: str, level: str, method: str) -> dict:
+    """``{seed: run}`` of ``method`` on ``env-level``, one run per seed: the method's own run first, then a run
+    of the same configuration (:data:`SAME_AS`)."""
     by_seed = {}
     for r in sorted((r for r in runs if (r["env"], r["level"]) == (env, level)
                      and (r["algo"] == method or r["algo"] in SAME_AS.get(method, ()))),
                     key=lambda r: r["algo"] != method):
-        by_seed.setdefault(r.get("seed"), float(r["final_score"]))
-    return list(by_seed.values())
+        by_seed.setdefault(r.get("seed"), r)
+    return by_seed
+
+
+def seed_scores(runs: list[dict], env: str, level: str, method: str) -> list[float]:
+    """Final scores of ``method`` on ``env-level``, one per seed (:func:`seed_runs`)."""
+    return [float(r["final_score"]) for r in seed_runs(runs, env, level, method).values()]
 
 
 def paper_table(runs: list[dict], tasks, methods) -> str:
