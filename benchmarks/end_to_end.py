@@ -42,7 +42,7 @@ def main() -> None:
     result = {"command": " ".join(cmd[1:]), "data_root": os.environ.get("TORCHRL_BIES_DATA", "default"),
               "threads": os.environ.get("OMP_NUM_THREADS", "default"), "wall_s": wall, "peak_rss_mb": peak_kb / 1024,
               "stages_s": summary["times"], "smdp_cache_hit": summary["smdp_cache_hit"],
-              "final_score": summary["final_score"], "bc_score": summary["bc_score"]}
+              "final_score": summary["final_score"], "bc_score": summary["bc_score"], "algo": summary["algo"]}
     print(json.dumps(result, indent=1))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

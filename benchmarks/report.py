@@ -84,11 +84,15 @@ def main() -> None:
         lines += ["## End to end (`benchmarks/end_to_end.py`)", "",
                   "A fresh data root (`TORCHRL_BIES_DATA` set to an empty folder) is a cold run: the dataset is "
                   "generated and the S-MDP trained. Peak RSS is the largest process of the run.", "",
-                  "| command | data root | threads | S-MDP cached | data | S-MDP | BC | ES | total | peak RSS | "
-                  "final score |", "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+                  "The `algo` column is the method the command ran; a record without it predates the α study, when "
+                  "the default `algo=bies` was the literal reading (now `algo=bies_paper`, whose rollouts collapse to "
+                  "~20 steps, hence its short ES stage): rerun `benchmarks/end_to_end.py` to time today's default.",
+                  "", "| command | algo | data root | threads | S-MDP cached | data | S-MDP | BC | ES | total | peak RSS | "
+                  "final score |", "|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
         for r in e2e:
             st = r["stages_s"]
-            lines.append(f"| `{r['command']}` | {r.get('data_root', 'default')} | {r.get('threads', 'default')} | "
+            algo = r.get("algo", "bies_paper (then the default)")
+            lines.append(f"| `{r['command']}` | {algo} | {r.get('data_root', 'default')} | {r.get('threads', 'default')} | "
                          f"{r['smdp_cache_hit']} | {st['data_s']:.0f} s | {st['smdp_s']:.0f} s | "
                          f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB | "
                          f"{r['final_score']:.1f} |")

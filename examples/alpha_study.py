@@ -6,13 +6,13 @@
     python examples/alpha_study.py --acceptance                 # the default over seeds 0-2 (issue #8's acceptance)
     python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \\
         --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
-        model.train.holdout_unit=rows
+        model.train.holdout_unit=rows --archive docs/results_runs_linear
 
 Runs ``examples/bies.py`` once per (variant, seed) in turn, one torch thread each
 (``OMP_NUM_THREADS=1``), skips runs whose ``summary.json`` exists (a killed study
 resumes: the unfinished run continues from its checkpoint), and archives every finished
 run (``summary.json``, ``metrics.csv``, ``learning_curves.png``) under
-``--archive/<task>-medium/bies_<variant>/seed<k>``.
+``--archive/<label, default <task>-medium>/<bies_<variant> or the baseline's config name>/seed<k>``.
 """
 from __future__ import annotations
 

@@ -72,6 +72,23 @@ def test_the_parts_of_a_method_are_groups_a_user_swaps():
     assert callable(make_evaluator(ablation.algo.eval, "hopper", seed=10_003))
 
 
+def test_the_ablations_of_the_default_differ_from_it_in_their_one_part():
+    """``bies_no_bc`` and ``bies_fixed_alpha`` ablate the default ``bies`` (not the literal reading): each
+    differs from it only in its name and the part it removes."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    conf = str(Path(__file__).resolve().parents[1] / "conf")
+    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+        default = OmegaConf.to_container(compose("config", overrides=["algo=bies"]).algo)
+        for name, part in (("bies_no_bc", {"bc": {**default["bc"], "enabled": False}}),
+                           ("bies_fixed_alpha", {"alpha": 0.5})):
+            ablation = OmegaConf.to_container(compose("config", overrides=[f"algo={name}"]).algo)
+            assert ablation == {**default, "name": name, **part}, name
+
+
 def test_a_run_from_before_holdout_unit_keeps_its_resume_key():
     """Generated data resolves ``holdout_unit: auto`` to ``rows``, which leaves the run key as it was, so runs
     checkpointed before the option existed still resume; Minari data (episodes) gets another key."""
