@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -35,7 +34,6 @@ VARIANTS = {
     "l2_horizon_adam": {"grad_normalization": "l2", "q_average": "horizon", "optimizer": "adam", "lr": 0.005},
     # l2_alive_adam is algo=bies_l2_alive (archived in docs/results_runs), and none_horizon_adam is bies_paper
 }
-ARCHIVED = ("summary.json", "metrics.csv", "plots/learning_curves.png")
 #: tasks whose env never terminates: there a ``horizon`` variant is its ``alive`` twin (every rollout lives H steps,
 #: so Σq/H = Σq/L bit for bit: tests/es/test_problem.py), so only the twin runs and the selection reads it for both
 NO_TERMINATION = ("halfcheetah-medium",)
@@ -61,13 +59,6 @@ def command(task: str, variant: str, seed: int, label: str, extra: list[str]) ->
         algo = [f"algo={variant}"]
     return [sys.executable, "examples/bies.py", f"env={task}", "data=medium", *algo, f"seed={seed}", "progress=false",
             *extra, f"hydra.run.dir={run_dir(label, variant, seed)}"]
-
-
-def archive(src: Path, dst: Path) -> None:
-    dst.mkdir(parents=True, exist_ok=True)
-    for name in ARCHIVED:  # a run without iterations (bc) has no metrics or curve
-        if (src / name).is_file():
-            shutil.copy2(src / name, dst / Path(name).name)
 
 
 TASKS = ("hopper-medium", "walker2d-medium", "halfcheetah-medium")
@@ -194,6 +185,8 @@ def main() -> None:
         return
     if args.task is None:
         parser.error("--task is required (or --select)")
+    from torchrl_bies.evaluation.results import archive_run
+
     label = args.label or f"{args.task}-medium"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     for seed in args.seeds:
@@ -207,7 +200,7 @@ def main() -> None:
                 print(f"[alpha_study] {label} {variant} seed {seed}", flush=True)
                 subprocess.run(command(args.task, variant, seed, label, args.extra), env=env, check=True)
             if not (dst / "summary.json").is_file():
-                archive(out, dst)
+                archive_run(out, dst)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,9 @@ with ``examples/bies.py`` (``<dir>/runs/<task>/<method>/seed<k>``). The sweep di
 (``sweeps/<preset>`` or ``--dir``), so running the same command after a kill skips the finished
 jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the unfinished ones from
 their checkpoints. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads.
-Anything after ``--`` is passed to every job (e.g. ``-- model=tiny +experiment=quick``).
+With ``--archive DIR`` each finished run's summary, metrics and curve are also copied to
+``DIR/<task>/<method>/seed<k>`` (the layout of ``docs/results_runs``) the moment it finishes, so that
+they can be committed one by one while the sweep goes on. Anything after ``--`` is passed to every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
+from torchrl_bies.evaluation.results import archive_run  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 
 ALL_TASKS = [f"{env}-{level}" for level in ("random", "medium", "medium-replay", "medium-expert") for env in
@@ -75,6 +78,8 @@ def main() -> None:
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--jobs", type=int, default=2, help="jobs side by side (each gets cpus // jobs threads)")
     parser.add_argument("--dir", type=Path, default=None, help="sweep directory (default: sweeps/<preset>)")
+    parser.add_argument("--archive", type=Path, default=None,
+                        help="copy each finished run's summary, metrics and curve to ARCHIVE/<task>/<method>/seed<k>")
     args = parser.parse_args(argv)
     if args.preset is None and (args.tasks is None or args.methods is None):
         parser.error("give --preset, or both --tasks and --methods")
@@ -84,6 +89,7 @@ def main() -> None:
         parser.error(f"--jobs must be ≥ 1, got {args.jobs}")
     sweep = (args.dir or Path("sweeps") / (args.preset or "custom")).resolve()
     threads = max(1, available_cpus() // args.jobs)
+    args.archive = args.archive and args.archive.resolve()
     parsed = [(t, *split_task(t)) for t in tasks]
 
     def smdp(task, env, level, seed):
@@ -110,8 +116,13 @@ def main() -> None:
                 if rc:
                     failed.append(done.parent)
                     print(f"[sweep] FAILED ({rc}): {done.parent} (log: {done.parent / 'job.log'})", flush=True)
-                elif seconds:
+                    continue
+                if seconds:
                     print(f"[sweep] done in {seconds:.0f}s: {done.parent}", flush=True)
+                if args.archive is not None and name == "runs":
+                    run = done.parent.relative_to(sweep / "runs")
+                    if not (args.archive / run / "summary.json").is_file():
+                        print(f"[sweep] archived: {archive_run(done.parent, args.archive / run)}", flush=True)
         if failed:
             raise SystemExit(f"error: {len(failed)} job(s) failed; rerun the same command to retry them")
     print(f"[sweep] complete: python examples/results.py {sweep / 'runs'} --out docs/results")

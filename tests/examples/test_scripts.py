@@ -183,13 +183,15 @@ def test_logger_files_carry_the_run_config(root, tmp_path, logger):
 
 def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     """examples/sweep.py on a tiny config: killed after its first finished run, the same command finishes
-    the rest and leaves the finished jobs untouched; a third call does nothing."""
+    the rest and leaves the finished jobs untouched; a third call does nothing. ``--archive`` holds each finished
+    run's summary, metrics and curve, and only those."""
     import signal
     import time
 
     sweep = tmp_path / "sweep"
     cmd = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--methods", "bc",
-           "bies", "--seeds", "0", "--jobs", "1", "--dir", str(sweep), "--", "model=tiny", "+experiment=quick",
+           "bies", "--seeds", "0", "--jobs", "1", "--dir", str(sweep), "--archive", str(tmp_path / "archive"), "--",
+           "model=tiny", "+experiment=quick",
            "data.num_steps=3000", "algo.iterations=2", "algo.horizon=20", "algo.bc.steps=50"]
     env = {**os.environ, "TORCHRL_BIES_DATA": str(root)}
     first = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -210,6 +212,9 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     assert (sweep / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").is_file()
     third = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert "runs: 2 jobs, 2 already done" in third.stdout
+    archived = {str(p.relative_to(tmp_path / "archive")) for p in (tmp_path / "archive").rglob("*") if p.is_file()}
+    assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
+                        "hopper-random/bies/seed0/metrics.csv", "hopper-random/bies/seed0/learning_curves.png"}
 
 
 def test_console_output_reads_well(root, tmp_path):

@@ -15,12 +15,14 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
 from collections import defaultdict
 from pathlib import Path
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
-           "ADAPTIVE_IQR", "seed_runs", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS"]
+           "ADAPTIVE_IQR", "seed_runs", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS",
+           "archive_run", "ARCHIVED_FILES"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -52,6 +54,33 @@ def collect_runs(dirs) -> list[dict]:
     if not runs:
         raise ValueError(f"no runs found under {', '.join(map(str, dirs))} (looked for */summary.json)")
     return runs
+
+
+#: what a run's archive keeps (the tables and curves read nothing else): its summary, metrics and curve
+ARCHIVED_FILES = ("summary.json", "metrics.csv", "plots/learning_curves.png")
+
+
+def archive_run(src: str | Path, dst: str | Path) -> Path:
+    """Copies a finished run's :data:`ARCHIVED_FILES` from its run folder ``src`` to ``dst`` (flat).
+
+    A run without iterations (``bc``) has no metrics or curve; a run without ``summary.json`` is not
+    finished and is refused, so an archive never holds a half run.
+
+    Example:
+        >>> import json, tempfile
+        >>> src, dst = Path(tempfile.mkdtemp()), Path(tempfile.mkdtemp()) / "bc" / "seed0"
+        >>> _ = (src / "summary.json").write_text(json.dumps({"final_score": 40.0}))
+        >>> sorted(p.name for p in archive_run(src, dst).iterdir())
+        ['summary.json']
+    """
+    src, dst = Path(src), Path(dst)
+    if not (src / "summary.json").is_file():
+        raise FileNotFoundError(f"{src} has no summary.json: the run is not finished, nothing archived")
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ARCHIVED_FILES:
+        if (src / name).is_file():
+            shutil.copy2(src / name, dst / Path(name).name)
+    return dst
 
 
 def _rows(path: Path) -> list[dict]:
