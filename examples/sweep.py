@@ -12,13 +12,15 @@ jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the unfi
 their checkpoints. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads.
 With ``--archive DIR`` each finished run's summary, metrics and curve are also copied to
 ``DIR/<task>/<method>/seed<k>`` (the layout of ``docs/results_runs``) the moment it finishes, so that
-they can be committed one by one while the sweep goes on. Anything after ``--`` is passed to every job (e.g. ``-- model=tiny +experiment=quick``).
+they can be committed one by one while the sweep goes on; ``--smdp-reports DIR`` does the same for each
+trained S-MDP's model-quality report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after ``--`` is passed to every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
 
 import argparse
 import itertools
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -80,6 +82,8 @@ def main() -> None:
     parser.add_argument("--dir", type=Path, default=None, help="sweep directory (default: sweeps/<preset>)")
     parser.add_argument("--archive", type=Path, default=None,
                         help="copy each finished run's summary, metrics and curve to ARCHIVE/<task>/<method>/seed<k>")
+    parser.add_argument("--smdp-reports", type=Path, default=None,
+                        help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
     args = parser.parse_args(argv)
     if args.preset is None and (args.tasks is None or args.methods is None):
         parser.error("give --preset, or both --tasks and --methods")
@@ -90,6 +94,7 @@ def main() -> None:
     sweep = (args.dir or Path("sweeps") / (args.preset or "custom")).resolve()
     threads = max(1, available_cpus() // args.jobs)
     args.archive = args.archive and args.archive.resolve()
+    args.smdp_reports = args.smdp_reports and args.smdp_reports.resolve()
     parsed = [(t, *split_task(t)) for t in tasks]
 
     def smdp(task, env, level, seed):
@@ -119,6 +124,12 @@ def main() -> None:
                     continue
                 if seconds:
                     print(f"[sweep] done in {seconds:.0f}s: {done.parent}", flush=True)
+                if args.smdp_reports is not None and name == "S-MDP":
+                    report = args.smdp_reports / f"{done.parent.parent.name}-{done.parent.name}.json"
+                    if not report.is_file():
+                        report.parent.mkdir(parents=True, exist_ok=True)
+                        shutil.copy2(done, report)
+                        print(f"[sweep] S-MDP report: {report}", flush=True)
                 if args.archive is not None and name == "runs":
                     run = done.parent.relative_to(sweep / "runs")
                     if not (args.archive / run / "summary.json").is_file():

@@ -190,7 +190,8 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
 
     sweep = tmp_path / "sweep"
     cmd = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--methods", "bc",
-           "bies", "--seeds", "0", "--jobs", "1", "--dir", str(sweep), "--archive", str(tmp_path / "archive"), "--",
+           "bies", "--seeds", "0", "--jobs", "1", "--dir", str(sweep), "--archive", str(tmp_path / "archive"),
+           "--smdp-reports", str(tmp_path / "reports"), "--",
            "model=tiny", "+experiment=quick",
            "data.num_steps=3000", "algo.iterations=2", "algo.horizon=20", "algo.bc.steps=50"]
     env = {**os.environ, "TORCHRL_BIES_DATA": str(root)}
@@ -215,6 +216,7 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     archived = {str(p.relative_to(tmp_path / "archive")) for p in (tmp_path / "archive").rglob("*") if p.is_file()}
     assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
                         "hopper-random/bies/seed0/metrics.csv", "hopper-random/bies/seed0/learning_curves.png"}
+    assert [p.name for p in (tmp_path / "reports").iterdir()] == ["hopper-random-seed0.json"]
 
 
 def test_console_output_reads_well(root, tmp_path):
