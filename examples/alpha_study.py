@@ -6,7 +6,7 @@
     python examples/alpha_study.py --acceptance                 # the default over seeds 0-2 (issue #8's acceptance)
     python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \\
         --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
-        model.train.holdout_unit=rows --archive docs/results_runs_linear
+        model.train.holdout_unit=rows model.train.max_epochs=40 --archive docs/results_runs_linear
 
 Runs ``examples/bies.py`` once per (variant, seed) in turn, one torch thread each
 (``OMP_NUM_THREADS=1``), skips runs whose ``summary.json`` exists (a killed study

@@ -12,9 +12,11 @@ top-b, step divided by the return spread, as ARS) until its deterministic score 
 
     python examples/bies.py env=hopper data=medium data.source=minari \\
         data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
-        model.train.holdout_unit=rows
+        model.train.holdout_unit=rows model.train.max_epochs=40
 
-(``data=medium`` only names the level in the run directory; the rows are the linear policy's.)
+(``data=medium`` only names the level in the run directory; the rows are the linear policy's.
+``max_epochs=40`` is the budget the archived runs of ``docs/results_linear.md`` were trained with; today's default
+is early stopping within 155,480 gradient steps.)
 """
 from __future__ import annotations
 

@@ -101,3 +101,15 @@ def test_a_run_from_before_holdout_unit_keeps_its_resume_key():
     assert run_config_key(new) == run_config_key(old)
     minari = OmegaConf.merge(new, {"data": {"source": "minari"}})
     assert run_config_key(minari) != run_config_key(OmegaConf.merge(old, {"data": {"source": "minari"}}))
+
+
+def test_the_default_s_mdp_budget_is_gradient_steps_so_small_datasets_stop_by_early_stopping():
+    """Issue #9, item 2: 1M rows (medium) train the 40 epochs they always did (the same cached S-MDPs), 3M rows
+    (mixed) about the same gradient steps, and medium-replay's 60k rows are not cut by an epoch cap."""
+    from torchrl_bies.builders import ensemble_configs
+
+    model = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf" / "model" / "default.yaml")
+    _, train = ensemble_configs(model, 0, "generated")
+    epochs = {n: train.epoch_budget(n).max_epochs for n in (60_000, 1_000_000, 3_000_000)}
+    assert epochs[1_000_000] == 40 and epochs[3_000_000] == 13
+    assert epochs[60_000] * -(-train.split(60_000)[0] // train.batch_size) > 0.99 * model.train.max_gradient_steps

@@ -14,8 +14,9 @@ train:
   max_holdout: 5000     # MOPO uses 1000; 5000 gives a steadier early-stopping signal on 1M rows
   bootstrap: bootstrap  # bootstrap | permutation
   holdout_unit: auto    # rows | episodes | auto (rows for generated data, scored on another seed's dataset; episodes otherwise)
-  max_epochs: 40        # 2-core budget (hopper-medium: ~0.5 %/epoch holdout gain left at 33); null: until early stopping
-  max_gradient_steps: 155480  # 40 epochs of a 1M-row dataset: mixed (3M) and medium-expert (2M) cost the same (whole epochs)
+  max_epochs: null      # no epoch cap: the budget is max_gradient_steps, so a small dataset stops by early stopping
+  max_gradient_steps: 155480  # 40 epochs of a 1M-row dataset (2-core budget; hopper-medium: ~0.5 %/epoch holdout gain
+                              # left at 33): mixed (3M) and medium-expert (2M) cost the same (whole epochs)
   max_time_s: null      # wall-time cap in seconds
   patience: 5
   improvement: 0.01
