@@ -9,11 +9,12 @@ report goes to ``<dir>/smdp/<task>/seed<k>/smdp_report.json``); stage 2 runs eve
 with ``examples/bies.py`` (``<dir>/runs/<task>/<method>/seed<k>``). The sweep directory is fixed
 (``sweeps/<preset>`` or ``--dir``), so running the same command after a kill skips the finished
 jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the unfinished ones from
-their checkpoints. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads.
-With ``--archive DIR`` each finished run's summary, metrics and curve are also copied to
+their checkpoints. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and each logs
+a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR`` each finished run's summary, metrics and curve are also copied to
 ``DIR/<task>/<method>/seed<k>`` (the layout of ``docs/results_runs``) the moment it finishes, so that
 they can be committed one by one while the sweep goes on; ``--smdp-reports DIR`` does the same for each
-trained S-MDP's model-quality report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after ``--`` is passed to every job (e.g. ``-- model=tiny +experiment=quick``).
+trained S-MDP's model-quality report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after ``--`` is passed to
+every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
 
@@ -100,13 +101,13 @@ def main() -> None:
     def smdp(task, env, level, seed):
         out = sweep / "smdp" / task / f"seed{seed}"
         cmd = [sys.executable, "examples/train_smdp.py", f"env={env}", f"data={level}", f"seed={seed}",
-               "progress=false", *extra, f"hydra.run.dir={out}"]
+               *extra, f"hydra.run.dir={out}"]
         return cmd, out / "smdp_report.json", out / "job.log"
 
     def method(task, env, level, algo, seed):
         out = sweep / "runs" / task / algo / f"seed{seed}"
         cmd = [sys.executable, "examples/bies.py", f"env={env}", f"data={level}", f"algo={algo}", f"seed={seed}",
-               "progress=false", *extra, f"hydra.run.dir={out}"]
+               *extra, f"hydra.run.dir={out}"]
         return cmd, out / "summary.json", out / "job.log"
 
     stages = [("S-MDP", [smdp(t, e, lv, s) for (t, e, lv), s in itertools.product(parsed, args.seeds)]),

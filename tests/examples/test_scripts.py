@@ -217,6 +217,7 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
                         "hopper-random/bies/seed0/metrics.csv", "hopper-random/bies/seed0/learning_curves.png"}
     assert [p.name for p in (tmp_path / "reports").iterdir()] == ["hopper-random-seed0.json"]
+    assert "S-MDP epoch 1/" in (sweep / "smdp" / "hopper-random" / "seed0" / "job.log").read_text()
 
 
 def test_console_output_reads_well(root, tmp_path):
