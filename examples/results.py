@@ -16,7 +16,7 @@ import csv
 from pathlib import Path
 
 from torchrl_bies.evaluation.results import (PAPER_TABLES, alpha_table, claims_table, collect_runs, details_table,
-                                             paper_table,
+                                             load_paper_numbers, paper_table,
                                              plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
 
 
@@ -28,6 +28,8 @@ def main() -> None:
                         help="a Markdown file put before the tables (title, commands, budgets)")
     parser.add_argument("--paper-tables", action="store_true",
                         help="also write the paper's Tables 2-4 layout (every task row, '– (0)' where runs are missing)")
+    parser.add_argument("--paper-numbers", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "paper_numbers.csv",
+                        help="the paper's published numbers (env,level,method,mean,std,source), shown next to ours")
     parser.add_argument("--figure2", default="bies,bies_paper,es_wp",
                         help="comma-separated methods of the E/M/A plot (paper's Figure 2), per task")
     args = parser.parse_args()
@@ -57,9 +59,13 @@ def main() -> None:
         "(BC as its level); then the paper's Figure 2 per task: E (real score), M (model score of θ) and "
         "A = 1 − |M − E| / |E| on the returns, at each evaluation.\n\n" + images + "\n")
     if args.paper_tables:
-        tables = "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` runs, " \
+        paper = load_paper_numbers(args.paper_numbers) if args.paper_numbers.is_file() else {}
+        published = (f"The `paper: <method>` columns are the paper's published numbers from `{args.paper_numbers.name}` "
+                     f"({len(paper)} transcribed; `–`: not transcribed). They are for D4RL's datasets, not ours: "
+                     "they orient, the comparisons between methods on the same data are the result.\n\n")
+        tables = published + "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` runs, " \
             "which have exactly its configuration.\n\n" + "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds).\n\n"
-                               + paper_table(runs, tasks, methods) for title, (tasks, methods) in PAPER_TABLES.items())
+                               + paper_table(runs, tasks, methods, paper) for title, (tasks, methods) in PAPER_TABLES.items())
         tables += ("\n\n### What holds of the paper's claims\n\nPer claim, the tasks of its table where it holds, is "
                    "ahead only within the seed spread (a ≫ claim whose mean leads by no more than the larger seed "
                    "std), fails, or has no runs on one side yet.\n\n" + claims_table(runs))

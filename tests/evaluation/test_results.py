@@ -189,3 +189,19 @@ def test_claims_table_counts_where_each_claim_holds_fails_or_has_no_runs():
     assert "over the 3 task(s) with BiES runs" in lines[-1], lines[-1]
     assert "bies 51.7, es_wp 40.0, bc 36.7; BiES is first" in lines[-1], lines[-1]
     assert "left out, without runs on all of them: bies_no_bc, como_cma_es, mopo" in lines[-1], lines[-1]
+
+
+def test_the_paper_numbers_need_their_columns_and_a_source_and_show_next_to_ours(tmp_path):
+    from torchrl_bies.evaluation.results import load_paper_numbers, paper_table
+
+    f = tmp_path / "paper.csv"
+    f.write_text("env,level,method,mean,std\nhopper,medium,bies,50,1\n")
+    with pytest.raises(ValueError, match="missing column.*source"):
+        load_paper_numbers(f)
+    f.write_text("env,level,method,mean,std,source\nhopper,medium,bies,50,1,\n")
+    with pytest.raises(ValueError, match="line 2.*source"):
+        load_paper_numbers(f)
+    f.write_text("env,level,method,mean,std,source\nhopper,medium,mopo,28.0,,Table 2\n")
+    table = paper_table([], [("hopper", "medium")], ["bies", "mopo"], load_paper_numbers(f))
+    assert table.splitlines()[0].endswith("| paper: bies | paper: mopo |")
+    assert table.splitlines()[2].endswith("| – (0) | – (0) | – | 28.0 |")

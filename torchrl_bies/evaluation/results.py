@@ -22,7 +22,8 @@ from pathlib import Path
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
            "ADAPTIVE_IQR", "seed_runs", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS",
-           "archive_run", "ARCHIVED_FILES"]
+           "archive_run", "ARCHIVED_FILES",
+           "load_paper_numbers", "PAPER_METHODS"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -400,21 +401,55 @@ def seed_scores(runs: list[dict], env: str, level: str, method: str) -> list[flo
     return [float(r["final_score"]) for r in seed_runs(runs, env, level, method).values()]
 
 
-def paper_table(runs: list[dict], tasks, methods) -> str:
+#: the methods whose published numbers a paper table shows next to ours (columns ``paper: <method>``)
+PAPER_METHODS = ("bies", "mopo", "como_cma_es")
+
+
+def load_paper_numbers(path: str | Path) -> dict:
+    """The paper's published numbers, typed once into a CSV with the header
+    ``env,level,method,mean,std,source``: ``{(env, level, method): (mean, std)}``. ``std`` may be empty;
+    ``source`` names the table of the paper each number comes from (it must not be empty).
+
+    >>> import tempfile
+    >>> f = Path(tempfile.mkdtemp()) / "paper.csv"
+    >>> _ = f.write_text("env,level,method,mean,std,source\\nhopper,medium,bies,50.0,2.5,Table 2\\n")
+    >>> load_paper_numbers(f)
+    {('hopper', 'medium', 'bies'): (50.0, 2.5)}
+    """
+    numbers = {}
+    with open(path) as f:
+        reader = csv.DictReader(f)
+        missing = {"env", "level", "method", "mean", "std", "source"} - set(reader.fieldnames or ())
+        if missing:
+            raise ValueError(f"{path}: missing column(s) {', '.join(sorted(missing))} "
+                             "(header: env,level,method,mean,std,source)")
+        for line, row in enumerate(reader, start=2):
+            if not row["source"].strip():
+                raise ValueError(f"{path}, line {line}: a published number needs its source (the paper's table)")
+            numbers[(row["env"], row["level"], row["method"])] = (
+                float(row["mean"]), float(row["std"]) if row["std"].strip() else None)
+    return numbers
+
+
+def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> str:
     """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
     dataset it used and its behaviour score, then one column per method, each cell ``mean ± std (n)``
     of the final normalised score; ``– (0)`` where a cell has no run yet, so no cell is dropped silently.
+    With ``paper`` (:func:`load_paper_numbers`), a column ``paper: <m>`` per method of :data:`PAPER_METHODS`
+    that is in ``methods`` follows, ``–`` where the paper's number was not transcribed.
 
     >>> print(paper_table([{"env": "hopper", "level": "medium", "algo": "bies", "final_score": 50.0,
     ...                     "dataset": "d/hopper/medium-v0", "dataset_score": 45.1}],
-    ...                   [("hopper", "medium"), ("hopper", "random")], ["bies"]))
-    | task | dataset | behaviour score | bies |
-    |---|---|---:|---:|
-    | hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 ± 0.0 (1) |
-    | hopper-random | – | – | – (0) |
+    ...                   [("hopper", "medium"), ("hopper", "random")], ["bies"],
+    ...                   paper={("hopper", "medium", "bies"): (60.0, 3.0)}))
+    | task | dataset | behaviour score | bies | paper: bies |
+    |---|---|---:|---:|---:|
+    | hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 ± 0.0 (1) | 60.0 ± 3.0 |
+    | hopper-random | – | – | – (0) | – |
     """
-    md = ["| task | dataset | behaviour score | " + " | ".join(methods) + " |",
-          "|---|---|---:|" + "---:|" * len(methods)]
+    published = [m for m in PAPER_METHODS if m in methods] if paper is not None else []
+    md = ["| task | dataset | behaviour score | " + " | ".join([*methods, *(f"paper: {m}" for m in published)]) + " |",
+          "|---|---|---:|" + "---:|" * (len(methods) + len(published))]
     for env, level in tasks:
         rs = [r for r in runs if (r["env"], r["level"]) == (env, level)]
         datasets = sorted({r.get("dataset") for r in rs if r.get("dataset")})
@@ -427,6 +462,9 @@ def paper_table(runs: list[dict], tasks, methods) -> str:
                 cells.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
             else:
                 cells.append("– (0)")
+        for m in published:
+            mean, std = paper.get((env, level, m), (None, None))
+            cells.append("–" if mean is None else f"{mean:.1f}" + ("" if std is None else f" ± {std:.1f}"))
         md.append(f"| {env}-{level} | {', '.join(datasets) or '–'} | "
                   f"{f'{scores[0]:.1f}' if scores else '–'} | " + " | ".join(cells) + " |")
     return "\n".join(md)
