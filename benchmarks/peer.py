@@ -13,7 +13,11 @@ a 2×64 tanh policy on the states, then the 7-member 4×200 Gaussian ensemble at
   included), as :class:`~torchrl_bies.es.problem.SMDPProblem` steps.
 
 Timings alternate ours/peer within each repeat, so machine load hits both alike; the table shows
-medians of ``--repeats`` repeats of ``--steps`` steps and the ratio peer / ours.
+medians of ``--repeats`` repeats of ``--steps`` steps and the ratio peer / ours. A third timing, the
+*shared floor*, is the work both sides must do whatever their code: the ensemble's five batched
+matmuls, bias adds and SiLUs on ``[7, rows, ·]`` (nothing else, in our step's 512-row blocks).
+``peer / floor`` is the largest ratio any implementation of our step could reach at these sizes on
+this machine.
 """
 from __future__ import annotations
 
@@ -97,6 +101,19 @@ def time_peer(dynamics, policy, s0: np.ndarray, steps: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
+def time_floor(ensemble, x: torch.Tensor, steps: int, block: int = 512) -> float:
+    """The ensemble trunk's matmuls, bias adds and activations alone (``x``: ``[E, rows, in]``), in blocks of
+    ``block`` rows as our step runs them (one [7, 4096, 200] block is slower than eight of 512)."""
+    t0 = time.perf_counter()
+    with torch.inference_mode():
+        for _ in range(steps):
+            for h in x.split(block, dim=1):
+                for layer in ensemble.layers:
+                    h = torch.nn.functional.silu(layer(h), inplace=True)
+                ensemble.head(h)
+    return (time.perf_counter() - t0) / steps
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("peer", type=Path, help="an OfflineRL-Kit checkout")
@@ -117,21 +134,24 @@ def main() -> None:
     np.random.seed(0)
     print(f"one S-MDP step (policy + ensemble + r, q, u, termination), {args.threads} thread(s), median of "
           f"{args.repeats} × {args.steps} steps")
-    print("| rows | ours [ms] | OfflineRL-Kit [ms] | OfflineRL-Kit / ours |")
-    print("|---:|---:|---:|---:|")
+    print("| rows | ours [ms] | OfflineRL-Kit [ms] | OfflineRL-Kit / ours | shared floor [ms] | OfflineRL-Kit / floor |")
+    print("|---:|---:|---:|---:|---:|---:|")
     result = {**machine_info(torch.device("cpu")), "steps": args.steps, "repeats": args.repeats,
               "load": args.load or "", "loadavg": os.getloadavg()[0], "rows": {}}
     for rows in args.rows:
         s_np = states(rows)
         s_t = torch.as_tensor(s_np)
-        time_ours(world, policy, s_t, 2), time_peer(dynamics, policy, s_np, 2)  # warm-up
-        ours, peer = [], []
+        x = torch.randn(ensemble.num_members, rows, OBS + ACT)
+        time_ours(world, policy, s_t, 2), time_peer(dynamics, policy, s_np, 2), time_floor(ensemble, x, 2)  # warm-up
+        ours, peer, floor = [], [], []
         for _ in range(args.repeats):
             ours.append(time_ours(world, policy, s_t, args.steps))
             peer.append(time_peer(dynamics, policy, s_np, args.steps))
-        o, p = statistics.median(ours), statistics.median(peer)
-        print(f"| {rows} | {1e3 * o:.2f} | {1e3 * p:.2f} | {p / o:.2f}× |", flush=True)
-        result["rows"][rows] = {"ours_ms": 1e3 * o, "peer_ms": 1e3 * p, "ratio": p / o}
+            floor.append(time_floor(ensemble, x, args.steps))
+        o, p, f = statistics.median(ours), statistics.median(peer), statistics.median(floor)
+        print(f"| {rows} | {1e3 * o:.2f} | {1e3 * p:.2f} | {p / o:.2f}× | {1e3 * f:.2f} | {p / f:.2f}× |", flush=True)
+        result["rows"][rows] = {"ours_ms": 1e3 * o, "peer_ms": 1e3 * p, "ratio": p / o, "floor_ms": 1e3 * f,
+                                "peer_over_floor": p / f}
     write_result(result, args.out)
 
 

@@ -108,9 +108,22 @@ def main() -> None:
                   "elite's sample, MOPO's penalty and hopper's termination. OfflineRL-Kit: "
                   "`EnsembleDynamics.step` (NumPy in and out, as its MOPO rollouts run); ours: "
                   "`SMDPWorldModel` on tensors (q included).", "",
-                  *_table(["rows", "ours [ms]", "OfflineRL-Kit [ms]", "OfflineRL-Kit / ours"],
-                          [[k, f"{v['ours_ms']:.2f}", f"{v['peer_ms']:.2f}", f"{v['ratio']:.2f}×"]
+                  "The shared floor is the work both sides must do: the ensemble's five batched matmuls, bias adds "
+                  "and SiLUs alone. OfflineRL-Kit / floor is the largest ratio any implementation of our step could "
+                  "reach at that size on this machine." if any("floor_ms" in v for v in peer["rows"].values()) else "",
+                  "",
+                  *_table(["rows", "ours [ms]", "OfflineRL-Kit [ms]", "OfflineRL-Kit / ours", "shared floor [ms]",
+                           "OfflineRL-Kit / floor"],
+                          [[k, f"{v['ours_ms']:.2f}", f"{v['peer_ms']:.2f}", f"{v['ratio']:.2f}×",
+                            f"{v['floor_ms']:.2f}" if "floor_ms" in v else "–",
+                            f"{v['peer_over_floor']:.2f}×" if "peer_over_floor" in v else "–"]
                            for k, v in peer["rows"].items()]), ""]
+        bounds = [v["peer_over_floor"] for v in peer["rows"].values() if "peer_over_floor" in v]
+        if bounds:
+            lines += [f"OfflineRL-Kit / floor is {min(bounds):.2f}–{max(bounds):.2f}× here: a ratio of 2.5× "
+                      + ("is out of reach at every size for any step that computes the same ensemble in float32 "
+                         "on this machine; what is left to gain is our overhead above the floor (ours / floor)."
+                         if max(bounds) < 2.5 else "is within reach where the bound exceeds it."), ""]
     waits = [w for w in (_load("wait_policy"), _load("wait_policy_load1")) if w]
     if waits:
         lines += ["## OpenMP wait policy (`benchmarks/wait_policy.py`)", "",
