@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
+from torchrl_bies.models.trainer import omit_original_values
 
 __all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
            "make_logger", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
@@ -100,8 +101,9 @@ register_resolvers()
 def run_config_key(cfg: DictConfig) -> str:
     """A hash of the resolved config without :data:`RESUMABLE_CHANGES`: a checkpoint only resumes its own run.
 
-    ``model.train.holdout_unit`` enters resolved for the data source, and not at all when it is ``rows`` (the
-    only split before the option existed), so the runs of that time still resume.
+    ``model.train.holdout_unit`` does not enter when it resolves to ``rows`` for the data source, nor do the
+    other training options at the value they had before they existed (a constant learning rate, ...:
+    ``omit_original_values``), so the runs of that time still resume.
     """
     import hashlib
     import json
@@ -112,6 +114,8 @@ def run_config_key(cfg: DictConfig) -> str:
         source = c.get("data", {}).get("source", "generated")
         if holdout_unit(train["holdout_unit"], source) == "rows":
             train.pop("holdout_unit")
+    if train:
+        c["model"]["train"] = omit_original_values(train)
     for key in RESUMABLE_CHANGES:
         *parents, leaf = key.split(".")
         node = c

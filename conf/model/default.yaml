@@ -20,6 +20,9 @@ train:
   max_time_s: null      # wall-time cap in seconds
   patience: 5
   improvement: 0.01
+  lr_schedule: constant # constant (MOPO) | cosine (lr -> lr_min over the epoch budget)
+  lr_min: 0.0           # the cosine schedule's last learning rate
+  fused_adam: false     # torch.optim.Adam(fused=True): the same update, fewer kernels
 next_state: sample      # sample (a random elite's Gaussian, MOPO) | mean (elite mean)
 uncertainty_members: all  # members behind r-hat, q and u: all (the paper's ensemble, MOPO's u) | elites
 cache: true             # reuse the trained S-MDP for the same dataset, seed and config

@@ -28,7 +28,7 @@ from torchrl_bies.checkpoint import atomic_save, file_lock
 from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.data.root import data_root
 from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
-from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
+from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, omit_original_values
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
            "model_stores", "STORE_ENV_VAR", "SHIPPED_STORE"]
@@ -47,12 +47,12 @@ def _config_dict(cfg) -> dict:
 def ensemble_cache_key(data: OfflineData, model_cfg: EnsembleConfig, train_cfg: TrainConfig) -> str:
     """The JSON whose hash names a trained ensemble: the dataset (id, fingerprint) and the configs as trained.
     Options at their value from before they existed are left out, so adding an option keeps every cached
-    and shipped S-MDP: a step cap that became epochs, ``holdout_unit="rows"``."""
+    and shipped S-MDP: a step cap that became epochs, ``holdout_unit="rows"``, a constant learning rate,
+    PyTorch's default Adam kernel."""
     train = _config_dict(train_cfg.epoch_budget(len(data)))  # as trained; a wall-time cap is part of it
     if train.get("max_gradient_steps") is None:
         train.pop("max_gradient_steps", None)
-    if train.get("holdout_unit") == "rows":
-        train.pop("holdout_unit")
+    train = omit_original_values(train)
     return json.dumps({"data": data.dataset_id, "fingerprint": data.fingerprint,
                        "model": _config_dict(model_cfg), "train": train}, sort_keys=True)
 

@@ -7,6 +7,10 @@
   episodes are unseen trajectories, on which open-loop quality can be scored);
 - every member trains on its own bootstrap resample (or permutation) of the
   training rows, in one batched step per minibatch for all members;
+- the learning rate: constant (MOPO's), or ``lr_schedule="cosine"``: decayed from ``lr`` to
+  ``lr_min`` over the run's ``max_epochs`` (a closed form of the step, so a resumed run is exact);
+- Adam as PyTorch's default for-loop kernel, or ``fused_adam=True`` (one fused kernel per
+  parameter group: the same update, ~10 % of a CPU step less);
 - early stopping: stop after ``patience`` epochs in which no member improved its
   holdout MSE by more than ``improvement`` (relative); each member keeps the
   weights of its best epoch; the elites are the members of lowest holdout MSE.
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from pathlib import Path
 
@@ -37,10 +42,17 @@ from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.runtime import show_bars
 
-__all__ = ["TrainConfig", "TrainReport", "fit_ensemble"]
+__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "omit_original_values"]
 
 log = logging.getLogger(__name__)
 
+
+#: options added to :class:`TrainConfig` after S-MDPs were trained and shipped, at the value every earlier
+#: training had: :func:`omit_original_values` leaves them out of cache and run keys at that value
+ORIGINAL_VALUES = {"holdout_unit": "rows", "lr_schedule": "constant", "lr_min": 0.0, "fused_adam": False}
+
+#: the learning-rate schedules of :class:`TrainConfig`
+LR_SCHEDULES = ("constant", "cosine")
 
 #: how :func:`fit_ensemble` holds rows out (``auto`` is resolved by the builder from the data source)
 HOLDOUT_UNITS = ("rows", "episodes")
@@ -61,13 +73,33 @@ class TrainConfig:
     max_time_s: float | None = None  # wall-time cap
     patience: int = 5
     improvement: float = 0.01
+    lr_schedule: str = "constant"  # "constant" (MOPO) | "cosine" (lr -> lr_min over max_epochs; needs a cap)
+    lr_min: float = 0.0  # the cosine schedule's last learning rate
+    fused_adam: bool = False  # torch.optim.Adam(fused=True): the same update in one kernel per group
     seed: int = 0
 
     def __post_init__(self):
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"unknown lr_schedule {self.lr_schedule!r}; valid choices: {', '.join(LR_SCHEDULES)}")
+        if self.lr_schedule == "cosine" and self.max_epochs is None and self.max_gradient_steps is None:
+            raise ValueError("lr_schedule='cosine' decays over the run's length: set max_epochs or max_gradient_steps")
         if self.bootstrap not in ("bootstrap", "permutation"):
             raise ValueError(f"unknown bootstrap mode {self.bootstrap!r}; valid choices: bootstrap, permutation")
         if self.holdout_unit not in HOLDOUT_UNITS:
             raise ValueError(f"unknown holdout_unit {self.holdout_unit!r}; valid choices: {', '.join(HOLDOUT_UNITS)}")
+
+    def lr_at(self, step: int, total: int) -> float:
+        """The learning rate of gradient step ``step`` (0-based) of ``total``.
+
+        >>> cfg = TrainConfig(lr=1e-3, lr_schedule="cosine", lr_min=1e-5, max_epochs=10)
+        >>> cfg.lr_at(0, 100), round(cfg.lr_at(50, 100), 6), round(cfg.lr_at(100, 100), 6)
+        (0.001, 0.000505, 1e-05)
+        >>> TrainConfig().lr_at(50, 100)
+        0.001
+        """
+        if self.lr_schedule == "constant":
+            return self.lr
+        return self.lr_min + 0.5 * (self.lr - self.lr_min) * (1.0 + math.cos(math.pi * min(step, total) / total))
 
     def split(self, n: int) -> tuple[int, int]:
         """``(n_train, n_holdout)`` for a dataset of ``n`` rows."""
@@ -94,6 +126,16 @@ class TrainConfig:
         if self.max_epochs is not None:
             epochs = min(epochs, self.max_epochs)
         return dataclasses.replace(self, max_epochs=epochs, max_gradient_steps=None)
+
+
+def omit_original_values(train: dict) -> dict:
+    """``train`` (a training config as a dict, ``holdout_unit`` resolved) without the options of
+    :data:`ORIGINAL_VALUES` at their original value, so that adding an option keeps every key.
+
+    >>> omit_original_values({"lr": 1e-3, "lr_schedule": "constant", "fused_adam": True})
+    {'lr': 0.001, 'fused_adam': True}
+    """
+    return {k: v for k, v in train.items() if not (k in ORIGINAL_VALUES and v == ORIGINAL_VALUES[k])}
 
 
 @dataclasses.dataclass
@@ -158,7 +200,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     else:
         member_rows = torch.stack([torch.randperm(n_train, generator=gen) for _ in range(E)])
     member_rows = member_rows.to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, **({"fused": True} if cfg.fused_adam else {}))
 
     per_member = [p for p in model.parameters() if p.dim() >= 1 and p.shape[0] == E]
     best_state = [p.detach().clone() for p in per_member]
@@ -185,7 +227,10 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         idx = torch.gather(member_rows, 1, order)
         model.train()
         losses = []
-        for b in range(0, n_train, cfg.batch_size):
+        for i, b in enumerate(range(0, n_train, cfg.batch_size)):
+            if cfg.lr_schedule != "constant":
+                for group in opt.param_groups:
+                    group["lr"] = cfg.lr_at(epoch * batches + i, budget)
             ib = idx[:, b:b + cfg.batch_size]
             loss, _ = model.nll_loss(x_train[ib], y_train[ib])
             opt.zero_grad(set_to_none=True)
