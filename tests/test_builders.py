@@ -103,6 +103,20 @@ def test_a_run_from_before_holdout_unit_keeps_its_resume_key():
     assert run_config_key(minari) != run_config_key(OmegaConf.merge(old, {"data": {"source": "minari"}}))
 
 
+def test_a_run_from_before_the_lr_schedule_and_fused_adam_keeps_its_resume_key():
+    """The default config's new training options sit at their original values, so a run checkpointed before
+    they existed resumes; a cosine schedule is another run."""
+    from omegaconf import OmegaConf
+
+    from torchrl_bies.builders import run_config_key
+
+    old = OmegaConf.create({"seed": 0, "data": {"source": "generated"}, "model": {"train": {"lr": 1e-3}}})
+    new = OmegaConf.merge(old, {"model": {"train": {"lr_schedule": "constant", "lr_min": 0.0, "fused_adam": False}}})
+    assert run_config_key(new) == run_config_key(old)
+    cosine = OmegaConf.merge(new, {"model": {"train": {"lr_schedule": "cosine"}}})
+    assert run_config_key(cosine) != run_config_key(old)
+
+
 def test_the_default_s_mdp_budget_is_gradient_steps_so_small_datasets_stop_by_early_stopping():
     """Issue #9, item 2: 1M rows (medium) train the 40 epochs they always did (the same cached S-MDPs), 3M rows
     (mixed) about the same gradient steps, and medium-replay's 60k rows are not cut by an epoch cap."""

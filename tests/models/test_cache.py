@@ -55,6 +55,20 @@ def test_gradient_step_budget_becomes_whole_epochs_and_a_loose_cap_keeps_the_cac
     assert info["epochs"] == 2 and info["stopped_by"] == "max_epochs"
 
 
+def test_training_options_at_their_original_value_keep_the_cache_key(root):
+    """Options added after S-MDPs were shipped (a constant learning rate, PyTorch's default Adam) leave the
+    key of every earlier training unchanged; any other value is a different S-MDP."""
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
+    old = cache.ensemble_cache_key(data, TINY, TrainConfig(max_epochs=40))
+    assert "lr_schedule" not in old and "fused_adam" not in old and "lr_min" not in old
+    explicit = TrainConfig(max_epochs=40, lr_schedule="constant", lr_min=0.0, fused_adam=False)
+    assert cache.ensemble_cache_path(data, TINY, explicit, root) == cache.ensemble_cache_path(
+        data, TINY, TrainConfig(max_epochs=40), root)
+    paths = {cache.ensemble_cache_path(data, TINY, TrainConfig(max_epochs=40, **kw), root)
+             for kw in ({}, {"fused_adam": True}, {"lr_schedule": "cosine"}, {"lr_schedule": "cosine", "lr_min": 1e-5})}
+    assert len(paths) == 4
+
+
 def test_a_model_store_serves_a_trained_ensemble_without_training(root, tmp_path, monkeypatch):
     """A shipped S-MDP (``$TORCHRL_BIES_MODEL_STORE``, laid out like the cache) is loaded, not retrained."""
     import shutil

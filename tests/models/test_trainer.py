@@ -157,3 +157,65 @@ def test_episode_holdout_skips_an_episode_that_would_overflow_and_keeps_enough_t
     with pytest.raises(ValueError, match="too few rows to train"):  # 1000 held out (the shortest), 1000 < batch
         fit_ensemble(_small(), rows, TrainConfig(max_epochs=1, max_holdout=400, batch_size=1024,
                                                  holdout_unit="episodes"), progress=False)
+
+
+def test_cosine_schedule_decays_over_the_budget_and_resumes_exactly(tmp_path, monkeypatch):
+    """``lr_schedule="cosine"`` sets every step's learning rate from its index (first ``lr``, last ~``lr_min``);
+    a killed run resumes to the model of an uninterrupted one, as with a constant rate."""
+    rows = _toy_rows(800)
+    cfg = TrainConfig(max_epochs=4, max_holdout=100, lr=3e-3, lr_schedule="cosine", lr_min=1e-5, fused_adam=True)
+    seen = []
+    real_step = torch.optim.Adam.step
+
+    def recording_step(self, *a, **kw):
+        seen.append(self.param_groups[0]["lr"])
+        return real_step(self, *a, **kw)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", recording_step)
+    torch.manual_seed(0)
+    full = _small()
+    fit_ensemble(full, rows, cfg, progress=False)
+    steps = 4 * -(-700 // 256)
+    assert len(seen) == steps and seen[0] == pytest.approx(3e-3)
+    assert all(a > b for a, b in zip(seen, seen[1:]))  # strictly decreasing
+    assert seen[-1] == pytest.approx(cfg.lr_at(steps - 1, steps)) and seen[-1] < 1e-4
+
+    torch.manual_seed(0)
+    killed = _small()
+    ckpt = tmp_path / "partial.pt"
+    calls = {"n": 0}
+    real_mse = killed.mse
+
+    def dies_after_two_epochs(x, y, chunk=8192):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return real_mse(x, y, chunk)
+
+    monkeypatch.setattr(killed, "mse", dies_after_two_epochs)
+    with pytest.raises(KeyboardInterrupt):
+        fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt)
+    torch.manual_seed(0)
+    resumed = _small()
+    fit_ensemble(resumed, rows, cfg, progress=False, checkpoint=ckpt)
+    for (k, v), (_, w) in zip(full.state_dict().items(), resumed.state_dict().items()):
+        torch.testing.assert_close(v, w, msg=k)
+
+
+def test_fused_adam_is_the_same_update():
+    """``fused_adam`` changes kernels, not the optimiser: a few epochs end at the same weights (to rounding)."""
+    rows = _toy_rows(800)
+    models = []
+    for fused in (False, True):
+        torch.manual_seed(0)
+        models.append(_small())
+        fit_ensemble(models[-1], rows, TrainConfig(max_epochs=3, max_holdout=100, fused_adam=fused), progress=False)
+    for (k, v), (_, w) in zip(models[0].state_dict().items(), models[1].state_dict().items()):
+        torch.testing.assert_close(v, w, rtol=1e-4, atol=1e-5, msg=k)
+
+
+def test_bad_schedule_is_refused_with_the_valid_choices():
+    with pytest.raises(ValueError, match="valid choices: constant, cosine"):
+        TrainConfig(lr_schedule="linear")
+    with pytest.raises(ValueError, match="set max_epochs or max_gradient_steps"):
+        TrainConfig(lr_schedule="cosine")
