@@ -87,12 +87,16 @@ def main() -> None:
                   "The `algo` column is the method the command ran; a record without it predates the α study, when "
                   "the default `algo=bies` was the literal reading (now `algo=bies_paper`, whose rollouts collapse to "
                   "~20 steps, hence its short ES stage): rerun `benchmarks/end_to_end.py` to time today's default.",
-                  "", "| command | algo | data root | threads | S-MDP cached | data | S-MDP | BC | ES | total | peak RSS | "
-                  "final score |", "|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+                  "A record with a load average (1-min, before → after the run) is newer; one with a label says "
+                  "which side of a change it is.",
+                  "", "| label | command | algo | data root | threads | load | S-MDP cached | data | S-MDP | BC | ES | "
+                  "total | peak RSS | final score |", "|---|---|---|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|"]
         for r in e2e:
             st = r["stages_s"]
             algo = r.get("algo", "bies_paper (then the default)")
-            lines.append(f"| `{r['command']}` | {algo} | {r.get('data_root', 'default')} | {r.get('threads', 'default')} | "
+            load = "{:.1f} → {:.1f}".format(*r["loadavg_1min"]) if "loadavg_1min" in r else "?"
+            lines.append(f"| {r.get('label', '')} | `{r['command']}` | {algo} | {r.get('data_root', 'default')} | "
+                         f"{r.get('threads', 'default')} | {load} | "
                          f"{r['smdp_cache_hit']} | {st['data_s']:.0f} s | {st['smdp_s']:.0f} s | "
                          f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB | "
                          f"{r['final_score']:.1f} |")
