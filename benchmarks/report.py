@@ -83,7 +83,10 @@ def main() -> None:
     if e2e:
         lines += ["## End to end (`benchmarks/end_to_end.py`)", "",
                   "A fresh data root (`TORCHRL_BIES_DATA` set to an empty folder) is a cold run: the dataset is "
-                  "generated and the S-MDP trained. Peak RSS is the largest process of the run.", "",
+                  "generated, and the S-MDP trained unless a model store has it — a source checkout ships the "
+                  "medium tasks' S-MDPs (`artifacts/smdp`), so the README's main job on a fresh machine loads "
+                  "its S-MDP (`S-MDP cached` True); `TORCHRL_BIES_MODEL_STORE=none` trains it. Peak RSS is "
+                  "the largest process of the run.", "",
                   "The `algo` column is the method the command ran; a record without it predates the α study, when "
                   "the default `algo=bies` was the literal reading (now `algo=bies_paper`, whose rollouts collapse to "
                   "~20 steps, hence its short ES stage): rerun `benchmarks/end_to_end.py` to time today's default.",
