@@ -79,6 +79,21 @@ def main() -> None:
                       f"{fe['ms_per_batch']:.1f} ms per batch-256 step, **{fe['epoch_s_1M']:.0f} s per epoch on 1M "
                       f"transitions**."]
         lines.append("")
+    levers = _load("train_levers")
+    if levers:
+        lines += ["### Levers on the training step (`benchmarks/train_levers.py`)", "",
+                  f"{levers['machine']}, {levers['cpus']} CPUs, torch threads {levers['threads']}, load average "
+                  f"{levers['loadavg']:.1f}; a fresh hopper-sized ensemble per cell, cells alternating, median over "
+                  f"{levers['rounds']} rounds of the per-round median of {levers['steps']} steps.", "",
+                  "| lever | ms per step | × default | µs per sample (rows × members) | × default |",
+                  "|---|---:|---:|---:|---:|"]
+        for name, c in levers["cells"].items():
+            per_sample = (f"{c['us_per_sample']:.2f} | {c['sample_ratio']:.2f}" if "us_per_sample" in c
+                          else "— | —")
+            lines.append(f"| {name} | {c['ms_per_step']:.2f} | {c['step_ratio']:.2f} | {per_sample} |")
+        lines += ["", "The holdout evaluation runs once per epoch (~3,900 default steps on 1M rows): a negligible "
+                  "share. What the levers buy, at most ~1.5× per sample, cannot turn the 40-epoch budget into the "
+                  "issue's target by itself; shorter trainings are a model change: `docs/smdp_budget.md`.", ""]
     e2e = _load("end_to_end")
     if e2e:
         lines += ["## End to end (`benchmarks/end_to_end.py`)", "",
