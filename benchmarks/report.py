@@ -22,10 +22,47 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
             *("| " + " | ".join(r) + " |" for r in rows)]
 
 
+def _targets() -> list[str]:
+    """Issue #13's measurable targets next to the latest numbers of the result files."""
+    roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
+    rows = []
+    if roll:
+        peak = max(roll["bmm_gflops"].values())
+        for b, target in (("64", 50), ("512", 70)):
+            st = roll["smdp_step"][b]
+            alone = st["ensemble_gflops"] / peak
+            budget_ms = st["ensemble_mflop"] / (target / 100 * peak)  # the whole step's time at the target
+            note = (f"the ensemble forward alone reaches {100 * alone:.0f} %: the target is above it" if alone * 100 < target
+                    else f"the ensemble forward alone reaches {100 * alone:.0f} %: at the target the rest of the step "
+                         f"(policy, termination, q, u, sampling; {st['ms'] - st['ensemble_ms']:.2f} ms now) may take "
+                         f"{max(budget_ms - st['ensemble_ms'], 0):.2f} ms")
+            rows.append(f"| S-MDP step at {b} rows, fraction of the bmm peak | ≥ {target} % | "
+                        f"{100 * st['fraction_of_peak']:.0f} % | {note} |")
+    if peer:
+        ratios = ", ".join(f"{r['ratio']:.2f}×" for r in peer["rows"].values())
+        floors = ", ".join(f"{r['peer_over_floor']:.2f}×" for r in peer["rows"].values())
+        rows.append(f"| OfflineRL-Kit / ours, {' / '.join(peer['rows'])} rows | ≥ 2.5× | {ratios} | OfflineRL-Kit / "
+                    f"the shared floor (the ensemble's matmuls alone): {floors}: out of reach in float32 |")
+    if e2e:
+        fresh = [r for r in e2e if "loadavg_1min" in r and r["smdp_cache_hit"]]
+        cold = [r for r in e2e if not r["smdp_cache_hit"]]
+        if fresh:
+            rows.append(f"| README main job, fresh machine (2 cores) | < 20 min | {fresh[-1]['wall_s'] / 60:.1f} min | "
+                        f"loads the shipped S-MDP; ES {fresh[-1]['stages_s']['es_s']:.0f} s of it |")
+        if cold:
+            rows.append(f"| S-MDP trained cold (40 epochs, 1M rows) | main job < 20 min | "
+                        f"{cold[-1]['stages_s']['smdp_s'] / 60:.0f} min of S-MDP | shorter trainings miss the holdout "
+                        f"MSE (`docs/smdp_budget.md`) |")
+    if not rows:
+        return []
+    return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
+
+
 def main() -> None:
     lines = ["# Performance", "", "Produced by `python benchmarks/report.py` from `benchmarks/results/*.json` "
              "(do not edit by hand). Medians over repeats; the machine is shared, so compare ratios measured "
              "in one run.", ""]
+    lines += _targets()
     roll = _load("rollout")
     if roll:
         peak = max(roll["bmm_gflops"].values())
