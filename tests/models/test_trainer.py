@@ -16,6 +16,20 @@ def _toy_rows(n=2000, seed=0):
     return TensorDict({"observation": obs, "action": act, "next": {"observation": nxt, "reward": rew}}, [n])
 
 
+def _dies_after_epochs(model, monkeypatch, epochs: int) -> None:
+    """``model``'s holdout evaluation "crashes" (KeyboardInterrupt) after ``epochs`` finished epochs."""
+    calls = {"n": 0}
+    real_mse = model.mse
+
+    def dying_mse(x, y, chunk=8192):
+        calls["n"] += 1
+        if calls["n"] == epochs + 2:  # the initial evaluation + ``epochs`` done, the next epoch's crashes
+            raise KeyboardInterrupt
+        return real_mse(x, y, chunk)
+
+    monkeypatch.setattr(model, "mse", dying_mse)
+
+
 def _small(**kw):
     return GaussianEnsemble(3, 1, num_members=4, num_elites=2, hidden=(32, 32), weight_decay=(0.0, 0.0, 0.0), **kw)
 
@@ -80,16 +94,7 @@ def test_killed_training_resumes_to_the_same_model(tmp_path, monkeypatch, caplog
     torch.manual_seed(0)
     killed = _small()
     ckpt = tmp_path / "partial.pt"
-    calls = {"n": 0}
-    real_mse = killed.mse
-
-    def dies_after_three_epochs(x, y, chunk=8192):
-        calls["n"] += 1
-        if calls["n"] == 5:  # initial + 3 epochs done, the 4th epoch's evaluation "crashes"
-            raise KeyboardInterrupt
-        return real_mse(x, y, chunk)
-
-    monkeypatch.setattr(killed, "mse", dies_after_three_epochs)
+    _dies_after_epochs(killed, monkeypatch, 3)
     with pytest.raises(KeyboardInterrupt):
         fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt)
     assert ckpt.is_file()
@@ -183,16 +188,7 @@ def test_cosine_schedule_decays_over_the_budget_and_resumes_exactly(tmp_path, mo
     torch.manual_seed(0)
     killed = _small()
     ckpt = tmp_path / "partial.pt"
-    calls = {"n": 0}
-    real_mse = killed.mse
-
-    def dies_after_two_epochs(x, y, chunk=8192):
-        calls["n"] += 1
-        if calls["n"] == 4:
-            raise KeyboardInterrupt
-        return real_mse(x, y, chunk)
-
-    monkeypatch.setattr(killed, "mse", dies_after_two_epochs)
+    _dies_after_epochs(killed, monkeypatch, 2)
     with pytest.raises(KeyboardInterrupt):
         fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt)
     torch.manual_seed(0)
