@@ -64,11 +64,12 @@ def main() -> None:
                      f"({len(paper)} transcribed; `–`: not transcribed). They are for D4RL's datasets, not ours: "
                      "they orient, the comparisons between methods on the same data are the result.\n\n")
         tables = published + "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` runs, " \
-            "which have exactly its configuration.\n\n" + "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds).\n\n"
+            "which have exactly its configuration.\n\n" + "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds); a cell with one seed shows its score alone.\n\n"
                                + paper_table(runs, tasks, methods, paper) for title, (tasks, methods) in PAPER_TABLES.items())
         tables += ("\n\n### What holds of the paper's claims\n\nPer claim, the tasks of its table where it holds, is "
                    "ahead only within the seed spread (a ≫ claim whose mean leads by no more than the larger seed "
-                   "std), fails, or has no runs on one side yet.\n\n" + claims_table(runs))
+                   "std), is ahead where neither side has two seeds (no spread to judge a ≫ claim by), fails, or has no "
+                   "runs on one side yet.\n\n" + claims_table(runs))
         out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
                                           + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:

@@ -30,8 +30,8 @@ def test_table_from_known_runs(tmp_path):
     runs = collect_runs([tmp_path / "a", tmp_path / "b"])
     md, rows = results_table(runs)
     assert "| dataset | env | bc | bies | mopo |" in md
-    assert "| medium | hopper | 40.0 ± 0.0 (1) | 55.0 ± 5.0 (2) | – |" in md
-    assert "| random | hopper | – | – | 30.0 ± 0.0 (1) |" in md
+    assert "| medium | hopper | 40.0 (1) | 55.0 ± 5.0 (2) | – |" in md
+    assert "| random | hopper | – | – | 30.0 (1) |" in md
     assert rows[0][:5] == ["dataset", "env", "bc_mean", "bc_std", "bc_n"]
     assert [r["curve"] for r in runs if r["algo"] == "bc"] == [[(0.0, 40.0)]]
     assert [r["curve"] for r in runs if r["seed"] == 0 and r["algo"] == "bies"] == [[(0.0, 20.0), (1.0, 10.0),
@@ -170,25 +170,44 @@ def test_paper_table_counts_a_run_of_the_same_configuration_once_per_seed():
 def test_claims_table_counts_where_each_claim_holds_fails_or_has_no_runs():
     from torchrl_bies.evaluation.results import claims_table
 
-    def run(env, algo, seed, score):
-        return {"env": env, "level": "medium", "algo": algo, "seed": seed, "final_score": score}
+    def run(env, algo, seed, score, level="medium"):
+        return {"env": env, "level": level, "algo": algo, "seed": seed, "final_score": score}
 
     runs = [run("hopper", "bies", 0, 90.0), run("hopper", "bies", 1, 80.0),          # mean 85 ± 5
             run("hopper", "es_wp", 0, 82.0), run("hopper", "es_wp", 1, 78.0),        # 80 ± 2: ahead within spread
             run("hopper", "bc", 0, 40.0),
             run("walker2d", "bies_ars_alive_sgd", 0, 30.0), run("walker2d", "bc", 0, 35.0),  # below BC: fails
-            run("walker2d", "es_wp", 0, 10.0),                                        # 30 vs 10 (no spread): holds
+            run("walker2d", "es_wp", 0, 10.0),                               # 30 vs 10 on one seed each: no spread
             run("halfcheetah", "bies", 0, 40.0), run("halfcheetah", "bies_no_bc", 0, 41.0),
             run("halfcheetah", "bc", 0, 35.0), run("halfcheetah", "es_wp", 0, 30.0)]
     lines = claims_table(runs).splitlines()
-    assert lines[2].startswith("| BiES ≥ BC (Table 2) | 2 | 0 | 1 | 9 | walker2d-medium 30.0 vs 35.0 (1/1) |")
-    assert lines[3].startswith("| BiES ≫ ES w/p on hopper and walker2d (Table 3) | 1 | 1 | 0 | 8 | "
-                               "hopper-medium 85.0 vs 80.0 (2/2) (within spread) |")
-    assert lines[4].startswith("| BC initialisation ≫ none (Table 4) | 0 | 0 | 1 | 14 |")
-    # the mean over the tasks with BiES runs compares the methods with runs on all three: bc and es_wp
-    assert "over the 3 task(s) with BiES runs" in lines[-1], lines[-1]
-    assert "bies 51.7, es_wp 40.0, bc 36.7; BiES is first" in lines[-1], lines[-1]
-    assert "left out, without runs on all of them: bies_no_bc, como_cma_es, mopo" in lines[-1], lines[-1]
+    assert lines[2].startswith("| BiES ≥ BC (Table 2) | 2 | 0 | 0 | 1 | 9 | walker2d-medium 30.0 vs 35.0 (1/1) |")
+    assert lines[3].startswith("| BiES ≫ ES w/p on hopper and walker2d (Table 3) | 0 | 1 | 1 | 0 | 8 | "
+                               "hopper-medium 85.0 vs 80.0 (2/2) (within spread); "
+                               "walker2d-medium 30.0 vs 10.0 (1/1) (one seed) |"), lines[3]
+    assert lines[4].startswith("| BC initialisation ≫ none (Table 4) | 0 | 0 | 0 | 1 | 14 |")
+    # the mean over the tasks with BiES runs compares the methods with runs on all three: bc and es_wp ...
+    best = [line for line in lines if line.startswith("Best mean")]
+    assert len(best) == 1 and "over the 3 task(s) with BiES runs" in best[0], best
+    assert "bies 51.7, es_wp 40.0, bc 36.7; BiES is first" in best[0], best[0]
+    assert "left out, without runs on all of them: bies_no_bc, como_cma_es, mopo" in best[0], best[0]
+    # ... and a second line ranks the four project methods over the tasks where all four have runs
+    assert lines[-1] == ("Over the 1 task(s) where every one of bc, bies, es_wp, bies_no_bc has runs "
+                         "(halfcheetah-medium): bies_no_bc 41.0, bies 40.0, bc 35.0, es_wp 30.0; BiES is #2 of 4."), \
+        lines[-1]
+
+
+def test_one_seed_cells_show_no_spread():
+    from torchrl_bies.evaluation.results import paper_table, results_table
+
+    runs = [{"env": "hopper", "level": "medium-replay", "algo": "bies", "seed": 0, "final_score": 36.3},
+            {"env": "hopper", "level": "medium-replay", "algo": "bc", "seed": 0, "final_score": 7.3},
+            {"env": "hopper", "level": "medium-replay", "algo": "bc", "seed": 1, "final_score": 9.3}]
+    row = paper_table(runs, [("hopper", "medium-replay")], ["bc", "bies", "es_wp"]).splitlines()[-1]
+    assert row.endswith("| 8.3 ± 1.0 (2) | 36.3 (1) | – (0) |"), row
+    md, csv_rows = results_table(runs)
+    assert md.splitlines()[-1] == "| medium-replay | hopper | 8.3 ± 1.0 (2) | 36.3 (1) |"
+    assert csv_rows[-1] == ["medium-replay", "hopper", "8.300", "1.000", "2", "36.300", "0.000", "1"]
 
 
 def test_the_paper_numbers_need_their_columns_and_a_source_and_show_next_to_ours(tmp_path):

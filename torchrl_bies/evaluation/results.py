@@ -22,7 +22,7 @@ from pathlib import Path
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
            "ADAPTIVE_IQR", "seed_runs", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS",
-           "archive_run", "ARCHIVED_FILES",
+           "archive_run", "ARCHIVED_FILES", "PROJECT_METHODS",
            "load_paper_numbers", "PAPER_METHODS"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
@@ -121,7 +121,7 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
             vals = cells.get((level, env, m))
             if vals:
                 mean, std = _mean_std(vals)
-                line.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
+                line.append(_seeds_cell(vals))
                 row += [f"{mean:.3f}", f"{std:.3f}", str(len(vals))]
             else:
                 line.append("–")
@@ -144,6 +144,16 @@ def _cell(values: list) -> str:
         return "–"
     mean, std = _mean_std(vals)
     return f"{mean:.1f} ± {std:.1f}" if len(vals) > 1 else f"{mean:.1f}"
+
+
+def _seeds_cell(values: list) -> str:
+    """``mean ± std (n)`` over seeds; one seed has no spread, so ``mean (1)``; ``– (0)`` without runs.
+
+    >>> _seeds_cell([90.0, 92.0]), _seeds_cell([36.3]), _seeds_cell([])
+    ('91.0 ± 1.0 (2)', '36.3 (1)', '– (0)')
+    """
+    n = sum(1 for v in values if v is not None and not math.isnan(float(v)))
+    return f"{_cell(values)} ({n})"
 
 
 def details_table(runs: list[dict]) -> str:
@@ -444,7 +454,7 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> 
     ...                   paper={("hopper", "medium", "bies"): (60.0, 3.0)}))
     | task | dataset | behaviour score | bies | paper: bies |
     |---|---|---:|---:|---:|
-    | hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 ± 0.0 (1) | 60.0 ± 3.0 |
+    | hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 (1) | 60.0 ± 3.0 |
     | hopper-random | – | – | – (0) | – |
     """
     published = [m for m in PAPER_METHODS if m in methods] if paper is not None else []
@@ -456,12 +466,7 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> 
         scores = [float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None]
         cells = []
         for m in methods:
-            vals = seed_scores(rs, env, level, m)
-            if vals:
-                mean, std = _mean_std(vals)
-                cells.append(f"{mean:.1f} ± {std:.1f} ({len(vals)})")
-            else:
-                cells.append("– (0)")
+            cells.append(_seeds_cell(seed_scores(rs, env, level, m)))
         for m in published:
             mean, std = paper.get((env, level, m), (None, None))
             cells.append("–" if mean is None else f"{mean:.1f}" + ("" if std is None else f" ± {std:.1f}"))
@@ -484,10 +489,13 @@ PAPER_CLAIMS = (
 
 def claim_verdict(method: list[float], baseline: list[float], strict: bool) -> str:
     """``holds``, ``within spread`` (a strict claim whose mean is ahead but not by more than the larger seed
-    std), ``fails`` or ``missing`` (a side without runs).
+    std), ``one seed`` (a strict claim ahead where neither side has two seeds, so there is no spread to
+    measure the lead against), ``fails`` or ``missing`` (a side without runs).
 
     >>> claim_verdict([90.0, 92.0], [40.0, 44.0], strict=True), claim_verdict([50.0, 60.0], [52.0], strict=True)
     ('holds', 'within spread')
+    >>> claim_verdict([36.3], [32.9], strict=True), claim_verdict([36.3], [87.1], strict=True)
+    ('one seed', 'fails')
     >>> claim_verdict([30.0], [35.0], strict=False), claim_verdict([], [35.0], strict=False)
     ('fails', 'missing')
     """
@@ -496,35 +504,52 @@ def claim_verdict(method: list[float], baseline: list[float], strict: bool) -> s
     (m, sm), (b, sb) = _mean_std(method), _mean_std(baseline)
     if not strict:
         return "holds" if m >= b else "fails"
-    if m - b > max(sm, sb):
-        return "holds"
-    return "within spread" if m > b else "fails"
+    if m <= b:
+        return "fails"
+    if max(len(method), len(baseline)) < 2:
+        return "one seed"
+    return "holds" if m - b > max(sm, sb) else "within spread"
+
+
+#: the methods every Table-2 task runs (issue #9); the medium-only baselines (COMO-CMA-ES, MOPO) are not among them
+PROJECT_METHODS = ("bc", "bies", "es_wp", "bies_no_bc")
+
+
+def _best_mean(runs: list[dict], covered: list, methods) -> str:
+    """``"m1 x.x, m2 y.y, ...; BiES is <place>"``: the mean over ``covered`` tasks of each method's mean."""
+    means = {m: sum(_mean_std(seed_scores(runs, e, lv, m))[0] for e, lv in covered) / len(covered)
+             for m in methods}
+    ranked = sorted(means, key=means.get, reverse=True)
+    place = "first" if ranked[0] == "bies" else f"#{ranked.index('bies') + 1} of {len(ranked)}"
+    return ", ".join(f"{m} {means[m]:.1f}" for m in ranked) + f"; BiES is {place}"
 
 
 def claims_table(runs: list[dict]) -> str:
     """Markdown: for each of the paper's claims (:data:`PAPER_CLAIMS`), on how many of its tasks it holds,
-    is ahead within the seed spread, fails, or has no runs yet, and the tasks where it does not hold
-    (method vs baseline mean, seeds); then the paper's "best mean over the 12 tasks" over the tasks where
-    every Table-2 method has runs.
+    is ahead within the seed spread, is ahead on one seed only (no spread to judge a ≫ claim by), fails, or
+    has no runs yet, and the tasks where it does not hold (method vs baseline mean, seeds); then the paper's
+    "best mean over the 12 tasks" twice: over the tasks with BiES runs (the methods with runs on all of
+    them), and over the tasks where every one of :data:`PROJECT_METHODS` has runs.
 
     >>> runs = [{"env": "hopper", "level": "medium", "algo": a, "seed": 0, "final_score": v}
     ...         for a, v in (("bies", 90.0), ("bc", 40.0), ("es_wp", 95.0))]
     >>> print(claims_table(runs).splitlines()[2])
-    | BiES ≥ BC (Table 2) | 1 | 0 | 0 | 11 | – |
+    | BiES ≥ BC (Table 2) | 1 | 0 | 0 | 0 | 11 | – |
     """
-    md = ["| claim | holds | within spread | fails | no runs | where it does not hold (method vs baseline, seeds) |",
-          "|---|---:|---:|---:|---:|---|"]
+    md = ["| claim | holds | within spread | ahead, one seed | fails | no runs | "
+          "where it does not hold (method vs baseline, seeds) |",
+          "|---|---:|---:|---:|---:|---:|---|"]
     for claim, method, baseline, strict, tasks in PAPER_CLAIMS:
-        counts, where = dict.fromkeys(("holds", "within spread", "fails", "missing"), 0), []
+        counts, where = dict.fromkeys(("holds", "within spread", "one seed", "fails", "missing"), 0), []
         for env, level in tasks:
             a, b = seed_scores(runs, env, level, method), seed_scores(runs, env, level, baseline)
             verdict = claim_verdict(a, b, strict)
             counts[verdict] += 1
-            if verdict in ("fails", "within spread"):
+            if verdict in ("fails", "within spread", "one seed"):
                 where.append(f"{env}-{level} {_mean_std(a)[0]:.1f} vs {_mean_std(b)[0]:.1f} ({len(a)}/{len(b)})"
-                             + (" (within spread)" if verdict == "within spread" else ""))
-        md.append(f"| {claim} | {counts['holds']} | {counts['within spread']} | {counts['fails']} | "
-                  f"{counts['missing']} | {'; '.join(where) or '–'} |")
+                             + ("" if verdict == "fails" else f" ({verdict})"))
+        md.append(f"| {claim} | {counts['holds']} | {counts['within spread']} | {counts['one seed']} | "
+                  f"{counts['fails']} | {counts['missing']} | {'; '.join(where) or '–'} |")
     tasks, methods = PAPER_TABLES["Table 2: the 12 D4RL-style tasks"]
     covered = [(e, lv) for e, lv in tasks if seed_scores(runs, e, lv, "bies")]
     compared = [m for m in methods if covered and all(seed_scores(runs, e, lv, m) for e, lv in covered)]
@@ -532,15 +557,14 @@ def claims_table(runs: list[dict]) -> str:
         md.append(f"\nBest mean over the 12 tasks (Table 2): no other method has runs on every one of the "
                   f"{len(covered)} task(s) with BiES runs.")
     elif covered:
-        means = {m: sum(_mean_std(seed_scores(runs, e, lv, m))[0] for e, lv in covered) / len(covered)
-                 for m in compared}
-        ranked = sorted(means, key=means.get, reverse=True)
-        place = "first" if ranked[0] == "bies" else f"#{ranked.index('bies') + 1} of {len(ranked)}"
         left_out = [m for m in methods if m not in compared]
         md.append(f"\nBest mean over the 12 tasks (Table 2), over the {len(covered)} task(s) with BiES runs "
-                  f"({', '.join(f'{e}-{lv}' for e, lv in covered)}): "
-                  + ", ".join(f"{m} {means[m]:.1f}" for m in ranked) + f"; BiES is {place}"
+                  f"({', '.join(f'{e}-{lv}' for e, lv in covered)}): " + _best_mean(runs, covered, compared)
                   + (f" (left out, without runs on all of them: {', '.join(left_out)})" if left_out else "") + ".")
     else:
         md.append("\nBest mean over the 12 tasks (Table 2): no task has BiES runs yet.")
+    full = [(e, lv) for e, lv in tasks if all(seed_scores(runs, e, lv, m) for m in PROJECT_METHODS)]
+    if full and full != covered:
+        md.append(f"\nOver the {len(full)} task(s) where every one of {', '.join(PROJECT_METHODS)} has runs "
+                  f"({', '.join(f'{e}-{lv}' for e, lv in full)}): " + _best_mean(runs, full, PROJECT_METHODS) + ".")
     return "\n".join(md)
