@@ -22,9 +22,8 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
             *("| " + " | ".join(r) + " |" for r in rows)]
 
 
-def _targets() -> list[str]:
+def _targets(roll, peer, e2e) -> list[str]:
     """Issue #13's measurable targets next to the latest numbers of the result files."""
-    roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
     rows = []
     if roll:
         peak = max(roll["bmm_gflops"].values())
@@ -62,8 +61,8 @@ def main() -> None:
     lines = ["# Performance", "", "Produced by `python benchmarks/report.py` from `benchmarks/results/*.json` "
              "(do not edit by hand). Medians over repeats; the machine is shared, so compare ratios measured "
              "in one run.", ""]
-    lines += _targets()
-    roll = _load("rollout")
+    roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
+    lines += _targets(roll, peer, e2e)
     if roll:
         peak = max(roll["bmm_gflops"].values())
         lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",
@@ -131,7 +130,6 @@ def main() -> None:
         lines += ["", "The holdout evaluation runs once per epoch (~3,900 default steps on 1M rows): a negligible "
                   "share. What the levers buy, at most ~1.5× per sample, cannot turn the 40-epoch budget into the "
                   "issue's target by itself; shorter trainings are a model change: `docs/smdp_budget.md`.", ""]
-    e2e = _load("end_to_end")
     if e2e:
         lines += ["## End to end (`benchmarks/end_to_end.py`)", "",
                   "A fresh data root (`TORCHRL_BIES_DATA` set to an empty folder) is a cold run: the dataset is "
@@ -156,7 +154,6 @@ def main() -> None:
                          f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB | "
                          f"{r['final_score']:.1f} |")
         lines.append("")
-    peer = _load("peer")
     if peer:
         lines += ["## Side by side with OfflineRL-Kit (`benchmarks/peer.py`)", "",
                   f"Machine: {peer['machine']}, {peer['cpus']} CPUs, torch threads {peer['threads']}, torch "

@@ -32,14 +32,14 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
-from torchrl_bies.evaluation.results import archive_run  # noqa: E402
+from torchrl_bies.evaluation.results import PROJECT_METHODS, archive_run  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 
 ALL_TASKS = [f"{env}-{level}" for level in ("random", "medium", "medium-replay", "medium-expert") for env in
              ("halfcheetah", "hopper", "walker2d")]
 PRESETS = {
     # Table 2: 12 tasks; the project's methods (COMO-CMA-ES and MOPO ran on the medium tasks: docs/results.md)
-    "table2": (ALL_TASKS, ["bc", "bies", "es_wp", "bies_no_bc"]),
+    "table2": (ALL_TASKS, list(PROJECT_METHODS)),
     # Table 3: BiES vs ES w/p on hopper and walker2d, five levels (mixed included)
     "table3": ([f"{env}-{level}" for env in ("hopper", "walker2d")
                 for level in ("random", "medium", "medium-replay", "medium-expert", "mixed")], ["bies", "es_wp"]),

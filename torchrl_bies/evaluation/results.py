@@ -138,8 +138,12 @@ WITHOUT_ALPHA = {"bc", "es_wp", "como_cma_es", "mopo", "mbpo"}
 STAGES = ("data_s", "smdp_s", "bc_s", "es_s")
 
 
+def _finite(values: list) -> list[float]:
+    return [float(v) for v in values if v is not None and not math.isnan(float(v))]
+
+
 def _cell(values: list) -> str:
-    vals = [float(v) for v in values if v is not None and not math.isnan(float(v))]
+    vals = _finite(values)
     if not vals:
         return "–"
     mean, std = _mean_std(vals)
@@ -152,8 +156,7 @@ def _seeds_cell(values: list) -> str:
     >>> _seeds_cell([90.0, 92.0]), _seeds_cell([36.3]), _seeds_cell([])
     ('91.0 ± 1.0 (2)', '36.3 (1)', '– (0)')
     """
-    n = sum(1 for v in values if v is not None and not math.isnan(float(v)))
-    return f"{_cell(values)} ({n})"
+    return f"{_cell(values)} ({len(_finite(values))})"
 
 
 def details_table(runs: list[dict]) -> str:
