@@ -4,28 +4,28 @@
     python examples/sweep.py --tasks hopper-medium walker2d-mixed --methods bc bies es_wp --seeds 0 1
     python examples/results.py sweeps/table2/runs --out docs/results      # the tables, once runs exist
 
-Stage 1 trains one S-MDP per (task, seed) with ``examples/train_smdp.py`` (its model-quality
-report goes to ``<dir>/smdp/<task>/seed<k>/smdp_report.json``); stage 2 runs every method on it
-with ``examples/bies.py`` (``<dir>/runs/<task>/<method>/seed<k>``). The sweep directory is fixed
-(``sweeps/<preset>`` or ``--dir``), so running the same command after a kill skips the finished
-jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the unfinished ones from
-their checkpoints. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and each logs
-a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR`` each finished run's summary, metrics and curve are also copied to
-``DIR/<task>/<method>/seed<k>`` (the layout of ``docs/results_runs``) the moment it finishes, so that
-they can be committed one by one while the sweep goes on; ``--smdp-reports DIR`` does the same for each
-trained S-MDP's model-quality report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after ``--`` is passed to
-every job (e.g. ``-- model=tiny +experiment=quick``).
+Per (task, seed) it trains one S-MDP with ``examples/train_smdp.py`` (its model-quality report goes
+to ``<dir>/smdp/<task>/seed<k>/smdp_report.json``), then runs every method on it with
+``examples/bies.py`` (``<dir>/runs/<task>/<method>/seed<k>``). Whenever a slot is free the first job
+in that order whose S-MDP is trained starts (:mod:`torchrl_bies.sweep`), so a finished S-MDP's runs
+go before the next S-MDP and the tables fill (task, seed) by (task, seed), not after every S-MDP.
+The sweep directory is fixed (``sweeps/<preset>`` or ``--dir``), so running the same command after a
+kill skips the finished jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the
+unfinished ones from their checkpoints; ``--status`` prints what is finished, started and pending,
+and runs nothing. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and
+each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR``
+each finished run's summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>``
+(the layout of ``docs/results_runs``) the moment it finishes, so that they can be committed one by
+one while the sweep goes on; ``--smdp-reports DIR`` does the same for each trained S-MDP's
+model-quality report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after
+``--`` is passed to every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
 
 import argparse
 import itertools
-import os
 import shutil
-import subprocess
 import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -34,6 +34,7 @@ sys.path.insert(0, str(REPO))
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
 from torchrl_bies.evaluation.results import PROJECT_METHODS, archive_run  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
+from torchrl_bies.sweep import Job, queue_status, run_queue  # noqa: E402
 
 ALL_TASKS = [f"{env}-{level}" for level in ("random", "medium", "medium-replay", "medium-expert") for env in
              ("halfcheetah", "hopper", "walker2d")]
@@ -58,18 +59,6 @@ def split_task(task: str) -> tuple[str, str]:
     return env, level
 
 
-def run_job(cmd: list[str], done: Path, log: Path, threads: int) -> tuple[Path, int, float]:
-    """Runs one job unless its product ``done`` exists; returns ``(done, returncode, seconds)``."""
-    if done.is_file():
-        return done, 0, 0.0
-    log.parent.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    t0 = time.perf_counter()
-    with open(log, "a") as f:
-        rc = subprocess.run(cmd, cwd=REPO, env=env, stdout=f, stderr=subprocess.STDOUT).returncode
-    return done, rc, time.perf_counter() - t0
-
-
 def main() -> None:
     argv = sys.argv[1:]
     extra = argv[argv.index("--") + 1:] if "--" in argv else []
@@ -85,6 +74,8 @@ def main() -> None:
                         help="copy each finished run's summary, metrics and curve to ARCHIVE/<task>/<method>/seed<k>")
     parser.add_argument("--smdp-reports", type=Path, default=None,
                         help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
+    parser.add_argument("--status", action="store_true",
+                        help="print each job's state (finished / started: its log's last line / pending) and exit")
     args = parser.parse_args(argv)
     if args.preset is None and (args.tasks is None or args.methods is None):
         parser.error("give --preset, or both --tasks and --methods")
@@ -96,47 +87,68 @@ def main() -> None:
     threads = max(1, available_cpus() // args.jobs)
     args.archive = args.archive and args.archive.resolve()
     args.smdp_reports = args.smdp_reports and args.smdp_reports.resolve()
-    parsed = [(t, *split_task(t)) for t in tasks]
 
-    def smdp(task, env, level, seed):
+    # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
+    jobs = []
+    for task, seed in itertools.product(tasks, args.seeds):
+        env, level = split_task(task)
         out = sweep / "smdp" / task / f"seed{seed}"
-        cmd = [sys.executable, "examples/train_smdp.py", f"env={env}", f"data={level}", f"seed={seed}",
-               *extra, f"hydra.run.dir={out}"]
-        return cmd, out / "smdp_report.json", out / "job.log"
+        smdp = Job("S-MDP", [sys.executable, "examples/train_smdp.py", f"env={env}", f"data={level}",
+                             f"seed={seed}", *extra, f"hydra.run.dir={out}"], out / "smdp_report.json", out / "job.log")
+        jobs.append(smdp)
+        for algo in methods:
+            out = sweep / "runs" / task / algo / f"seed{seed}"
+            jobs.append(Job("runs", [sys.executable, "examples/bies.py", f"env={env}", f"data={level}",
+                                     f"algo={algo}", f"seed={seed}", *extra, f"hydra.run.dir={out}"],
+                            out / "summary.json", out / "job.log", after=smdp.done))
+    for kind in ("S-MDP", "runs"):
+        mine = [job for job in jobs if job.kind == kind]
+        print(f"[sweep] {kind}: {len(mine)} jobs, {sum(job.finished for job in mine)} already done", flush=True)
+    if args.status:
+        for job, state in queue_status(jobs):
+            print(f"{job.kind:>5}  {job.done.parent.relative_to(sweep)}  {state}")
+        return
 
-    def method(task, env, level, algo, seed):
-        out = sweep / "runs" / task / algo / f"seed{seed}"
-        cmd = [sys.executable, "examples/bies.py", f"env={env}", f"data={level}", f"algo={algo}", f"seed={seed}",
-               *extra, f"hydra.run.dir={out}"]
-        return cmd, out / "summary.json", out / "job.log"
-
-    stages = [("S-MDP", [smdp(t, e, lv, s) for (t, e, lv), s in itertools.product(parsed, args.seeds)]),
-              ("runs", [method(t, e, lv, a, s) for (t, e, lv), a, s in itertools.product(parsed, methods, args.seeds)])]
+    # Run them: a finished S-MDP's runs go before the next S-MDP; each product is copied out as it appears
+    print(f"[sweep] {args.jobs} at a time, {threads} thread(s) each -> {sweep}", flush=True)
     failed = []
-    for name, jobs in stages:
-        todo = sum(not done.is_file() for _, done, _ in jobs)
-        print(f"[sweep] {name}: {len(jobs)} jobs, {len(jobs) - todo} already done, {args.jobs} at a time, "
-              f"{threads} thread(s) each -> {sweep}", flush=True)
-        with ThreadPoolExecutor(args.jobs) as pool:
-            for done, rc, seconds in pool.map(lambda j: run_job(j[0], j[1], j[2], threads), jobs):
-                if rc:
-                    failed.append(done.parent)
-                    print(f"[sweep] FAILED ({rc}): {done.parent} (log: {done.parent / 'job.log'})", flush=True)
-                    continue
-                if seconds:
-                    print(f"[sweep] done in {seconds:.0f}s: {done.parent}", flush=True)
-                if args.smdp_reports is not None and name == "S-MDP":
-                    report = args.smdp_reports / f"{done.parent.parent.name}-{done.parent.name}.json"
-                    if not report.is_file():
-                        report.parent.mkdir(parents=True, exist_ok=True)
-                        shutil.copy2(done, report)
-                        print(f"[sweep] S-MDP report: {report}", flush=True)
-                if args.archive is not None and name == "runs":
-                    run = done.parent.relative_to(sweep / "runs")
-                    if not (args.archive / run / "summary.json").is_file():
-                        print(f"[sweep] archived: {archive_run(done.parent, args.archive / run)}", flush=True)
-        if failed:
-            raise SystemExit(f"error: {len(failed)} job(s) failed; rerun the same command to retry them")
+
+    def skipped(job):
+        failed.append(job.done.parent)
+        print(f"[sweep] SKIPPED (its S-MDP failed): {job.done.parent}", flush=True)
+
+    def copy_of(job):  # where --smdp-reports / --archive keeps a copy of the job's product (None: no copy)
+        if job.kind == "S-MDP" and args.smdp_reports is not None:
+            return args.smdp_reports / f"{job.done.parent.parent.name}-{job.done.parent.name}.json"
+        if job.kind == "runs" and args.archive is not None:
+            return args.archive / job.done.parent.relative_to(sweep / "runs")
+        return None
+
+    def export(job):
+        if (copy := copy_of(job)) is None:
+            return
+        if job.kind == "S-MDP":
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            print(f"[sweep] S-MDP report: {shutil.copy2(job.done, copy)}", flush=True)
+        else:
+            print(f"[sweep] archived: {archive_run(job.done.parent, copy)}", flush=True)
+
+    def copied(job):
+        copy = copy_of(job)
+        return copy is None or (copy / "summary.json" if job.kind == "runs" else copy).is_file()
+
+    for job in jobs:  # finished by an earlier call that was killed before it copied the product out
+        if job.finished and not copied(job):
+            export(job)
+    for job, rc, seconds in run_queue(jobs, args.jobs, threads, cwd=REPO, on_skip=skipped):
+        if rc:
+            failed.append(job.done.parent)
+            print(f"[sweep] FAILED ({rc}): {job.done.parent} (log: {job.log})", flush=True)
+            continue
+        print(f"[sweep] done in {seconds:.0f}s: {job.done.parent}", flush=True)
+        export(job)
+    if failed:
+        raise SystemExit(f"error: {len(failed)} job(s) failed or skipped; rerun the same command to retry them")
     print(f"[sweep] complete: python examples/results.py {sweep / 'runs'} --out docs/results")
 
 

@@ -183,8 +183,10 @@ def test_logger_files_carry_the_run_config(root, tmp_path, logger):
 
 def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     """examples/sweep.py on a tiny config: killed after its first finished run, the same command finishes
-    the rest and leaves the finished jobs untouched; a third call does nothing. ``--archive`` holds each finished
-    run's summary, metrics and curve, and only those."""
+    the rest and leaves the finished jobs untouched; a third call runs nothing and only remakes an archive copy
+    that is missing; ``--status`` lists every job finished. ``--archive`` holds each finished run's summary,
+    metrics and curve, and only those."""
+    import shutil
     import signal
     import time
 
@@ -211,8 +213,14 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     assert bc_summary.stat().st_mtime_ns == stamp
     assert (sweep / "runs" / "hopper-random" / "bies" / "seed0" / "summary.json").is_file()
     assert (sweep / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").is_file()
+    shutil.rmtree(tmp_path / "archive" / "hopper-random" / "bc")  # as if killed between finishing and archiving
     third = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
-    assert "runs: 2 jobs, 2 already done" in third.stdout
+    assert "runs: 2 jobs, 2 already done" in third.stdout and "done in" not in third.stdout
+    assert "archived: " in third.stdout  # the missing copy is made again, nothing is rerun
+    status = subprocess.run([*cmd[:cmd.index("--")], "--status"], cwd=tmp_path, env=env, capture_output=True,
+                            text=True, timeout=60)
+    assert status.returncode == 0 and "S-MDP  smdp/hopper-random/seed0  finished" in status.stdout
+    assert "runs  runs/hopper-random/bies/seed0  finished" in status.stdout
     archived = {str(p.relative_to(tmp_path / "archive")) for p in (tmp_path / "archive").rglob("*") if p.is_file()}
     assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
                         "hopper-random/bies/seed0/metrics.csv", "hopper-random/bies/seed0/learning_curves.png"}
