@@ -1,6 +1,7 @@
 """One resumable sweep of tasks × methods × seeds: the paper's Tables 2, 3 and 4 (issue #9).
 
-    python examples/sweep.py --preset table2 --jobs 2                       # 12 tasks × 4 methods × 3 seeds
+    python examples/sweep.py --preset paper --jobs 2                        # Tables 2-4: 15 tasks × 4 methods × 3 seeds
+    python examples/sweep.py --preset table2 --jobs 2                       # Table 2 only: 12 tasks
     python examples/sweep.py --tasks hopper-medium walker2d-mixed --methods bc bies es_wp --seeds 0 1
     python examples/results.py sweeps/table2/runs --out docs/results      # the tables, once runs exist
 
@@ -47,6 +48,10 @@ PRESETS = {
     # Table 4: with vs without BC initialisation, 15 tasks
     "table4": ([f"{env}-{level}" for level in ("random", "medium", "medium-replay", "medium-expert", "mixed")
                 for env in ("halfcheetah", "hopper", "walker2d")], ["bies", "bies_no_bc"]),
+    # all three tables at once: the 15 tasks × the project's methods, in the order of the results protocol
+    # (docs/results.md: medium, then the cheapest S-MDPs first)
+    "paper": ([f"{env}-{level}" for level in ("medium", "medium-replay", "random", "medium-expert", "mixed")
+               for env in ("halfcheetah", "hopper", "walker2d")], list(PROJECT_METHODS)),
 }
 
 

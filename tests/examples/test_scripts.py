@@ -312,3 +312,21 @@ def test_alpha_study_acceptance_reports_the_default_over_seeds_and_what_is_missi
     assert "above its BC start (mean over seeds) on 2 of 3 task(s)" in report
     assert "mean over the tasks: bies 50.7, ES w/p 43.3" in report
     assert report[-1] == "partial: missing halfcheetah-medium bies seed 1, halfcheetah-medium bies seed 2"
+
+
+def test_sweep_paper_preset_covers_every_table_and_status_runs_nothing(tmp_path):
+    """``--preset paper`` is the 15 tasks of Tables 2-4 × the project's four methods × 3 seeds, S-MDP-first
+    per (task, seed); ``--status`` lists them all as pending and starts no job."""
+    proc = subprocess.run([sys.executable, str(REPO / "examples" / "sweep.py"), "--preset", "paper", "--dir",
+                           str(tmp_path / "sweep"), "--status"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "S-MDP: 45 jobs, 0 already done" in proc.stdout and "runs: 180 jobs, 0 already done" in proc.stdout
+    lines = [line.split() for line in proc.stdout.splitlines() if not line.startswith("[sweep]")]
+    assert len(lines) == 225 and all(state == "pending" for *_, state in lines)
+    assert [line[1] for line in lines[:6]] == ["smdp/halfcheetah-medium/seed0"] + [
+        f"runs/halfcheetah-medium/{m}/seed0" for m in ("bc", "bies", "es_wp", "bies_no_bc")] + [
+        "smdp/halfcheetah-medium/seed1"]
+    tasks = {line[1].split("/")[1] for line in lines}
+    assert len(tasks) == 15 and {"walker2d-mixed", "hopper-random", "halfcheetah-medium-expert"} <= tasks
+    assert not (tmp_path / "sweep").exists()
