@@ -3,7 +3,7 @@
     python examples/sweep.py --preset paper --jobs 2                        # Tables 2-4: 15 tasks × 4 methods × 3 seeds
     python examples/sweep.py --preset table2 --jobs 2                       # Table 2 only: 12 tasks
     python examples/sweep.py --tasks hopper-medium walker2d-mixed --methods bc bies es_wp --seeds 0 1
-    python examples/results.py sweeps/table2/runs --out docs/results      # the tables, once runs exist
+    python examples/results.py sweeps/paper/runs --out docs/results --paper-tables  # sweeps/<preset>/runs
 
 Per (task, seed) it trains one S-MDP with ``examples/train_smdp.py`` (its model-quality report goes
 to ``<dir>/smdp/<task>/seed<k>/smdp_report.json``), then runs every method on it with
@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import shutil
+import signal
 import sys
 from pathlib import Path
 
@@ -33,6 +33,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
+from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
 from torchrl_bies.evaluation.results import PROJECT_METHODS, archive_run  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue  # noqa: E402
@@ -84,8 +85,9 @@ def main() -> None:
     args = parser.parse_args(argv)
     if args.preset is None and (args.tasks is None or args.methods is None):
         parser.error("give --preset, or both --tasks and --methods")
-    tasks = args.tasks or PRESETS[args.preset][0]
-    methods = args.methods or PRESETS[args.preset][1]
+    tasks = list(dict.fromkeys(args.tasks or PRESETS[args.preset][0]))  # each once, in the order given
+    methods = list(dict.fromkeys(args.methods or PRESETS[args.preset][1]))
+    seeds = list(dict.fromkeys(args.seeds))
     if args.jobs < 1:
         parser.error(f"--jobs must be ≥ 1, got {args.jobs}")
     sweep = (args.dir or Path("sweeps") / (args.preset or "custom")).resolve()
@@ -95,7 +97,7 @@ def main() -> None:
 
     # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
     jobs = []
-    for task, seed in itertools.product(tasks, args.seeds):
+    for task, seed in itertools.product(tasks, seeds):
         env, level = split_task(task)
         out = sweep / "smdp" / task / f"seed{seed}"
         smdp = Job("S-MDP", [sys.executable, "examples/train_smdp.py", f"env={env}", f"data={level}",
@@ -118,9 +120,9 @@ def main() -> None:
     print(f"[sweep] {args.jobs} at a time, {threads} thread(s) each -> {sweep}", flush=True)
     failed = []
 
-    def skipped(job):
+    def skipped(job, why):
         failed.append(job.done.parent)
-        print(f"[sweep] SKIPPED (its S-MDP failed): {job.done.parent}", flush=True)
+        print(f"[sweep] SKIPPED: {job.done.parent} ({why})", flush=True)
 
     def copy_of(job):  # where --smdp-reports / --archive keeps a copy of the job's product (None: no copy)
         if job.kind == "S-MDP" and args.smdp_reports is not None:
@@ -133,8 +135,7 @@ def main() -> None:
         if (copy := copy_of(job)) is None:
             return
         if job.kind == "S-MDP":
-            copy.parent.mkdir(parents=True, exist_ok=True)
-            print(f"[sweep] S-MDP report: {shutil.copy2(job.done, copy)}", flush=True)
+            print(f"[sweep] S-MDP report: {atomic_copy(job.done, copy)}", flush=True)
         else:
             print(f"[sweep] archived: {archive_run(job.done.parent, copy)}", flush=True)
 
@@ -145,12 +146,20 @@ def main() -> None:
     for job in jobs:  # finished by an earlier call that was killed before it copied the product out
         if job.finished and not copied(job):
             export(job)
+    # a kill of this process (Slurm's SIGTERM, a closed terminal) stops its jobs too: they resume on the next call
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, lambda signum, _: sys.exit(128 + signum))
     for job, rc, seconds in run_queue(jobs, args.jobs, threads, cwd=REPO, on_skip=skipped):
-        if rc:
+        if not job.finished:
             failed.append(job.done.parent)
-            print(f"[sweep] FAILED ({rc}): {job.done.parent} (log: {job.log})", flush=True)
+            print(f"[sweep] FAILED (exit status {rc}, no {job.done.name}): {job.done.parent} (log: {job.log})",
+                  flush=True)
             continue
-        print(f"[sweep] done in {seconds:.0f}s: {job.done.parent}", flush=True)
+        if rc:
+            print(f"[sweep] exit status {rc} but {job.done.name} is written, so it counts as finished "
+                  f"(log: {job.log})", flush=True)
+        print(f"[sweep] done in {seconds:.0f}s: {job.done.parent}" if seconds else
+              f"[sweep] finished meanwhile by another call: {job.done.parent}", flush=True)
         export(job)
     if failed:
         raise SystemExit(f"error: {len(failed)} job(s) failed or skipped; rerun the same command to retry them")

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["atomic_save", "atomic_write_text", "load_checkpoint", "CheckpointError", "write_csv", "write_json",
+__all__ = ["atomic_save", "atomic_write_text", "atomic_copy", "load_checkpoint", "CheckpointError", "write_csv", "write_json",
            "json_safe", "file_lock", "remove_stale_temporaries"]
 
 
@@ -113,6 +113,12 @@ def json_safe(obj):
 def atomic_write_text(text: str, path: str | os.PathLike) -> None:
     """``text`` to ``path``, atomically (the text twin of :func:`atomic_save`)."""
     _atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def atomic_copy(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
+    """``shutil.copy2`` of ``src`` to ``dst``, atomically: a copy killed midway leaves no half file at ``dst``."""
+    _atomic_write(dst, lambda tmp: shutil.copy2(src, tmp))
+    return Path(dst)
 
 
 def write_csv(rows: list[dict], path: str | os.PathLike, fieldnames: list[str] | None = None) -> None:

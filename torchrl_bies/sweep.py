@@ -30,7 +30,6 @@ import os
 import re
 import subprocess
 import time
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator, Sequence
@@ -66,70 +65,112 @@ class Job:
         return self.done.is_file()
 
 
-def _launch(job: Job, threads: int, cwd: Path | None) -> tuple[int, float]:
+def _start(job: Job, threads: int, cwd: Path | None) -> subprocess.Popen | int:
+    """Starts ``job`` with its output appended to its log; an ``int`` exit status if it cannot start."""
     job.log.parent.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    t0 = time.perf_counter()
     with open(job.log, "a") as f:
-        rc = subprocess.run(list(job.cmd), cwd=cwd, env=env, stdout=f, stderr=subprocess.STDOUT).returncode
-    return rc, time.perf_counter() - t0
+        try:
+            return subprocess.Popen(list(job.cmd), cwd=cwd, env=env, stdout=f, stderr=subprocess.STDOUT)
+        except OSError as err:  # no such program, not executable: this job fails, the queue goes on
+            f.write(f"cannot start {job.cmd[0]!r}: {err}\n")
+            return 127
+
+
+def _stop(procs, grace: float = 10.0) -> None:
+    """Terminates the jobs still running (SIGTERM, then SIGKILL after ``grace`` seconds) and reaps them."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.terminate()
+    deadline = time.monotonic() + grace
+    for proc in procs:
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def run_queue(jobs: Sequence[Job], n_jobs: int, threads: int, cwd: Path | None = None,
-              on_skip: Callable[[Job], None] | None = None) -> Iterator[tuple[Job, int, float]]:
+              on_skip: Callable[[Job, str], None] | None = None,
+              poll: float = 0.2) -> Iterator[tuple[Job, int, float]]:
     """Runs the unfinished ``jobs``, ``n_jobs`` at a time with ``threads`` torch threads each.
 
     Yields ``(job, returncode, seconds)`` as each job ends (in the order they end, so a caller can
-    archive a finished run while a longer one goes on). Whenever a slot is free the first job in
-    ``jobs`` order whose prerequisite exists starts. A job whose prerequisite failed, or was itself
-    skipped, is passed to ``on_skip`` and not run.
+    archive a finished run while a longer one goes on); a job whose product appeared while it waited
+    (another sweep made it) is yielded with ``seconds == 0`` and not run. Whenever a slot is free the
+    first job in ``jobs`` order whose prerequisite exists starts. The product decides, not the exit
+    status (which is yielded as it is): a job that exits non-zero but wrote its product counts as
+    finished, one that exits 0 without it failed (check ``job.finished``), and a job whose
+    prerequisite will not appear (failed, or itself skipped) is passed to ``on_skip(job, why)`` and
+    not run.
+
+    Jobs still running when the generator is left early (closed, an exception in the caller,
+    ``KeyboardInterrupt``, ``SystemExit`` from a signal handler) are terminated, never left behind.
 
     Raises:
-        ValueError: before anything runs, if ``n_jobs < 1`` or a job needs a product that is neither
-            there nor made by any job in the queue (it would wait forever).
+        ValueError: before anything runs, if ``n_jobs < 1``, two jobs make the same product, or a job
+            needs a product that is neither there nor made by any job in the queue.
     """
     if n_jobs < 1:
         raise ValueError(f"n_jobs must be ≥ 1, got {n_jobs}")
-    made = {job.done for job in jobs}
+    made = [job.done for job in jobs]
+    if len(set(made)) < len(made):
+        twice = next(done for done in made if made.count(done) > 1)
+        raise ValueError(f"two jobs make the same product {twice}: list each job once")
     orphans = [job for job in jobs if job.after is not None and job.after not in made and not job.after.is_file()]
     if orphans:
         raise ValueError(f"{len(orphans)} job(s) need a product no job makes, e.g. {orphans[0].after} for "
                          f"{orphans[0].done}")
     pending = [job for job in jobs if not job.finished]
     lost: set[Path] = set()  # products that will not appear: their job failed or was skipped
-    running = {}
-    with ThreadPoolExecutor(n_jobs) as pool:
+    running: dict[subprocess.Popen, tuple[Job, float]] = {}
+    try:
         while pending or running:
             while skipped := [j for j in pending if j.after in lost]:  # to a fixed point: chains of jobs
                 for job in skipped:
                     pending.remove(job)
                     lost.add(job.done)
                     if on_skip is not None:
-                        on_skip(job)
+                        on_skip(job, f"it needs {job.after}, which failed or was skipped")
             while len(running) < n_jobs:
                 ready = next((j for j in pending if j.after is None or j.after.is_file()), None)
                 if ready is None:
                     break
                 pending.remove(ready)
-                running[pool.submit(_launch, ready, threads, cwd)] = ready
-            if not running:  # what is left waits on itself (a cycle): it can never start
-                for job in pending:
-                    if on_skip is not None:
-                        on_skip(job)
-                return
-            ended, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in ended:
-                job = running.pop(future)
-                rc, seconds = future.result()
-                if rc or not job.finished:
+                if ready.finished:
+                    yield ready, 0, 0.0
+                    continue
+                proc = _start(ready, threads, cwd)
+                if isinstance(proc, int):
+                    lost.add(ready.done)
+                    yield ready, proc, 0.0
+                    continue
+                running[proc] = (ready, time.monotonic())
+            if not running:
+                if pending and not any(j.after is None or j.after.is_file() or j.after in lost for j in pending):
+                    for job in pending:  # what is left waits on itself (a cycle): it can never start
+                        if on_skip is not None:
+                            on_skip(job, "its prerequisites wait on each other")
+                    return
+                continue
+            ended = [proc for proc in running if proc.poll() is not None]
+            if not ended:
+                time.sleep(poll)
+                continue
+            for proc in ended:
+                job, t0 = running.pop(proc)
+                if not job.finished:  # whatever its exit status: without its product it failed
                     lost.add(job.done)
-                    rc = rc or 1  # exited 0 without its product: a failure, never silently finished
-                yield job, rc, seconds
+                yield job, proc.returncode, time.monotonic() - t0
+    finally:
+        _stop(list(running))
 
 
 def queue_status(jobs: Sequence[Job]) -> list[tuple[Job, str]]:
-    """Each job's state without running anything: ``finished``, ``started`` (its log exists; the
-    log's last line is appended, e.g. the S-MDP epoch it reached) or ``pending``.
+    """Each job's state without running anything: ``finished``, ``unfinished`` (its log exists: it
+    runs, or was killed or failed; the log's last line is appended, e.g. the S-MDP epoch it reached)
+    or ``pending``.
 
     Example:
         >>> import tempfile
@@ -137,7 +178,7 @@ def queue_status(jobs: Sequence[Job]) -> list[tuple[Job, str]]:
         >>> _ = (d / "a.log").write_text("epoch 1/40\\nepoch 2/40\\n")
         >>> jobs = [Job("S-MDP", [], d / "a", d / "a.log"), Job("runs", [], d / "b", d / "b.log")]
         >>> [state for _, state in queue_status(jobs)]
-        ['started: epoch 2/40', 'pending']
+        ['unfinished: epoch 2/40', 'pending']
     """
     states = []
     for job in jobs:
@@ -145,7 +186,7 @@ def queue_status(jobs: Sequence[Job]) -> list[tuple[Job, str]]:
             states.append((job, "finished"))
         elif job.log.is_file():
             lines = [line.strip() for line in job.log.read_text(errors="replace").splitlines() if line.strip()]
-            states.append((job, f"started: {_LOG_PREFIX.sub('', lines[-1])[:120]}" if lines else "started"))
+            states.append((job, f"unfinished: {_LOG_PREFIX.sub('', lines[-1])[:120]}" if lines else "unfinished"))
         else:
             states.append((job, "pending"))
     return states

@@ -214,12 +214,13 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     assert (sweep / "runs" / "hopper-random" / "bies" / "seed0" / "summary.json").is_file()
     assert (sweep / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").is_file()
     shutil.rmtree(tmp_path / "archive" / "hopper-random" / "bc")  # as if killed between finishing and archiving
+    (tmp_path / "reports" / "hopper-random-seed0.json").unlink()
     third = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert "runs: 2 jobs, 2 already done" in third.stdout and "done in" not in third.stdout
-    assert "archived: " in third.stdout  # the missing copy is made again, nothing is rerun
+    assert "archived: " in third.stdout and "S-MDP report: " in third.stdout  # missing copies remade, nothing rerun
     status = subprocess.run([*cmd[:cmd.index("--")], "--status"], cwd=tmp_path, env=env, capture_output=True,
                             text=True, timeout=60)
-    assert status.returncode == 0 and "S-MDP  smdp/hopper-random/seed0  finished" in status.stdout
+    assert status.returncode == 0 and "S-MDP  smdp/hopper-random/seed0  finished" in status.stdout, status.stderr
     assert "runs  runs/hopper-random/bies/seed0  finished" in status.stdout
     archived = {str(p.relative_to(tmp_path / "archive")) for p in (tmp_path / "archive").rglob("*") if p.is_file()}
     assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
@@ -330,3 +331,28 @@ def test_sweep_paper_preset_covers_every_table_and_status_runs_nothing(tmp_path)
     tasks = {line[1].split("/")[1] for line in lines}
     assert len(tasks) == 15 and {"walker2d-mixed", "hopper-random", "halfcheetah-medium-expert"} <= tasks
     assert not (tmp_path / "sweep").exists()
+
+
+def test_sweep_killed_with_sigterm_stops_its_jobs_too(root, tmp_path):
+    """A SIGTERM to the sweep process alone (Slurm's, or ``kill PID``) ends the job it runs instead of leaving it
+    behind to race the next call's copy of it."""
+    import signal
+    import time
+
+    sweep = tmp_path / "sweep"
+    env = {**os.environ, "TORCHRL_BIES_DATA": str(root)}
+    proc = subprocess.Popen([sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random",
+                             "--methods", "bc", "--seeds", "0", "--jobs", "1", "--dir", str(sweep), "--",
+                             "model=tiny", "data.num_steps=3000", "model.train.max_epochs=100000",
+                             "model.train.patience=100000", "model.cache=false"],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    log = sweep / "smdp" / "hopper-random" / "seed0" / "job.log"
+    deadline = time.time() + 300
+    while "S-MDP epoch 1/" not in (log.read_text() if log.is_file() else "") and time.time() < deadline:
+        assert proc.poll() is None, proc.stdout.read().decode()[-2000:]
+        time.sleep(0.2)
+    children = subprocess.run(["pgrep", "-f", str(sweep)], capture_output=True, text=True).stdout.split()
+    assert len(children) == 2, children  # the sweep and its S-MDP job
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 128 + signal.SIGTERM
+    assert subprocess.run(["pgrep", "-f", str(sweep)], capture_output=True).returncode == 1  # none left

@@ -15,9 +15,10 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shutil
 from collections import defaultdict
 from pathlib import Path
+
+from torchrl_bies.checkpoint import atomic_copy
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
@@ -65,7 +66,8 @@ def archive_run(src: str | Path, dst: str | Path) -> Path:
     """Copies a finished run's :data:`ARCHIVED_FILES` from its run folder ``src`` to ``dst`` (flat).
 
     A run without iterations (``bc``) has no metrics or curve; a run without ``summary.json`` is not
-    finished and is refused, so an archive never holds a half run.
+    finished and is refused, so an archive never holds a half run. Each file is copied atomically and
+    ``summary.json`` last, so an archive with a summary holds the whole run even if a copy was killed.
 
     Example:
         >>> import json, tempfile
@@ -78,9 +80,9 @@ def archive_run(src: str | Path, dst: str | Path) -> Path:
     if not (src / "summary.json").is_file():
         raise FileNotFoundError(f"{src} has no summary.json: the run is not finished, nothing archived")
     dst.mkdir(parents=True, exist_ok=True)
-    for name in ARCHIVED_FILES:
+    for name in sorted(ARCHIVED_FILES, key=lambda n: n == "summary.json"):  # the summary last: its copy = all copied
         if (src / name).is_file():
-            shutil.copy2(src / name, dst / Path(name).name)
+            atomic_copy(src / name, dst / Path(name).name)
     return dst
 
 
