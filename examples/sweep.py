@@ -17,9 +17,11 @@ and runs nothing. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` t
 each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR``
 each finished run's summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>``
 (the layout of ``docs/results_runs``) the moment it finishes, so that they can be committed one by
-one while the sweep goes on; ``--smdp-reports DIR`` does the same for each trained S-MDP's
-model-quality report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after
-``--`` is passed to every job (e.g. ``-- model=tiny +experiment=quick``).
+one while the sweep goes on, and a run already there is not rerun (nor an S-MDP whose runs all are),
+so a fresh machine or sweep directory continues from the committed archive; ``--smdp-reports DIR``
+does the same for each trained S-MDP's model-quality report (``DIR/<task>-seed<k>.json``, the layout
+of ``docs/smdp``). Anything after ``--`` is passed to every job (e.g. ``-- model=tiny
++experiment=quick``).
 """
 from __future__ import annotations
 
@@ -95,35 +97,6 @@ def main() -> None:
     args.archive = args.archive and args.archive.resolve()
     args.smdp_reports = args.smdp_reports and args.smdp_reports.resolve()
 
-    # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
-    jobs = []
-    for task, seed in itertools.product(tasks, seeds):
-        env, level = split_task(task)
-        out = sweep / "smdp" / task / f"seed{seed}"
-        smdp = Job("S-MDP", [sys.executable, "examples/train_smdp.py", f"env={env}", f"data={level}",
-                             f"seed={seed}", *extra, f"hydra.run.dir={out}"], out / "smdp_report.json", out / "job.log")
-        jobs.append(smdp)
-        for algo in methods:
-            out = sweep / "runs" / task / algo / f"seed{seed}"
-            jobs.append(Job("runs", [sys.executable, "examples/bies.py", f"env={env}", f"data={level}",
-                                     f"algo={algo}", f"seed={seed}", *extra, f"hydra.run.dir={out}"],
-                            out / "summary.json", out / "job.log", after=smdp.done))
-    for kind in ("S-MDP", "runs"):
-        mine = [job for job in jobs if job.kind == kind]
-        print(f"[sweep] {kind}: {len(mine)} jobs, {sum(job.finished for job in mine)} already done", flush=True)
-    if args.status:
-        for job, state in queue_status(jobs):
-            print(f"{job.kind:>5}  {job.done.parent.relative_to(sweep)}  {state}")
-        return
-
-    # Run them: a finished S-MDP's runs go before the next S-MDP; each product is copied out as it appears
-    print(f"[sweep] {args.jobs} at a time, {threads} thread(s) each -> {sweep}", flush=True)
-    failed = []
-
-    def skipped(job, why):
-        failed.append(job.done.parent)
-        print(f"[sweep] SKIPPED: {job.done.parent} ({why})", flush=True)
-
     def copy_of(job):  # where --smdp-reports / --archive keeps a copy of the job's product (None: no copy)
         if job.kind == "S-MDP" and args.smdp_reports is not None:
             return args.smdp_reports / f"{job.done.parent.parent.name}-{job.done.parent.name}.json"
@@ -142,6 +115,45 @@ def main() -> None:
     def copied(job):
         copy = copy_of(job)
         return copy is None or (copy / "summary.json" if job.kind == "runs" else copy).is_file()
+
+    # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
+    jobs = []
+    for task, seed in itertools.product(tasks, seeds):
+        env, level = split_task(task)
+        out = sweep / "smdp" / task / f"seed{seed}"
+        smdp = Job("S-MDP", [sys.executable, "examples/train_smdp.py", f"env={env}", f"data={level}",
+                             f"seed={seed}", *extra, f"hydra.run.dir={out}"], out / "smdp_report.json", out / "job.log")
+        jobs.append(smdp)
+        for algo in methods:
+            out = sweep / "runs" / task / algo / f"seed{seed}"
+            jobs.append(Job("runs", [sys.executable, "examples/bies.py", f"env={env}", f"data={level}",
+                                     f"algo={algo}", f"seed={seed}", *extra, f"hydra.run.dir={out}"],
+                            out / "summary.json", out / "job.log", after=smdp.done))
+    # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
+    # whose runs all are: the archive is the record (delete a run's folder there to rerun it)
+    archived = {job.done for job in jobs if job.kind == "runs" and args.archive is not None and not job.finished
+                and copied(job)}
+    archived |= {job.done for job in jobs if job.kind == "S-MDP" and not job.finished and all(
+        run.done in archived for run in jobs if run.after == job.done)}
+    for kind in ("S-MDP", "runs"):
+        mine = [job for job in jobs if job.kind == kind]
+        print(f"[sweep] {kind}: {len(mine)} jobs, {sum(job.finished for job in mine)} already done"
+              + (f", {sum(job.done in archived for job in mine)} not needed (archived)" if archived else ""),
+              flush=True)
+    if args.status:
+        for job, state in queue_status(jobs):
+            print(f"{job.kind:>5}  {job.done.parent.relative_to(sweep)}  "
+                  f"{'archived' if job.done in archived else state}")
+        return
+    jobs = [job for job in jobs if job.done not in archived]
+
+    # Run them: a finished S-MDP's runs go before the next S-MDP; each product is copied out as it appears
+    print(f"[sweep] {args.jobs} at a time, {threads} thread(s) each -> {sweep}", flush=True)
+    failed = []
+
+    def skipped(job, why):
+        failed.append(job.done.parent)
+        print(f"[sweep] SKIPPED: {job.done.parent} ({why})", flush=True)
 
     for job in jobs:  # finished by an earlier call that was killed before it copied the product out
         if job.finished and not copied(job):
