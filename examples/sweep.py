@@ -1,7 +1,7 @@
 """One resumable sweep of tasks × methods × seeds: the paper's Tables 2, 3 and 4 (issue #9).
 
-    python examples/sweep.py --preset paper --jobs 2                        # Tables 2-4: 15 tasks × 4 methods × 3 seeds
-    python examples/sweep.py --preset table2 --jobs 2                       # Table 2 only: 12 tasks
+    python examples/sweep.py --preset paper --jobs 2     # Tables 2-4: 15 tasks × 4 methods × 3 seeds
+    python examples/sweep.py --preset table2 --jobs 2    # Table 2 only: 12 tasks
     python examples/sweep.py --tasks hopper-medium walker2d-mixed --methods bc bies es_wp --seeds 0 1
     python examples/results.py sweeps/paper/runs --out docs/results --paper-tables  # sweeps/<preset>/runs
 
@@ -12,7 +12,7 @@ in that order whose S-MDP is trained starts (:mod:`torchrl_bies.sweep`), so a fi
 go before the next S-MDP and the tables fill (task, seed) by (task, seed), not after every S-MDP.
 The sweep directory is fixed (``sweeps/<preset>`` or ``--dir``), so running the same command after a
 kill skips the finished jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the
-unfinished ones from their checkpoints; ``--status`` prints what is finished, started and pending,
+unfinished ones from their checkpoints; ``--status`` prints what is finished, unfinished and pending,
 and runs nothing. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and
 each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR``
 each finished run's summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>``
@@ -83,7 +83,8 @@ def main() -> None:
     parser.add_argument("--smdp-reports", type=Path, default=None,
                         help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
     parser.add_argument("--status", action="store_true",
-                        help="print each job's state (finished / started: its log's last line / pending) and exit")
+                        help="print each job's state (finished / archived / unfinished: its log's last line / "
+                             "pending) and exit")
     args = parser.parse_args(argv)
     if args.preset is None and (args.tasks is None or args.methods is None):
         parser.error("give --preset, or both --tasks and --methods")
