@@ -15,6 +15,7 @@ import argparse
 import csv
 from pathlib import Path
 
+from torchrl_bies.evaluation.diagnosis import diagnosis_table
 from torchrl_bies.evaluation.results import (PAPER_TABLES, alpha_table, claims_table, collect_runs, details_table,
                                              load_paper_numbers, paper_table,
                                              plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
@@ -70,6 +71,11 @@ def main() -> None:
                    "ahead only within the seed spread (a ≫ claim whose mean leads by no more than the larger seed "
                    "std), is ahead where neither side has two seeds (no spread to judge a ≫ claim by), fails, or has no "
                    "runs on one side yet.\n\n" + claims_table(runs))
+        tables += ("\n\n### Diagnostics per task\n\nThe facts the claims text explains its verdicts with, mean over "
+                   "seeds (`torchrl_bies.evaluation.diagnosis`): the gain over the run's start (BC for the methods "
+                   "that start from it), best − final score (a late loss), the median over iterations of the cosine "
+                   "between BiES's two ES gradients and of its MGDA weight α, and the model score minus the real "
+                   "score of the final θ (> 0: the S-MDP promises more than θ delivers).\n\n" + diagnosis_table(runs))
         out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
                                           + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:

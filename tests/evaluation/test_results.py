@@ -45,12 +45,15 @@ def test_table_from_known_runs(tmp_path):
     preamble.write_text("# Results\n\n    python examples/bies.py env=hopper data=medium\n")
     out = tmp_path / "out" / "results"
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path / "a"),
-                           str(tmp_path / "b"), "--out", str(out), "--preamble", str(preamble)], capture_output=True, text=True, timeout=300,
+                           str(tmp_path / "b"), "--out", str(out), "--preamble", str(preamble), "--paper-tables"],
+                          capture_output=True, text=True, timeout=300,
                           env={**os.environ, "MPLBACKEND": "Agg"})
     assert proc.returncode == 0, proc.stderr
     text = (out.parent / "results.md").read_text()
     assert text.startswith("# Results") and "| medium | hopper | bies | 2 |" in text
     assert "![hopper-medium](results_curves/hopper-medium.png)" in text
+    diagnostics = text[text.index("### Diagnostics per task"):]  # gains 30, 30; drops 20, 20; no α, cos or model
+    assert "| hopper-medium | bies | 2 | 55.0 | +30.0 | 20.0 | – | – | – |" in diagnostics
     assert (out.parent / "results.csv").is_file()
     assert (out.parent / "results_curves" / "hopper-medium.png").read_bytes()[:4] == b"\x89PNG"
 
