@@ -131,20 +131,22 @@ def main() -> None:
                                      f"algo={algo}", f"seed={seed}", *extra, f"hydra.run.dir={out}"],
                             out / "summary.json", out / "job.log", after=smdp.done))
     # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
-    # whose runs all are: the archive is the record (delete a run's folder there to rerun it)
+    # whose runs are all archived or finished: the archive is the record (delete a run's folder there to rerun it)
     archived = {job.done for job in jobs if job.kind == "runs" and args.archive is not None and not job.finished
                 and copied(job)}
     archived |= {job.done for job in jobs if job.kind == "S-MDP" and not job.finished and all(
-        run.done in archived for run in jobs if run.after == job.done)}
+        run.finished or run.done in archived for run in jobs if run.after == job.done)}
     for kind in ("S-MDP", "runs"):
         mine = [job for job in jobs if job.kind == kind]
         print(f"[sweep] {kind}: {len(mine)} jobs, {sum(job.finished for job in mine)} already done"
-              + (f", {sum(job.done in archived for job in mine)} not needed (archived)" if archived else ""),
+              + (f", {sum(job.done in archived for job in mine)} "
+                 f"{'archived' if kind == 'runs' else 'not needed (its runs done or archived)'}" if archived else ""),
               flush=True)
     if args.status:
         for job, state in queue_status(jobs):
-            print(f"{job.kind:>5}  {job.done.parent.relative_to(sweep)}  "
-                  f"{'archived' if job.done in archived else state}")
+            if job.done in archived:
+                state = "archived" if job.kind == "runs" else "not needed: its runs are done or archived"
+            print(f"{job.kind:>5}  {job.done.parent.relative_to(sweep)}  {state}")
         return
     jobs = [job for job in jobs if job.done not in archived]
 

@@ -225,8 +225,8 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     elsewhere = [arg if arg != str(sweep) else str(tmp_path / "fresh") for arg in cmd]  # a fresh machine's sweep
     fourth = subprocess.run(elsewhere, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert fourth.returncode == 0, fourth.stdout[-3000:] + fourth.stderr[-3000:]
-    assert "runs: 2 jobs, 0 already done, 2 not needed (archived)" in fourth.stdout, fourth.stdout
-    assert "S-MDP: 1 jobs, 0 already done, 1 not needed (archived)" in fourth.stdout
+    assert "runs: 2 jobs, 0 already done, 2 archived" in fourth.stdout, fourth.stdout
+    assert "S-MDP: 1 jobs, 0 already done, 1 not needed (its runs done or archived)" in fourth.stdout
     assert "done in" not in fourth.stdout and not (tmp_path / "fresh" / "smdp").exists()
     archived = {str(p.relative_to(tmp_path / "archive")) for p in (tmp_path / "archive").rglob("*") if p.is_file()}
     assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
