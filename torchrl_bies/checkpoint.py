@@ -35,8 +35,8 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["atomic_save", "atomic_write_text", "atomic_copy", "load_checkpoint", "CheckpointError", "write_csv", "write_json",
-           "json_safe", "file_lock", "remove_stale_temporaries"]
+__all__ = ["atomic_save", "atomic_write_text", "atomic_copy", "load_checkpoint", "CheckpointError", "write_csv",
+           "write_json", "json_safe", "file_lock", "remove_stale_temporaries"]
 
 
 class CheckpointError(RuntimeError):
