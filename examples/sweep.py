@@ -36,7 +36,7 @@ sys.path.insert(0, str(REPO))
 
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
 from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
-from torchrl_bies.evaluation.results import PROJECT_METHODS, archive_run  # noqa: E402
+from torchrl_bies.evaluation.results import PROJECT_METHODS, SAME_AS, archive_run  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue  # noqa: E402
 
@@ -132,8 +132,13 @@ def main() -> None:
                             out / "summary.json", out / "job.log", after=smdp.done))
     # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
     # whose runs are all archived or finished: the archive is the record (delete a run's folder there to rerun it)
+    def in_archive(job):  # under its own name, or a name with exactly its configuration (results.SAME_AS)
+        task, algo, seed = job.done.parent.relative_to(sweep / "runs").parts
+        return any((args.archive / task / name / seed / "summary.json").is_file()
+                   for name in (algo, *SAME_AS.get(algo, ())))
+
     archived = {job.done for job in jobs if job.kind == "runs" and args.archive is not None and not job.finished
-                and copied(job)}
+                and in_archive(job)}
     archived |= {job.done for job in jobs if job.kind == "S-MDP" and not job.finished and all(
         run.finished or run.done in archived for run in jobs if run.after == job.done)}
     for kind in ("S-MDP", "runs"):
@@ -148,7 +153,6 @@ def main() -> None:
                 state = "archived" if job.kind == "runs" else "not needed: its runs are done or archived"
             print(f"{job.kind:>5}  {job.done.parent.relative_to(sweep)}  {state}")
         return
-    jobs = [job for job in jobs if job.done not in archived]
 
     # Run them: a finished S-MDP's runs go before the next S-MDP; each product is copied out as it appears
     print(f"[sweep] {args.jobs} at a time, {threads} thread(s) each -> {sweep}", flush=True)
@@ -161,6 +165,7 @@ def main() -> None:
     for job in jobs:  # finished by an earlier call that was killed before it copied the product out
         if job.finished and not copied(job):
             export(job)
+    jobs = [job for job in jobs if job.done not in archived and job.after not in archived]  # (those runs are done)
     # a kill of this process (Slurm's SIGTERM, a closed terminal) stops its jobs too: they resume on the next call
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, lambda signum, _: sys.exit(128 + signum))

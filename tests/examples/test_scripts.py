@@ -362,3 +362,30 @@ def test_sweep_killed_with_sigterm_stops_its_jobs_too(root, tmp_path):
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=60) == 128 + signal.SIGTERM
     assert subprocess.run(["pgrep", "-f", str(sweep)], capture_output=True).returncode == 1  # none left
+
+
+def test_sweep_skips_what_the_archive_or_the_sweep_directory_already_holds(tmp_path):
+    """No training here (``--status``, or a call with nothing to do): a run archived under its own name or a name
+    with its configuration (``bies_ars_alive_sgd`` for ``bies``) is not rerun; an S-MDP is needed while one of
+    its runs is pending, and not when its runs are all finished, even with its own product gone."""
+    sweep, archive = tmp_path / "sweep", tmp_path / "archive"
+    for run in ("hopper-random/bc/seed0", "hopper-random/bies_ars_alive_sgd/seed1"):
+        (archive / run).mkdir(parents=True)
+        (archive / run / "summary.json").write_text("{}")
+    base = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--dir", str(sweep)]
+    status = subprocess.run([*base, "--methods", "bc", "bies", "--seeds", "0", "1", "--archive", str(archive),
+                             "--status"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert status.returncode == 0, status.stderr[-2000:]
+    states = dict(line.split()[1:3] for line in status.stdout.splitlines() if not line.startswith("[sweep]"))
+    assert states == {"smdp/hopper-random/seed0": "pending",  # its bies run is pending
+                      "runs/hopper-random/bc/seed0": "archived", "runs/hopper-random/bies/seed0": "pending",
+                      "smdp/hopper-random/seed1": "pending", "runs/hopper-random/bc/seed1": "pending",
+                      "runs/hopper-random/bies/seed1": "archived"}
+    finished = sweep / "runs" / "hopper-random" / "bc" / "seed0"  # a finished run whose S-MDP folder is gone
+    finished.mkdir(parents=True)
+    (finished / "summary.json").write_text("{}")
+    done = subprocess.run([*base, "--methods", "bc", "--seeds", "0"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert "S-MDP: 1 jobs, 0 already done, 1 not needed" in done.stdout and "[sweep] complete" in done.stdout
+    assert not (sweep / "smdp").exists()

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import statistics
 
-from torchrl_bies.evaluation.results import PAPER_TABLES, seed_runs
+from torchrl_bies.evaluation.results import PAPER_TABLES, WITHOUT_ALPHA, seed_runs
 
 __all__ = ["run_diagnosis", "diagnosis_table", "DIAGNOSED_METHODS"]
 
@@ -48,7 +48,8 @@ def _median(rows: list[dict], key: str) -> float | None:
 
 def run_diagnosis(run: dict) -> dict:
     """One run's ``gain``, ``drop``, ``cos``, ``alpha`` and ``model_gap`` (see the module docstring); a fact
-    the run does not log (no α for ES w/p, no start score) is ``None``."""
+    the run does not log (no start score, no cosine) is ``None``, and so is α for the methods without an
+    MGDA weight (ES w/p logs a constant 1)."""
     final, best, start = (_number(run.get(k)) for k in ("final_score", "best_score", "initial_score"))
     rows = run.get("metrics") or []
     evaluated = [r for r in rows if _number(r.get("eval_score")) is not None and _number(r.get("model_score"))
@@ -58,32 +59,44 @@ def run_diagnosis(run: dict) -> dict:
         "gain": None if final is None or start is None else final - start,
         "drop": None if final is None or best is None else best - final,
         "cos": _median(rows, "grad_cos"),
-        "alpha": _median(rows, "alpha") if any(_number(r.get("grad_cos")) is not None for r in rows) else None,
+        "alpha": None if run.get("algo") in WITHOUT_ALPHA else _median(rows, "alpha"),
         "model_gap": None if last is None else _number(last["model_score"]) - _number(last["eval_score"]),
     }
 
 
 #: how each fact is printed: scores to 0.1 (signed where the sign is the point), cosine and α to 0.01
 _FORMATS = {"gain": "{:+.1f}", "drop": "{:.1f}", "cos": "{:+.2f}", "alpha": "{:.2f}", "model_gap": "{:+.1f}"}
+#: the facts one seed can dominate (a single late collapse): their cells also show the range over seeds
+_RANGED = ("drop", "model_gap")
 
 
-def _mean(values, key: str) -> str:
-    values = [v for v in values if v is not None]
-    if not values:
-        return "–"
-    text = _FORMATS[key].format(sum(values) / len(values))
+def _format(value: float, key: str) -> str:
+    text = _FORMATS[key].format(value)
     return text[1:] if text[0] in "+-" and float(text) == 0 else text  # 0.0, not "-0.0" or "+0.0"
+
+
+def _cell(values: list, key: str) -> str:
+    """The mean over the seeds that have the fact; ``[lo, hi]`` over them for :data:`_RANGED` facts; ``(k/n)``
+    when only k of the n seeds have it."""
+    have = [v for v in values if v is not None]
+    if not have:
+        return "–"
+    text = _format(sum(have) / len(have), key)
+    if key in _RANGED and len(have) > 1:
+        text += f" [{_format(min(have), key)}, {_format(max(have), key)}]"
+    return text + (f" ({len(have)}/{len(values)})" if len(have) < len(values) else "")
 
 
 def diagnosis_table(runs: list[dict], tasks=None, methods=DIAGNOSED_METHODS) -> str:
     """Markdown: per task with runs (default: Table 4's 15, in its order), per method, the mean over seeds of
-    :func:`run_diagnosis`'s facts, next to the final score and the seeds.
+    :func:`run_diagnosis`'s facts (with their range over seeds where one seed can dominate the mean), next to
+    the final score and the seeds.
 
     >>> rows = [{"alpha": "0.5", "grad_cos": "-0.8", "model_score": "3", "eval_score": "2"}]
     >>> runs = [{"env": "halfcheetah", "level": "medium-replay", "algo": "bies", "seed": s, "final_score": 1.6,
     ...          "best_score": 2.0, "initial_score": 2.2, "metrics": rows} for s in (0, 1)]
     >>> print(diagnosis_table(runs).splitlines()[2])
-    | halfcheetah-medium-replay | bies | 2 | 1.6 | -0.6 | 0.4 | -0.80 | 0.50 | +1.0 |
+    | halfcheetah-medium-replay | bies | 2 | 1.6 | -0.6 | 0.4 [0.4, 0.4] | -0.80 | 0.50 | +1.0 [+1.0, +1.0] |
     """
     if tasks is None:
         tasks = PAPER_TABLES["Table 4: BC initialisation, with vs without"][0]
@@ -95,8 +108,8 @@ def diagnosis_table(runs: list[dict], tasks=None, methods=DIAGNOSED_METHODS) -> 
             if not by_seed:
                 continue
             facts = [run_diagnosis(r) for r in by_seed.values()]
-            final = sum(float(r["final_score"]) for r in by_seed.values()) / len(by_seed)
-            md.append(f"| {env}-{level} | {method} | {len(by_seed)} | {final:.1f} | "
-                      + " | ".join(_mean((f[k] for f in facts), k) for k in _FORMATS)
-                      + " |")
+            finals = [v for v in (_number(r.get("final_score")) for r in by_seed.values()) if v is not None]
+            final = f"{sum(finals) / len(finals):.1f}" if finals else "–"
+            md.append(f"| {env}-{level} | {method} | {len(by_seed)} | {final} | "
+                      + " | ".join(_cell([f[k] for f in facts], k) for k in _FORMATS) + " |")
     return "\n".join(md)

@@ -24,7 +24,7 @@ __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alp
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
            "ADAPTIVE_IQR", "seed_runs", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS",
            "archive_run", "ARCHIVED_FILES", "PROJECT_METHODS",
-           "load_paper_numbers", "PAPER_METHODS"]
+           "load_paper_numbers", "PAPER_METHODS", "SAME_AS"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
