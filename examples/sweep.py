@@ -132,9 +132,10 @@ def main() -> None:
                             out / "summary.json", out / "job.log", after=smdp.done))
     # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
     # whose runs are all archived or finished: the archive is the record (delete a run's folder there to rerun it)
-    def in_archive(job):  # under its own name, or a name with exactly its configuration (results.SAME_AS)
-        task, algo, seed = job.done.parent.relative_to(sweep / "runs").parts
-        return any((args.archive / task / name / seed / "summary.json").is_file()
+    def in_archive(job):  # its copy_of, or the same under a name of exactly its configuration (results.SAME_AS)
+        copy = copy_of(job)
+        algo = copy.parent.name
+        return any((copy.parent.parent / name / copy.name / "summary.json").is_file()
                    for name in (algo, *SAME_AS.get(algo, ())))
 
     archived = {job.done for job in jobs if job.kind == "runs" and args.archive is not None and not job.finished
