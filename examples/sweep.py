@@ -13,7 +13,8 @@ go before the next S-MDP and the tables fill (task, seed) by (task, seed), not a
 The sweep directory is fixed (``sweeps/<preset>`` or ``--dir``), so running the same command after a
 kill skips the finished jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the
 unfinished ones from their checkpoints; ``--status`` prints what is finished, unfinished and pending,
-and runs nothing. ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and
+and runs nothing. Both say how long what is left takes, each job timed by the finished ones most
+like it (:func:`torchrl_bies.sweep.time_left`; the sweep's, ``--archive``'s, ``--smdp-reports``'). ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and
 each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR``
 each finished run's summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>``
 (the layout of ``docs/results_runs``) the moment it finishes, so that they can be committed one by
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import signal
 import sys
 from pathlib import Path
@@ -38,7 +40,7 @@ from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
 from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
 from torchrl_bies.evaluation.results import PROJECT_METHODS, SAME_AS, archive_run  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
-from torchrl_bies.sweep import Job, queue_status, run_queue  # noqa: E402
+from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 
 ALL_TASKS = [f"{env}-{level}" for level in ("random", "medium", "medium-replay", "medium-expert") for env in
              ("halfcheetah", "hopper", "walker2d")]
@@ -65,6 +67,45 @@ def split_task(task: str) -> tuple[str, str]:
         raise SystemExit(f"error: unknown task {task!r}: <env>-<level> with env in {', '.join(ENVS)} and level in "
                          f"{', '.join(LEVELS)}")
     return env, level
+
+
+def timed_products(sweep: Path, archive: Path | None, smdp_reports: Path | None) -> list[tuple[tuple, float]]:
+    """``(key, seconds)`` of every finished S-MDP and run in the sweep directory, ``--archive`` and
+    ``--smdp-reports``, keyed as :func:`job_key` (each (task, method, seed) once): the S-MDP's training
+    time, a run's stage times but its S-MDP's (the sweep trains it as a job of its own)."""
+    found = {}
+    sources = [(path, path.parent.parent.name, "S-MDP", path.parent.name)
+               for path in sweep.glob("smdp/*/seed*/smdp_report.json")]
+    if smdp_reports is not None:
+        sources += [(path, path.stem.rpartition("-seed")[0], "S-MDP", "seed" + path.stem.rpartition("-seed")[2])
+                    for path in smdp_reports.glob("*-seed*.json")]
+    for root in (sweep / "runs", archive):
+        if root is not None:
+            sources += [(path, path.parent.parent.parent.name, path.parent.parent.name, path.parent.name)
+                        for path in root.glob("*/*/seed*/summary.json")]
+    alias = {name: method for method, names in SAME_AS.items() for name in names}
+    for path, task, method, seed in sources:
+        env, _, level = task.partition("-")
+        if env not in ENVS or level not in LEVELS:
+            continue
+        method = alias.get(method, method)
+        try:
+            product = json.loads(path.read_text())
+        except (OSError, ValueError):  # being written, or not ours: it does not time anything
+            continue
+        if method == "S-MDP":
+            seconds = product.get("train_wall_s")
+        else:
+            seconds = sum(v for k, v in (product.get("times") or {}).items() if k != "smdp_s")
+        if seconds:
+            found.setdefault((task, method, seed), (job_key(method, env, level), float(seconds)))
+    return list(found.values())
+
+
+def job_key(method: str, env: str, level: str) -> tuple:
+    """How :func:`torchrl_bies.sweep.time_left` matches a job to the finished ones: an S-MDP by its level
+    (the dataset's size sets its budget) then env, a run by its method, env, level."""
+    return ("S-MDP", level, env) if method == "S-MDP" else ("runs", method, env, level)
 
 
 def main() -> None:
@@ -118,18 +159,20 @@ def main() -> None:
         return copy is None or (copy / "summary.json" if job.kind == "runs" else copy).is_file()
 
     # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
-    jobs = []
+    jobs, keys = [], {}
     for task, seed in itertools.product(tasks, seeds):
         env, level = split_task(task)
         out = sweep / "smdp" / task / f"seed{seed}"
         smdp = Job("S-MDP", [sys.executable, "examples/train_smdp.py", f"env={env}", f"data={level}",
                              f"seed={seed}", *extra, f"hydra.run.dir={out}"], out / "smdp_report.json", out / "job.log")
         jobs.append(smdp)
+        keys[smdp.done] = job_key("S-MDP", env, level)
         for algo in methods:
             out = sweep / "runs" / task / algo / f"seed{seed}"
             jobs.append(Job("runs", [sys.executable, "examples/bies.py", f"env={env}", f"data={level}",
                                      f"algo={algo}", f"seed={seed}", *extra, f"hydra.run.dir={out}"],
                             out / "summary.json", out / "job.log", after=smdp.done))
+            keys[jobs[-1].done] = job_key(algo, env, level)
     # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
     # whose runs are all archived or finished: the archive is the record (delete a run's folder there to rerun it)
     def in_archive(job):  # its copy_of, or the same under a name of exactly its configuration (results.SAME_AS)
@@ -148,6 +191,14 @@ def main() -> None:
               + (f", {sum(job.done in archived for job in mine)} "
                  f"{'archived' if kind == 'runs' else 'not needed (its runs done or archived)'}" if archived else ""),
               flush=True)
+    left = [job for job in jobs if not job.finished and job.done not in archived]
+    if left:
+        seconds = time_left([keys[job.done] for job in left], timed_products(sweep, args.archive, args.smdp_reports),
+                            args.jobs)
+        counts = ", ".join(f"{sum(job.kind == kind for job in left)} {kind}" for kind in ("S-MDP", "runs"))
+        print(f"[sweep] left: {counts}: " + (f"about {f'{seconds / 3600:.1f} h' if seconds >= 3600 else f'{seconds / 60:.0f} min'} at {args.jobs} side by side (each job "
+              "timed as the median of the finished ones most like it, a job in flight counted whole)"
+              if seconds is not None else "no finished job of each kind to estimate the time from"), flush=True)
     if args.status:
         for job, state in queue_status(jobs):
             if job.done in archived:

@@ -5,7 +5,7 @@ import time
 
 import pytest
 
-from torchrl_bies.sweep import Job, queue_status, run_queue
+from torchrl_bies.sweep import Job, queue_status, run_queue, time_left
 
 
 def _job(tmp_path, name, kind="runs", after=None, exit_code=0, product=True, wait_for=None, sleep=0.0):
@@ -147,3 +147,21 @@ def test_each_job_gets_the_threads_it_is_given(tmp_path):
     job = Job("runs", [sys.executable, "-c", code], tmp_path / "threads", tmp_path / "t.log")
     list(run_queue([job], n_jobs=1, threads=3, poll=0.02))
     assert (tmp_path / "threads").read_text() == "3"
+
+
+def test_time_left_goes_by_the_most_similar_finished_jobs():
+    """The longest shared key prefix decides (task, then env, then method, then kind); the median, not the mean,
+    of the matches; the slots divide the sum; a kind nothing finished of cannot be estimated."""
+    timed = [(("runs", "bies", "hopper", "medium"), 100.0), (("runs", "bies", "hopper", "medium"), 110.0),
+             (("runs", "bies", "hopper", "medium"), 900.0), (("runs", "bies", "walker2d", "medium"), 500.0),
+             (("runs", "bc", "hopper", "medium"), 20.0), (("S-MDP", "medium", "hopper"), 4000.0)]
+    assert time_left([("runs", "bies", "hopper", "medium")], timed, n_jobs=1) == 110.0  # median of its task
+    assert time_left([("runs", "bies", "hopper", "random")], timed, n_jobs=1) == 110.0  # its env's
+    assert time_left([("runs", "bies", "halfcheetah", "medium")], timed, n_jobs=1) == 305.0  # its method's
+    assert time_left([("runs", "es_wp", "hopper", "medium")], timed, n_jobs=1) == 110.0  # every run's
+    assert time_left([("S-MDP", "mixed", "walker2d")] * 3 + [("runs", "bc", "hopper", "medium")], timed,
+                     n_jobs=2) == (3 * 4000.0 + 20.0) / 2
+    assert time_left([], timed, n_jobs=2) == 0.0
+    assert time_left([("S-MDP", "medium", "hopper")], [(("runs", "bc"), 20.0)], n_jobs=1) is None
+    with pytest.raises(ValueError, match="n_jobs"):
+        time_left([], timed, n_jobs=0)

@@ -28,13 +28,14 @@ from __future__ import annotations
 
 import os
 import re
+import statistics
 import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Iterable, Iterator, Sequence
 
-__all__ = ["Job", "run_queue", "queue_status"]
+__all__ = ["Job", "run_queue", "queue_status", "time_left"]
 
 #: a logging prefix such as Hydra's ``[2026-12-15 08:52:42,143][torchrl_bies.models.trainer][INFO] - ``
 _LOG_PREFIX = re.compile(r"^(\[[^\]]*\])+ - ")
@@ -190,3 +191,40 @@ def queue_status(jobs: Sequence[Job]) -> list[tuple[Job, str]]:
         else:
             states.append((job, "pending"))
     return states
+
+
+def time_left(left: Sequence[Sequence[str]], timed: Iterable[tuple[Sequence[str], float]],
+              n_jobs: int) -> float | None:
+    """An estimate of the wall seconds the jobs ``left`` take, ``n_jobs`` side by side.
+
+    Each job is described by a key from general to specific, e.g. ``("runs", "bies", "hopper",
+    "random")``. A job left takes the median duration of the ``timed`` (finished) jobs that share
+    the longest prefix of its key, at least its first element (its kind), so a run is timed by
+    the same method on the same task if one finished, else on the same env, else by the method,
+    else by every run. The estimate is the sum over the jobs left divided by ``n_jobs``: the
+    slots kept busy, ignoring the time a run waits for its S-MDP (a lower bound when the queue
+    stalls). ``None`` if a job left has no finished job of its kind to go by.
+
+    Example:
+        >>> timed = [(("S-MDP", "medium"), 4000.0), (("S-MDP", "medium"), 5000.0),
+        ...          (("runs", "bies", "hopper"), 100.0), (("runs", "bies", "walker2d"), 300.0)]
+        >>> time_left([("S-MDP", "mixed"), ("runs", "bies", "hopper"), ("runs", "bies", "halfcheetah")],
+        ...           timed, n_jobs=2)  # (4500 + 100 + 200) / 2
+        2400.0
+        >>> time_left([("S-MDP", "mixed")], [], n_jobs=2) is None
+        True
+    """
+    if n_jobs < 1:
+        raise ValueError(f"n_jobs must be ≥ 1, got {n_jobs}")
+    by_prefix: dict[tuple[str, ...], list[float]] = {}
+    for key, seconds in timed:
+        for depth in range(1, len(key) + 1):
+            by_prefix.setdefault(tuple(key[:depth]), []).append(float(seconds))
+    total = 0.0
+    for key in left:
+        match = next((by_prefix[tuple(key[:depth])] for depth in range(len(key), 0, -1)
+                      if tuple(key[:depth]) in by_prefix), None)
+        if match is None:
+            return None
+        total += statistics.median(match)
+    return total / n_jobs

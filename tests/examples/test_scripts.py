@@ -368,14 +368,21 @@ def test_sweep_skips_what_the_archive_or_the_sweep_directory_already_holds(tmp_p
     """No training here (``--status``, or a call with nothing to do): a run archived under its own name or a name
     with its configuration (``bies_ars_alive_sgd`` for ``bies``) is not rerun; an S-MDP is needed while one of
     its runs is pending, and not when its runs are all finished, even with its own product gone."""
-    sweep, archive = tmp_path / "sweep", tmp_path / "archive"
-    for run in ("hopper-random/bc/seed0", "hopper-random/bies_ars_alive_sgd/seed1"):
+    sweep, archive, reports = tmp_path / "sweep", tmp_path / "archive", tmp_path / "smdp"
+    times = {"hopper-random/bc/seed0": {"smdp_s": 3600.0, "bc_s": 20.0, "es_s": 0.0},  # its S-MDP's time is not its own
+             "hopper-random/bies_ars_alive_sgd/seed1": {"smdp_s": 0.1, "bc_s": 20.0, "es_s": 980.0}}
+    for run, stages in times.items():
         (archive / run).mkdir(parents=True)
-        (archive / run / "summary.json").write_text("{}")
+        (archive / run / "summary.json").write_text(json.dumps({"times": stages}))
+    reports.mkdir()
+    (reports / "hopper-medium-seed0.json").write_text(json.dumps({"train_wall_s": 3600.0}))
     base = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--dir", str(sweep)]
     status = subprocess.run([*base, "--methods", "bc", "bies", "--seeds", "0", "1", "--archive", str(archive),
-                             "--status"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+                             "--smdp-reports", str(reports), "--jobs", "1", "--status"], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=60)
     assert status.returncode == 0, status.stderr[-2000:]
+    # left: 2 S-MDPs at hopper-medium's 3600 s, bies seed 0 at its alias's 1000 s, bc seed 1 at bc seed 0's 20 s
+    assert "[sweep] left: 2 S-MDP, 2 runs: about 2.3 h at 1 side by side" in status.stdout, status.stdout
     states = dict(line.split()[1:3] for line in status.stdout.splitlines() if not line.startswith("[sweep]"))
     assert states == {"smdp/hopper-random/seed0": "pending",  # its bies run is pending
                       "runs/hopper-random/bc/seed0": "archived", "runs/hopper-random/bies/seed0": "pending",
