@@ -125,7 +125,8 @@ def acceptance(archive: Path, seeds=(0, 1, 2)) -> str:
     study's ``bies_ars_alive_sgd`` runs of the same configuration) final score and BC start per seed, its α
     range and IQR, ES w/p; the 3-seed means, the mean over the held-out seeds 1-2, and the two verdicts (above
     its BC start on every task; above ES w/p in the mean over the tasks). Says which seeds are missing."""
-    from torchrl_bies.evaluation.results import _mean_std, alpha_statistics, collect_runs, seed_runs
+    from torchrl_bies.evaluation.paper import seed_runs
+    from torchrl_bies.evaluation.results import alpha_statistics, collect_runs, mean_std
 
     runs = collect_runs([archive])
     lines = ["task | seed: bies final (BC start; α range, IQR) | bies mean | BC mean | ES w/p mean (bies's seeds) | "
@@ -145,16 +146,16 @@ def acceptance(archive: Path, seeds=(0, 1, 2)) -> str:
         if not bies:
             lines.append(f"{task} | – | – | – | – | –")
             continue
-        final = _mean_std([float(r["final_score"]) for r in bies.values()])[0]
-        start = _mean_std([float(r["initial_score"]) for r in bies.values()])[0]
+        final = mean_std([float(r["final_score"]) for r in bies.values()])[0]
+        start = mean_std([float(r["initial_score"]) for r in bies.values()])[0]
         same = [float(r["final_score"]) for k, r in es.items() if k in bies]  # ES w/p on the seeds bies has
-        es_mean = _mean_std(same)[0] if same else float("nan")
+        es_mean = mean_std(same)[0] if same else float("nan")
         held = [float(r["final_score"]) for k, r in bies.items() if k != 0]
         above_bc.append(final > start)
         bies_means.append(final)
         es_means.append(es_mean)
         lines.append(f"{task} | " + "; ".join(cells) + f" | {final:.1f} ({len(bies)}) | {start:.1f} | "
-                     f"{es_mean:.1f} ({len(same)}) | " + (f"{_mean_std(held)[0]:.1f} ({len(held)})" if held else "–"))
+                     f"{es_mean:.1f} ({len(same)}) | " + (f"{mean_std(held)[0]:.1f} ({len(held)})" if held else "–"))
     if bies_means:
         lines.append(f"above its BC start (mean over seeds) on {sum(above_bc)} of {len(above_bc)} task(s)")
         lines.append(f"mean over the tasks: bies {sum(bies_means) / len(bies_means):.1f}, "

@@ -16,9 +16,9 @@ import csv
 from pathlib import Path
 
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
-from torchrl_bies.evaluation.results import (PAPER_TABLES, alpha_table, claims_table, collect_runs, details_table,
-                                             load_paper_numbers, paper_table,
-                                             plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
+from torchrl_bies.evaluation.paper import PAPER_TABLES, claims_table, load_paper_numbers, paper_table
+from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, plot_model_accuracy,
+                                             plot_task_curves, results_table, safeguard_table)
 
 
 def main() -> None:

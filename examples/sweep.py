@@ -38,7 +38,8 @@ sys.path.insert(0, str(REPO))
 
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
 from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
-from torchrl_bies.evaluation.results import PROJECT_METHODS, SAME_AS, archive_run  # noqa: E402
+from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
+from torchrl_bies.evaluation.results import archive_run  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 

@@ -161,7 +161,7 @@ def test_safeguard_deploys_by_model_disagreement_never_by_the_real_score():
 
 
 def test_paper_table_counts_a_run_of_the_same_configuration_once_per_seed():
-    from torchrl_bies.evaluation.results import paper_table
+    from torchrl_bies.evaluation.paper import paper_table
 
     runs = [{"env": "hopper", "level": "medium", "algo": "bies", "seed": 0, "final_score": 93.3},
             {"env": "hopper", "level": "medium", "algo": "bies_ars_alive_sgd", "seed": 0, "final_score": 93.1},
@@ -171,7 +171,7 @@ def test_paper_table_counts_a_run_of_the_same_configuration_once_per_seed():
 
 
 def test_claims_table_counts_where_each_claim_holds_fails_or_has_no_runs():
-    from torchrl_bies.evaluation.results import claims_table
+    from torchrl_bies.evaluation.paper import claims_table
 
     def run(env, algo, seed, score, level="medium"):
         return {"env": env, "level": level, "algo": algo, "seed": seed, "final_score": score}
@@ -201,7 +201,8 @@ def test_claims_table_counts_where_each_claim_holds_fails_or_has_no_runs():
 
 
 def test_one_seed_cells_show_no_spread():
-    from torchrl_bies.evaluation.results import paper_table, results_table
+    from torchrl_bies.evaluation.paper import paper_table
+    from torchrl_bies.evaluation.results import results_table
 
     runs = [{"env": "hopper", "level": "medium-replay", "algo": "bies", "seed": 0, "final_score": 36.3},
             {"env": "hopper", "level": "medium-replay", "algo": "bc", "seed": 0, "final_score": 7.3},
@@ -214,7 +215,7 @@ def test_one_seed_cells_show_no_spread():
 
 
 def test_the_paper_numbers_need_their_columns_and_a_source_and_show_next_to_ours(tmp_path):
-    from torchrl_bies.evaluation.results import load_paper_numbers, paper_table
+    from torchrl_bies.evaluation.paper import load_paper_numbers, paper_table
 
     f = tmp_path / "paper.csv"
     f.write_text("env,level,method,mean,std\nhopper,medium,bies,50,1\n")

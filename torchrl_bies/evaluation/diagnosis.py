@@ -25,7 +25,8 @@ from __future__ import annotations
 import math
 import statistics
 
-from torchrl_bies.evaluation.results import PAPER_TABLES, WITHOUT_ALPHA, seed_runs
+from torchrl_bies.evaluation.paper import PAPER_TABLES, seed_runs
+from torchrl_bies.evaluation.results import WITHOUT_ALPHA
 
 __all__ = ["run_diagnosis", "diagnosis_table", "DIAGNOSED_METHODS"]
 

@@ -1,10 +1,11 @@
-"""Results tables and curves from run directories (the paper's Table 2/3/4 layout).
+"""Results tables and curves from run directories.
 
 A run is a folder with ``summary.json`` (``env``, ``level``, ``algo``, ``seed``,
 ``final_score``) and ``metrics.csv`` (``eval_score`` per iteration or epoch),
 as written by ``examples/bies.py`` and ``examples/mopo.py``. Rows are
 dataset × environment, columns methods, cells mean ± std over seeds of the
-final (last-iteration) policy's normalised score.
+final (last-iteration) policy's normalised score. The paper's own tables and claims are
+:mod:`torchrl_bies.evaluation.paper`, the facts behind them :mod:`torchrl_bies.evaluation.diagnosis`.
 
 Example:
     >>> runs = collect_runs(["multirun/2026-12-12_10-00-00"])  # doctest: +SKIP
@@ -21,10 +22,8 @@ from pathlib import Path
 from torchrl_bies.checkpoint import atomic_copy
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
-           "plot_model_accuracy", "model_accuracy", "curve_mean_std", "paper_table", "PAPER_TABLES", "METHOD_ORDER",
-           "ADAPTIVE_IQR", "seed_runs", "seed_scores", "claims_table", "claim_verdict", "PAPER_CLAIMS",
-           "archive_run", "ARCHIVED_FILES", "PROJECT_METHODS",
-           "load_paper_numbers", "PAPER_METHODS", "SAME_AS"]
+           "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR",
+           "archive_run", "ARCHIVED_FILES", "mean_std", "seeds_cell", "WITHOUT_ALPHA"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -98,7 +97,12 @@ def _curve(path: Path) -> list[tuple[float, float]]:
     return [(float(r[step_key]), float(r["eval_score"])) for r in rows if r.get("eval_score") not in (None, "")]
 
 
-def _mean_std(values: list[float]) -> tuple[float, float]:
+def mean_std(values: list[float]) -> tuple[float, float]:
+    """Mean and population std (the tables' std over seeds).
+
+    >>> mean_std([1.0, 3.0])
+    (2.0, 1.0)
+    """
     m = sum(values) / len(values)
     return m, math.sqrt(sum((v - m) ** 2 for v in values) / len(values))
 
@@ -122,8 +126,8 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
         for m in methods:
             vals = cells.get((level, env, m))
             if vals:
-                mean, std = _mean_std(vals)
-                line.append(_seeds_cell(vals))
+                mean, std = mean_std(vals)
+                line.append(seeds_cell(vals))
                 row += [f"{mean:.3f}", f"{std:.3f}", str(len(vals))]
             else:
                 line.append("–")
@@ -148,14 +152,14 @@ def _cell(values: list) -> str:
     vals = _finite(values)
     if not vals:
         return "–"
-    mean, std = _mean_std(vals)
+    mean, std = mean_std(vals)
     return f"{mean:.1f} ± {std:.1f}" if len(vals) > 1 else f"{mean:.1f}"
 
 
-def _seeds_cell(values: list) -> str:
+def seeds_cell(values: list) -> str:
     """``mean ± std (n)`` over seeds; one seed has no spread, so ``mean (1)``; ``– (0)`` without runs.
 
-    >>> _seeds_cell([90.0, 92.0]), _seeds_cell([36.3]), _seeds_cell([])
+    >>> seeds_cell([90.0, 92.0]), seeds_cell([36.3]), seeds_cell([])
     ('91.0 ± 1.0 (2)', '36.3 (1)', '– (0)')
     """
     return f"{_cell(values)} ({len(_finite(values))})"
@@ -378,198 +382,3 @@ def plot_model_accuracy(runs: list[dict], env: str, level: str, methods, path: s
     axes[0].legend()
     fig.suptitle(f"{env}-{level}: real return (E), model return (M) and the model's accuracy (A)")
     return save_figure(fig, path)
-
-
-_ENVS3 = ("halfcheetah", "hopper", "walker2d")
-#: the paper's tables: ``title -> (tasks as (env, level), methods)``
-PAPER_TABLES = {
-    "Table 2: the 12 D4RL-style tasks": (
-        [(e, lv) for lv in ("random", "medium", "medium-replay", "medium-expert") for e in _ENVS3],
-        ["bc", "bies", "es_wp", "bies_no_bc", "como_cma_es", "mopo"]),
-    "Table 3: BiES vs ES w/p on hopper and walker2d": (
-        [(e, lv) for e in ("hopper", "walker2d") for lv in ("random", "medium", "medium-replay", "medium-expert",
-                                                              "mixed")], ["bies", "es_wp"]),
-    "Table 4: BC initialisation, with vs without": (
-        [(e, lv) for lv in ("random", "medium", "medium-replay", "medium-expert", "mixed") for e in _ENVS3],
-        ["bies", "bies_no_bc"]),
-}
-
-
-#: runs archived under another name with exactly the configuration of a method: the α study's winner became
-#: ``algo=bies`` (the same config values, checked when it did), so its study runs are ``bies`` runs in the tables
-SAME_AS = {"bies": ("bies_ars_alive_sgd",)}
-
-
-def seed_runs(runs: list[dict], env: str, level: str, method: str) -> dict:
-    """``{seed: run}`` of ``method`` on ``env-level``, one run per seed: the method's own run first, then a run
-    of the same configuration (:data:`SAME_AS`)."""
-    by_seed = {}
-    for r in sorted((r for r in runs if (r["env"], r["level"]) == (env, level)
-                     and (r["algo"] == method or r["algo"] in SAME_AS.get(method, ()))),
-                    key=lambda r: r["algo"] != method):
-        by_seed.setdefault(r.get("seed"), r)
-    return by_seed
-
-
-def seed_scores(runs: list[dict], env: str, level: str, method: str) -> list[float]:
-    """Final scores of ``method`` on ``env-level``, one per seed (:func:`seed_runs`)."""
-    return [float(r["final_score"]) for r in seed_runs(runs, env, level, method).values()]
-
-
-#: the methods whose published numbers a paper table shows next to ours (columns ``paper: <method>``)
-PAPER_METHODS = ("bies", "mopo", "como_cma_es")
-
-
-def load_paper_numbers(path: str | Path) -> dict:
-    """The paper's published numbers, typed once into a CSV with the header
-    ``env,level,method,mean,std,source``: ``{(env, level, method): (mean, std)}``. ``std`` may be empty;
-    ``source`` names the table of the paper each number comes from (it must not be empty).
-
-    >>> import tempfile
-    >>> f = Path(tempfile.mkdtemp()) / "paper.csv"
-    >>> _ = f.write_text("env,level,method,mean,std,source\\nhopper,medium,bies,50.0,2.5,Table 2\\n")
-    >>> load_paper_numbers(f)
-    {('hopper', 'medium', 'bies'): (50.0, 2.5)}
-    """
-    numbers = {}
-    with open(path) as f:
-        reader = csv.DictReader(f)
-        missing = {"env", "level", "method", "mean", "std", "source"} - set(reader.fieldnames or ())
-        if missing:
-            raise ValueError(f"{path}: missing column(s) {', '.join(sorted(missing))} "
-                             "(header: env,level,method,mean,std,source)")
-        for line, row in enumerate(reader, start=2):
-            if not row["source"].strip():
-                raise ValueError(f"{path}, line {line}: a published number needs its source (the paper's table)")
-            numbers[(row["env"], row["level"], row["method"])] = (
-                float(row["mean"]), float(row["std"]) if row["std"].strip() else None)
-    return numbers
-
-
-def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> str:
-    """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
-    dataset it used and its behaviour score, then one column per method, each cell ``mean ± std (n)``
-    of the final normalised score; ``– (0)`` where a cell has no run yet, so no cell is dropped silently.
-    With ``paper`` (:func:`load_paper_numbers`), a column ``paper: <m>`` per method of :data:`PAPER_METHODS`
-    that is in ``methods`` follows, ``–`` where the paper's number was not transcribed.
-
-    >>> print(paper_table([{"env": "hopper", "level": "medium", "algo": "bies", "final_score": 50.0,
-    ...                     "dataset": "d/hopper/medium-v0", "dataset_score": 45.1}],
-    ...                   [("hopper", "medium"), ("hopper", "random")], ["bies"],
-    ...                   paper={("hopper", "medium", "bies"): (60.0, 3.0)}))
-    | task | dataset | behaviour score | bies | paper: bies |
-    |---|---|---:|---:|---:|
-    | hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 (1) | 60.0 ± 3.0 |
-    | hopper-random | – | – | – (0) | – |
-    """
-    published = [m for m in PAPER_METHODS if m in methods] if paper is not None else []
-    md = ["| task | dataset | behaviour score | " + " | ".join([*methods, *(f"paper: {m}" for m in published)]) + " |",
-          "|---|---|---:|" + "---:|" * (len(methods) + len(published))]
-    for env, level in tasks:
-        rs = [r for r in runs if (r["env"], r["level"]) == (env, level)]
-        datasets = sorted({r.get("dataset") for r in rs if r.get("dataset")})
-        scores = [float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None]
-        cells = []
-        for m in methods:
-            cells.append(_seeds_cell(seed_scores(rs, env, level, m)))
-        for m in published:
-            mean, std = paper.get((env, level, m), (None, None))
-            cells.append("–" if mean is None else f"{mean:.1f}" + ("" if std is None else f" ± {std:.1f}"))
-        md.append(f"| {env}-{level} | {', '.join(datasets) or '–'} | "
-                  f"{f'{scores[0]:.1f}' if scores else '–'} | " + " | ".join(cells) + " |")
-    return "\n".join(md)
-
-
-#: the paper's claims, each ``(claim, method, baseline, strict, tasks)``: ``strict`` claims (≫) hold where the
-#: method's mean beats the baseline's by more than the larger seed std (beyond the seed spread), the others (≥)
-#: where its mean is at least the baseline's
-PAPER_CLAIMS = (
-    ("BiES ≥ BC (Table 2)", "bies", "bc", False, PAPER_TABLES["Table 2: the 12 D4RL-style tasks"][0]),
-    ("BiES ≫ ES w/p on hopper and walker2d (Table 3)", "bies", "es_wp", True,
-     PAPER_TABLES["Table 3: BiES vs ES w/p on hopper and walker2d"][0]),
-    ("BC initialisation ≫ none (Table 4)", "bies", "bies_no_bc", True,
-     PAPER_TABLES["Table 4: BC initialisation, with vs without"][0]),
-)
-
-
-def claim_verdict(method: list[float], baseline: list[float], strict: bool) -> str:
-    """``holds``, ``within spread`` (a strict claim whose mean is ahead but not by more than the larger seed
-    std), ``one seed`` (a strict claim ahead where neither side has two seeds, so there is no spread to
-    measure the lead against), ``fails`` or ``missing`` (a side without runs).
-
-    >>> claim_verdict([90.0, 92.0], [40.0, 44.0], strict=True), claim_verdict([50.0, 60.0], [52.0], strict=True)
-    ('holds', 'within spread')
-    >>> claim_verdict([36.3], [32.9], strict=True), claim_verdict([36.3], [87.1], strict=True)
-    ('one seed', 'fails')
-    >>> claim_verdict([30.0], [35.0], strict=False), claim_verdict([], [35.0], strict=False)
-    ('fails', 'missing')
-    """
-    if not method or not baseline:
-        return "missing"
-    (m, sm), (b, sb) = _mean_std(method), _mean_std(baseline)
-    if not strict:
-        return "holds" if m >= b else "fails"
-    if m <= b:
-        return "fails"
-    if max(len(method), len(baseline)) < 2:
-        return "one seed"
-    return "holds" if m - b > max(sm, sb) else "within spread"
-
-
-#: the methods every Table-2 task runs (issue #9); the medium-only baselines (COMO-CMA-ES, MOPO) are not among them
-PROJECT_METHODS = ("bc", "bies", "es_wp", "bies_no_bc")
-
-
-def _best_mean(runs: list[dict], covered: list, methods) -> str:
-    """``"m1 x.x, m2 y.y, ...; BiES is <place>"``: the mean over ``covered`` tasks of each method's mean."""
-    means = {m: sum(_mean_std(seed_scores(runs, e, lv, m))[0] for e, lv in covered) / len(covered)
-             for m in methods}
-    ranked = sorted(means, key=means.get, reverse=True)
-    place = "first" if ranked[0] == "bies" else f"#{ranked.index('bies') + 1} of {len(ranked)}"
-    return ", ".join(f"{m} {means[m]:.1f}" for m in ranked) + f"; BiES is {place}"
-
-
-def claims_table(runs: list[dict]) -> str:
-    """Markdown: for each of the paper's claims (:data:`PAPER_CLAIMS`), on how many of its tasks it holds,
-    is ahead within the seed spread, is ahead on one seed only (no spread to judge a ≫ claim by), fails, or
-    has no runs yet, and the tasks where it does not hold (method vs baseline mean, seeds); then the paper's
-    "best mean over the 12 tasks" twice: over the tasks with BiES runs (the methods with runs on all of
-    them), and over the tasks where every one of :data:`PROJECT_METHODS` has runs.
-
-    >>> runs = [{"env": "hopper", "level": "medium", "algo": a, "seed": 0, "final_score": v}
-    ...         for a, v in (("bies", 90.0), ("bc", 40.0), ("es_wp", 95.0))]
-    >>> print(claims_table(runs).splitlines()[2])
-    | BiES ≥ BC (Table 2) | 1 | 0 | 0 | 0 | 11 | – |
-    """
-    md = ["| claim | holds | within spread | ahead, one seed | fails | no runs | "
-          "where it does not hold (method vs baseline, seeds) |",
-          "|---|---:|---:|---:|---:|---:|---|"]
-    for claim, method, baseline, strict, tasks in PAPER_CLAIMS:
-        counts, where = dict.fromkeys(("holds", "within spread", "one seed", "fails", "missing"), 0), []
-        for env, level in tasks:
-            a, b = seed_scores(runs, env, level, method), seed_scores(runs, env, level, baseline)
-            verdict = claim_verdict(a, b, strict)
-            counts[verdict] += 1
-            if verdict in ("fails", "within spread", "one seed"):
-                where.append(f"{env}-{level} {_mean_std(a)[0]:.1f} vs {_mean_std(b)[0]:.1f} ({len(a)}/{len(b)})"
-                             + ("" if verdict == "fails" else f" ({verdict})"))
-        md.append(f"| {claim} | {counts['holds']} | {counts['within spread']} | {counts['one seed']} | "
-                  f"{counts['fails']} | {counts['missing']} | {'; '.join(where) or '–'} |")
-    tasks, methods = PAPER_TABLES["Table 2: the 12 D4RL-style tasks"]
-    covered = [(e, lv) for e, lv in tasks if seed_scores(runs, e, lv, "bies")]
-    compared = [m for m in methods if covered and all(seed_scores(runs, e, lv, m) for e, lv in covered)]
-    if covered and len(compared) < 2:
-        md.append(f"\nBest mean over the 12 tasks (Table 2): no other method has runs on every one of the "
-                  f"{len(covered)} task(s) with BiES runs.")
-    elif covered:
-        left_out = [m for m in methods if m not in compared]
-        md.append(f"\nBest mean over the 12 tasks (Table 2), over the {len(covered)} task(s) with BiES runs "
-                  f"({', '.join(f'{e}-{lv}' for e, lv in covered)}): " + _best_mean(runs, covered, compared)
-                  + (f" (left out, without runs on all of them: {', '.join(left_out)})" if left_out else "") + ".")
-    else:
-        md.append("\nBest mean over the 12 tasks (Table 2): no task has BiES runs yet.")
-    full = [(e, lv) for e, lv in tasks if all(seed_scores(runs, e, lv, m) for m in PROJECT_METHODS)]
-    if full and full != covered:
-        md.append(f"\nOver the {len(full)} task(s) where every one of {', '.join(PROJECT_METHODS)} has runs "
-                  f"({', '.join(f'{e}-{lv}' for e, lv in full)}): " + _best_mean(runs, full, PROJECT_METHODS) + ".")
-    return "\n".join(md)
