@@ -34,7 +34,7 @@ from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jo
 from torchrl_bies.validation import ConfigError, validate_run_config
 from torchrl_bies.deploy import uncertainty_stop
 from torchrl_bies.seeding import run_seeds
-from torchrl_bies.trainers.loop import ESLoop
+from torchrl_bies.trainers.loop import ESLoop, mean_length
 
 log = logging.getLogger(__name__)
 
@@ -129,6 +129,9 @@ def main(cfg: DictConfig) -> dict:
         "dataset_score": float(data.stats.normalized_score(data.stats.episode_returns.mean())), "initial_score": start["score_mean"],
         "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,
         "final_score": evals[-1][0], "final_score_std": evals[-1][1], "best_score": max(e[0] for e in evals),
+        # the final θ's mean real episode length (1000 for hopper: it never fell)
+        "final_length": next((h.get("eval_length") for h in reversed(history) if h["eval_score"] is not None),
+                             mean_length(start)),
         "model_return": last["model_return"], "model_score": last["model_score"],
         "alpha_mean": float(alphas.mean()), "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()),
         "alpha_q25": alpha_q[0], "alpha_q75": alpha_q[1], "alpha_iqr": alpha_q[1] - alpha_q[0],

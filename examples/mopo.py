@@ -95,6 +95,7 @@ def main(cfg: DictConfig) -> dict:
     summary = {"threads": threads, "env": cfg.env.name, "level": cfg.data.level, "algo": "mopo" if penalty else "mbpo",
                "seed": cfg.seed, "dataset": data.dataset_id, "horizon": horizon, "penalty": penalty,
                "final_score": evals[-1]["eval_score"], "final_score_std": evals[-1]["eval_score_std"],
+               "final_length": evals[-1].get("eval_length"),
                "best_score": max(h["eval_score"] for h in evals), "wall_time_s": history[-1]["wall_time_s"]}
     write_json(summary, run_dir / "summary.json")
     print(json.dumps(summary, indent=1))

@@ -80,6 +80,10 @@ def test_bies_end_to_end_outputs(root, tmp_path):
     assert summary["iterations"] == 4 and 0 <= summary["alpha_min"] <= summary["alpha_max"] <= 1
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(lines) == 5 and lines[0].startswith("iteration,alpha")
+    import csv
+    rows = list(csv.DictReader(lines))  # the real episode length beside each real-env score (iterations 2, 4)
+    assert [bool(r["eval_length"]) for r in rows] == [bool(r["eval_score"]) for r in rows] == [False, True] * 2
+    assert 1 <= summary["final_length"] == float(rows[-1]["eval_length"]) <= 1000
     assert (run_dir / "checkpoint.pt").is_file() and (run_dir / ".hydra" / "config.yaml").is_file()
     for png in ("learning_curves.png", "population_cloud.png"):
         assert (run_dir / "plots" / png).read_bytes()[:4] == b"\x89PNG"
@@ -129,6 +133,7 @@ def test_mopo_script_tiny_and_resumed(root, tmp_path):
     _run([*args, "mopo.epochs=2"], root, tmp_path)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["algo"] == "mopo" and (summary["horizon"], summary["penalty"]) == (5, 1.0)  # MOPO: hopper-random
+    assert 1 <= summary["final_length"] <= 1000
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(lines) == 3 and lines[:2] == first  # epoch 1 was not redone: its row (wall time included) is kept
 
@@ -146,6 +151,7 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
         assert summary["algo"] == algo and summary["alpha_mean"] is None
         if algo == "bc":
             assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
+            assert 1 <= summary["final_length"] <= 1000  # the BC policy's own evaluation
         else:
             assert summary["iterations"] == 2 and (run_dir / "plots" / "population_cloud.png").is_file()
 

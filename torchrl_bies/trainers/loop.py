@@ -33,12 +33,24 @@ from torchrl_bies.runtime import show_bars
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ESLoop", "CSV_FIELDS"]
+__all__ = ["ESLoop", "CSV_FIELDS", "mean_length"]
 CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "J_pen_mean", "J_pen_max",
               "grad_r_norm", "grad_q_norm",
               "grad_cos", "g_r_norm", "g_q_norm", "sigma_R_r", "sigma_R_q", "kappa_r", "kappa_q", "diverged",
               "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
-              "eval_score_std", "front_size", "hypervolume", "wall_time_s"]
+              "eval_score_std", "eval_length", "front_size", "hypervolume", "wall_time_s"]
+
+
+def mean_length(evaluation: dict) -> float | None:
+    """The mean real episode length of a real-env evaluation (``evaluate_policy``'s ``length``), the column
+    ``eval_length``: with the score it tells a policy that stays up for the whole episode from one that
+    moves; ``None`` for an evaluator that does not report lengths.
+
+    >>> mean_length({"length": [1000, 500]}), mean_length({"returns": [1.0]})
+    (750.0, None)
+    """
+    lengths = evaluation.get("length")
+    return float(sum(lengths) / len(lengths)) if lengths else None
 
 
 class ESLoop:
@@ -154,11 +166,11 @@ class ESLoop:
         row = {k: info.get(k) for k in CSV_FIELDS if k in info}
         row.update(iteration=it + 1, model_return=model["J_r"], model_score=float(self.score(model["J_r"])),
                    model_J_q=model["J_q"], model_length=model["length"], eval_return=None, eval_score=None,
-                   eval_score_std=None)
+                   eval_score_std=None, eval_length=None)
         if (it + 1) % self.eval_every == 0 or it + 1 == iterations:
             ev = self._real_eval(theta)
             row.update(eval_return=float(sum(ev["returns"]) / len(ev["returns"])), eval_score=ev["score_mean"],
-                       eval_score_std=ev["score_std"])
+                       eval_score_std=ev["score_std"], eval_length=mean_length(ev))
         if it % self.cloud_every == 0 or it + 1 == iterations:
             cloud = {"iteration": it + 1, "J_r": out["J_r"].tolist(), "J_q": out["J_q"].tolist(),
                      "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]}

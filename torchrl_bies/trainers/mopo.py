@@ -33,6 +33,7 @@ from tqdm.auto import tqdm
 from torchrl_bies.agents import DeterministicPolicy, SACAgent
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_csv
 from torchrl_bies.runtime import show_bars
+from torchrl_bies.trainers.loop import mean_length
 
 __all__ = ["MOPOConfig", "MOPOTrainer", "SAC_KEYS"]
 
@@ -134,10 +135,10 @@ class MOPOTrainer:
                 self._bar.update(1)
         epoch = len(self.history) + 1
         row = {"epoch": epoch, **losses, "model_transitions": len(self.model_rb), "wall_time_s": None,
-               "eval_score": None, "eval_score_std": None}
+               "eval_score": None, "eval_score_std": None, "eval_length": None}
         if epoch % cfg.eval_every == 0 or epoch == cfg.epochs:
             ev = self.evaluate(self.policy)
-            row.update(eval_score=ev["score_mean"], eval_score_std=ev["score_std"])
+            row.update(eval_score=ev["score_mean"], eval_score_std=ev["score_std"], eval_length=mean_length(ev))
         self._elapsed += time.perf_counter() - t0
         row["wall_time_s"] = self._elapsed
         self.history.append(row)
