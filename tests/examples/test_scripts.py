@@ -84,6 +84,13 @@ def test_bies_end_to_end_outputs(root, tmp_path):
     rows = list(csv.DictReader(lines))  # the real episode length beside each real-env score (iterations 2, 4)
     assert [bool(r["eval_length"]) for r in rows] == [bool(r["eval_score"]) for r in rows] == [False, True] * 2
     assert 1 <= summary["final_length"] == float(rows[-1]["eval_length"]) <= 1000
+    # examples/evaluate.py rebuilds the final policy from the run directory: the run's last evaluation, exactly
+    again = json.loads(_run([str(REPO / "examples" / "evaluate.py"), str(run_dir)], root, tmp_path).stdout)
+    assert again["score_mean"] == summary["final_score"] and again["length_mean"] == summary["final_length"]
+    assert again["iteration"] == 4 and len(again["lengths"]) == len(again["scores"]) == 2
+    other = json.loads(_run([str(REPO / "examples" / "evaluate.py"), str(run_dir), "--episodes", "3", "--seed", "7"],
+                            root, tmp_path).stdout)
+    assert len(other["lengths"]) == 3 and other["eval_seed"] == 7
     assert (run_dir / "checkpoint.pt").is_file() and (run_dir / ".hydra" / "config.yaml").is_file()
     for png in ("learning_curves.png", "population_cloud.png"):
         assert (run_dir / "plots" / png).read_bytes()[:4] == b"\x89PNG"
@@ -152,6 +159,9 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
         if algo == "bc":
             assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
             assert 1 <= summary["final_length"] <= 1000  # the BC policy's own evaluation
+            proc = subprocess.run([sys.executable, str(REPO / "examples" / "evaluate.py"), str(run_dir)],
+                                  capture_output=True, text=True, timeout=120)
+            assert proc.returncode != 0 and "algo=bc run has none" in proc.stderr  # no θ saved: one line, not a trace
         else:
             assert summary["iterations"] == 2 and (run_dir / "plots" / "population_cloud.png").is_file()
 

@@ -1,0 +1,75 @@
+"""A finished run's policy in the real environment again: score, return and episode length per episode.
+
+    python examples/evaluate.py outputs/hopper-medium/bies/seed0                # the run's own 10 evaluation episodes
+    python examples/evaluate.py outputs/hopper-medium/bies/seed0 --episodes 50 --seed 5000   # other start states
+
+The policy is rebuilt from the run's resolved config (``RUN_DIR/.hydra/config.yaml``: the dataset
+whose state statistics normalise it, the architecture) and θ is read from ``RUN_DIR/checkpoint.pt``
+(``weights_only``): the search's current θ, the final one for a finished run. With the default
+episodes and seed, the evaluation is exactly the run's last one, so the score reproduces
+``summary.json``'s ``final_score``; the per-episode lengths say what a score alone cannot (on
+hopper, 1000 steps and a return near 1000 is a policy that stays up without moving). Prints one
+JSON object and writes nothing, so it is safe on an archived or running run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from omegaconf import OmegaConf  # noqa: E402
+
+from torchrl_bies.builders import make_offline_data, make_policy  # noqa: E402
+from torchrl_bies.checkpoint import CheckpointError, load_checkpoint  # noqa: E402
+from torchrl_bies.evaluation.real_env import evaluate_policy  # noqa: E402
+from torchrl_bies.runtime import configure_threads  # noqa: E402
+from torchrl_bies.seeding import run_seeds  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run_dir", type=Path, help="a run directory of examples/bies.py")
+    parser.add_argument("--episodes", type=int, default=None, help="default: the run's algo.eval.episodes")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="episode i is reset with seed + i (default: the run's evaluation seed)")
+    args = parser.parse_args()
+    config, checkpoint = args.run_dir / ".hydra" / "config.yaml", args.run_dir / "checkpoint.pt"
+    if not config.is_file():
+        raise SystemExit(f"error: {config} not found: give the directory of a run of examples/bies.py")
+    if not checkpoint.is_file():
+        raise SystemExit(f"error: {checkpoint} not found: a run writes it at its first iteration (an algo=bc run "
+                         "has none: its policy is the BC start, whose score is summary.json's initial_score)")
+    if args.episodes is not None and args.episodes < 1:
+        raise SystemExit(f"error: --episodes must be ≥ 1, got {args.episodes}")
+    cfg = OmegaConf.load(config)
+    try:
+        state = load_checkpoint(checkpoint, fix="rerun the run's command to remake it")
+    except CheckpointError as err:
+        raise SystemExit(f"error: {err}") from None
+    theta = state.get("searcher", {}).get("theta")
+    if theta is None:
+        raise SystemExit(f"error: {checkpoint} holds no θ (algo={cfg.algo.name}: a multi-objective searcher deploys "
+                         "a point of its front, not a θ it keeps)")
+    configure_threads(cfg.get("threads", "auto"))
+
+    data = make_offline_data(cfg.env.name, cfg.data, progress=False)
+    policy = make_policy(cfg.algo.policy, data)
+    policy.load_flat_parameters(theta.to(policy.flat_parameters()))
+    seed = run_seeds(cfg.seed).eval if args.seed is None else args.seed
+    out = evaluate_policy(cfg.env.name, policy, episodes=args.episodes or cfg.algo.eval.episodes, seed=seed,
+                          ref_scores=data.stats.ref_scores)
+    lengths = out["length"]
+    print(json.dumps({"run": str(args.run_dir), "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name,
+                      "seed": cfg.seed, "iteration": state["searcher"].get("iteration"), "eval_seed": seed,
+                      "score_mean": out["score_mean"], "score_std": out["score_std"],
+                      "return_mean": sum(out["returns"]) / len(out["returns"]),
+                      "length_mean": sum(lengths) / len(lengths), "length_min": min(lengths),
+                      "length_max": max(lengths), "scores": out["scores"], "lengths": lengths}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
