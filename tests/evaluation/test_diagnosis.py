@@ -14,9 +14,10 @@ def _rows(alphas, cosines, evaluations):
     return rows
 
 
-def _run(algo, seed, final, best, start, rows, env="hopper", level="medium-replay"):
-    return {"env": env, "level": level, "algo": algo, "seed": seed, "final_score": final, "best_score": best,
-            "initial_score": start, "metrics": rows}
+def _run(algo, seed, final, best, start, rows, env="hopper", level="medium-replay", length=None):
+    run = {"env": env, "level": level, "algo": algo, "seed": seed, "final_score": final, "best_score": best,
+           "initial_score": start, "metrics": rows}
+    return run if length is None else {**run, "final_length": length}  # archived runs before it have no key
 
 
 def test_the_model_gap_is_the_last_evaluation_s_and_nonfinite_values_are_ignored():
@@ -31,12 +32,12 @@ def test_es_wp_has_no_alpha_or_cosine_and_a_run_without_evaluations_no_gap():
     es = run_diagnosis(_run("es_wp", 0, 50.0, 50.0, 9.0, _rows([1.0, 1.0], [None, None], {2: (60, 50)})))
     assert es["cos"] is None and es["alpha"] is None and es["model_gap"] == 10.0  # α = 1 is not MGDA's
     bc = run_diagnosis({"algo": "bc", "final_score": 9.0, "best_score": 9.0, "initial_score": 9.0, "metrics": []})
-    assert bc == {"gain": 0.0, "drop": 0.0, "cos": None, "alpha": None, "model_gap": None}
+    assert bc == {"gain": 0.0, "drop": 0.0, "cos": None, "alpha": None, "model_gap": None, "length": None}
 
 
 def test_the_table_averages_over_seeds_shows_ranges_where_one_seed_can_dominate_and_lists_only_tasks_with_runs():
-    runs = [_run("bies", s, f, f + d, 9.0, _rows([0.5], [c], {1: (f + g, f)}))
-            for s, f, d, c, g in ((0, 36.3, 0.0, -0.6, 1.0), (1, 73.4, 0.8, -0.5, -3.0))]
+    runs = [_run("bies", s, f, f + d, 9.0, _rows([0.5], [c], {1: (f + g, f)}), length=n)
+            for s, f, d, c, g, n in ((0, 36.3, 0.0, -0.6, 1.0, 146.0), (1, 73.4, 0.8, -0.5, -3.0, 1000.0))]
     runs.append(_run("es_wp", 0, 40.0, 90.9, 9.0, _rows([1.0], [None], {1: (94.8, 40.0)})))
     runs.append(_run("bies_ars_alive_sgd", 0, 91.8, 91.8, 43.6, _rows([0.5], [-0.1], {}), level="medium"))
     runs.append(_run("bies_ars_alive_sgd", 1, 80.0, 80.0, 43.6, _rows([0.5], [-0.1], {1: (80.0, 80.0)}),
@@ -46,8 +47,8 @@ def test_the_table_averages_over_seeds_shows_ranges_where_one_seed_can_dominate_
     # seed 0 from the α study's run of the same configuration; seed 1 from bies's own run, not the study's;
     # only seed 1 has an evaluation with a model score, so the gap is over 1 of the 2 seeds
     assert lines[2] == ("| hopper-medium | bies | 2 | 88.4 | +46.6 | 0.0 [0.0, 0.0] | -0.20 | 0.50 | "
-                        "0.0 (1/2) |")
+                        "0.0 (1/2) | – |")
     assert lines[3] == ("| hopper-medium-replay | bies | 2 | 54.9 | +45.9 | 0.4 [0.0, 0.8] | -0.55 | 0.50 | "
-                        "-1.0 [-3.0, +1.0] |")
-    assert lines[4] == "| hopper-medium-replay | es_wp | 1 | 40.0 | +31.0 | 50.9 | – | – | +54.8 |"
+                        "-1.0 [-3.0, +1.0] | 573 [146, 1000] |")  # one seed falls, one stays up: the range says so
+    assert lines[4] == "| hopper-medium-replay | es_wp | 1 | 40.0 | +31.0 | 50.9 | – | – | +54.8 | – |"
     assert len(lines) == 5
