@@ -129,7 +129,7 @@ def main(cfg: DictConfig) -> dict:
         "dataset_score": float(data.stats.normalized_score(data.stats.episode_returns.mean())), "initial_score": start["score_mean"],
         "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,
         "final_score": evals[-1][0], "final_score_std": evals[-1][1], "best_score": max(e[0] for e in evals),
-        # the final θ's mean real episode length (1000 for hopper: it never fell)
+        # the final θ's mean real episode length (1000 on hopper/walker2d: it never fell; halfcheetah: always)
         "final_length": next((h.get("eval_length") for h in reversed(history) if h["eval_score"] is not None),
                              mean_length(start)),
         "model_return": last["model_return"], "model_score": last["model_score"],

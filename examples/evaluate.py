@@ -4,12 +4,16 @@
     python examples/evaluate.py outputs/hopper-medium/bies/seed0 --episodes 50 --seed 5000   # other start states
 
 The policy is rebuilt from the run's resolved config (``RUN_DIR/.hydra/config.yaml``: the dataset
-whose state statistics normalise it, the architecture) and θ is read from ``RUN_DIR/checkpoint.pt``
-(``weights_only``): the search's current θ, the final one for a finished run. With the default
-episodes and seed, the evaluation is exactly the run's last one, so the score reproduces
+whose state statistics normalise it, the architecture) and its searcher's state from
+``RUN_DIR/checkpoint.pt`` (``weights_only``): θ is the search's current one, the final one for a
+finished run (COMO-CMA-ES: the point of its front it deploys). With the default episodes and seed,
+on the run's device, the evaluation is exactly the run's last one, so the score reproduces
 ``summary.json``'s ``final_score``; the per-episode lengths say what a score alone cannot (on
-hopper, 1000 steps and a return near 1000 is a policy that stays up without moving). Prints one
-JSON object and writes nothing, so it is safe on an archived or running run.
+hopper, 1000 steps and a return near 1000 is a policy that stands without moving; halfcheetah's
+episodes always last 1000). Prints one JSON object and writes nothing to the run directory, so it
+is safe on a running run; a dataset missing from the cache is generated first, as the run did.
+It needs a run directory of ``examples/bies.py`` (an ``outputs/`` or sweep run): the archive in
+``docs/results_runs`` keeps no checkpoint.
 """
 from __future__ import annotations
 
@@ -22,6 +26,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from omegaconf import OmegaConf  # noqa: E402
+
+import torch  # noqa: E402
 
 from torchrl_bies.builders import make_offline_data, make_policy  # noqa: E402
 from torchrl_bies.checkpoint import CheckpointError, load_checkpoint  # noqa: E402
@@ -36,6 +42,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=None, help="default: the run's algo.eval.episodes")
     parser.add_argument("--seed", type=int, default=None,
                         help="episode i is reset with seed + i (default: the run's evaluation seed)")
+    parser.add_argument("--device", default=None, help="the policy's device (default: the run's)")
     args = parser.parse_args()
     config, checkpoint = args.run_dir / ".hydra" / "config.yaml", args.run_dir / "checkpoint.pt"
     if not config.is_file():
@@ -46,18 +53,25 @@ def main() -> None:
     if args.episodes is not None and args.episodes < 1:
         raise SystemExit(f"error: --episodes must be ≥ 1, got {args.episodes}")
     cfg = OmegaConf.load(config)
+    if "algo" not in cfg:
+        raise SystemExit(f"error: {args.run_dir} is not a run of examples/bies.py (no algo in its config; a MOPO "
+                         "run deploys a SAC actor, not a θ)")
+    device = args.device or cfg.get("device", "cpu")
+    if str(device).startswith("cuda") and not torch.cuda.is_available():
+        raise SystemExit(f"error: the run used device={device}, which this machine lacks: pass --device cpu "
+                         "(the score may then differ from the run's in the last digits)")
     try:
         state = load_checkpoint(checkpoint, fix="rerun the run's command to remake it")
     except CheckpointError as err:
         raise SystemExit(f"error: {err}") from None
-    theta = state.get("searcher", {}).get("theta")
+    theta = state.get("theta", state.get("searcher", {}).get("theta"))  # BiES checkpoints from before "theta"
     if theta is None:
-        raise SystemExit(f"error: {checkpoint} holds no θ (algo={cfg.algo.name}: a multi-objective searcher deploys "
-                         "a point of its front, not a θ it keeps)")
+        raise SystemExit(f"error: {checkpoint} predates the deployed θ in checkpoints (algo={cfg.algo.name} keeps "
+                         "only a replay of its search): rerun the run with resume=false to evaluate it")
     configure_threads(cfg.get("threads", "auto"))
 
-    data = make_offline_data(cfg.env.name, cfg.data, progress=False)
-    policy = make_policy(cfg.algo.policy, data)
+    data = make_offline_data(cfg.env.name, cfg.data, progress=True)
+    policy = make_policy(cfg.algo.policy, data).to(device)
     policy.load_flat_parameters(theta.to(policy.flat_parameters()))
     seed = run_seeds(cfg.seed).eval if args.seed is None else args.seed
     out = evaluate_policy(cfg.env.name, policy, episodes=args.episodes or cfg.algo.eval.episodes, seed=seed,

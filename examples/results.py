@@ -74,9 +74,10 @@ def main() -> None:
         tables += ("\n\n### Diagnostics per task\n\nThe facts the claims text explains its verdicts with, mean over "
                    "seeds (`torchrl_bies.evaluation.diagnosis`): the gain over the run's start (BC for the methods "
                    "that start from it), best − final score (a late loss), the median over iterations of the cosine "
-                   "between BiES's two ES gradients and of its MGDA weight α, and the model score minus the real "
-                   "score of the final θ (> 0: the S-MDP promises more than θ delivers), and the final θ's mean real episode "
-                   "length (1000: it never fell; – for runs from before it was logged).\n\n" + diagnosis_table(runs))
+                   "between BiES's two ES gradients and of its MGDA weight α, the model score minus the real "
+                   "score of the final θ (> 0: the S-MDP promises more than θ delivers), and the final θ's mean "
+                   "real episode length (on hopper and walker2d 1000 means it never fell; halfcheetah's episodes "
+                   "always last 1000; – for runs from before it was logged).\n\n" + diagnosis_table(runs))
         out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
                                           + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:

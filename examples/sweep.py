@@ -73,7 +73,8 @@ def split_task(task: str) -> tuple[str, str]:
 def timed_products(sweep: Path, archive: Path | None, smdp_reports: Path | None) -> list[tuple[tuple, float]]:
     """``(key, seconds)`` of every finished S-MDP and run in the sweep directory, ``--archive`` and
     ``--smdp-reports``, keyed as :func:`job_key` (each (task, method, seed) once): the S-MDP's training
-    time, a run's stage times but its S-MDP's (the sweep trains it as a job of its own)."""
+    time, a run's data, BC and search time (not its S-MDP's, which the sweep trains as a job of its own),
+    all summed over the pieces of a resumed job."""
     found = {}
     sources = [(path, path.parent.parent.name, "S-MDP", path.parent.name)
                for path in sweep.glob("smdp/*/seed*/smdp_report.json")]
@@ -84,29 +85,36 @@ def timed_products(sweep: Path, archive: Path | None, smdp_reports: Path | None)
         if root is not None:
             sources += [(path, path.parent.parent.parent.name, path.parent.parent.name, path.parent.name)
                         for path in root.glob("*/*/seed*/summary.json")]
-    alias = {name: method for method, names in SAME_AS.items() for name in names}
     for path, task, method, seed in sources:
         env, _, level = task.partition("-")
         if env not in ENVS or level not in LEVELS:
             continue
-        method = alias.get(method, method)
         try:
             product = json.loads(path.read_text())
         except (OSError, ValueError):  # being written, or not ours: it does not time anything
             continue
+        if not isinstance(product, dict):
+            continue
         if method == "S-MDP":
-            seconds = product.get("train_wall_s")
-        else:
-            seconds = sum(v for k, v in (product.get("times") or {}).items() if k != "smdp_s")
-        if seconds:
-            found.setdefault((task, method, seed), (job_key(method, env, level), float(seconds)))
+            seconds = product.get("train_wall_s")  # summed over resumes by the trainer
+        else:  # times["es_s"] is the last piece's only; es_wall_time_s is the search's over every piece
+            times = product.get("times") or {}
+            search = product.get("es_wall_time_s")
+            stages = [times.get("data_s"), times.get("bc_s"), times.get("es_s") if search is None else search]
+            seconds = sum(v for v in stages if isinstance(v, (int, float)))
+        if isinstance(seconds, (int, float)) and seconds > 0:
+            key = job_key(method, env, level)
+            found.setdefault((key, seed), (key, float(seconds)))  # a run and its alias's: one
     return list(found.values())
 
 
 def job_key(method: str, env: str, level: str) -> tuple:
     """How :func:`torchrl_bies.sweep.time_left` matches a job to the finished ones: an S-MDP by its level
-    (the dataset's size sets its budget) then env, a run by its method, env, level."""
-    return ("S-MDP", level, env) if method == "S-MDP" else ("runs", method, env, level)
+    (the dataset's size sets its budget) then env, a run by its method (a name of the same configuration,
+    :data:`~torchrl_bies.evaluation.paper.SAME_AS`, as the method), env, level."""
+    if method == "S-MDP":
+        return "S-MDP", level, env
+    return "runs", next((m for m, names in SAME_AS.items() if method in names), method), env, level
 
 
 def main() -> None:
@@ -126,7 +134,7 @@ def main() -> None:
                         help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
     parser.add_argument("--status", action="store_true",
                         help="print each job's state (finished / archived / unfinished: its log's last line / "
-                             "pending) and exit")
+                             "pending) and the time left, and exit")
     args = parser.parse_args(argv)
     if args.preset is None and (args.tasks is None or args.methods is None):
         parser.error("give --preset, or both --tasks and --methods")
@@ -176,7 +184,7 @@ def main() -> None:
             keys[jobs[-1].done] = job_key(algo, env, level)
     # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
     # whose runs are all archived or finished: the archive is the record (delete a run's folder there to rerun it)
-    def in_archive(job):  # its copy_of, or the same under a name of exactly its configuration (results.SAME_AS)
+    def in_archive(job):  # its copy_of, or the same under a name of exactly its configuration (paper.SAME_AS)
         copy = copy_of(job)
         algo = copy.parent.name
         return any((copy.parent.parent / name / copy.name / "summary.json").is_file()

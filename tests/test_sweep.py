@@ -150,17 +150,21 @@ def test_each_job_gets_the_threads_it_is_given(tmp_path):
 
 
 def test_time_left_goes_by_the_most_similar_finished_jobs():
-    """The longest shared key prefix decides (task, then env, then method, then kind); the median, not the mean,
-    of the matches; the slots divide the sum; a kind nothing finished of cannot be estimated."""
-    timed = [(("runs", "bies", "hopper", "medium"), 100.0), (("runs", "bies", "hopper", "medium"), 110.0),
-             (("runs", "bies", "hopper", "medium"), 900.0), (("runs", "bies", "walker2d", "medium"), 500.0),
-             (("runs", "bc", "hopper", "medium"), 20.0), (("S-MDP", "medium", "hopper"), 4000.0)]
-    assert time_left([("runs", "bies", "hopper", "medium")], timed, n_jobs=1) == 110.0  # median of its task
-    assert time_left([("runs", "bies", "hopper", "random")], timed, n_jobs=1) == 110.0  # its env's
-    assert time_left([("runs", "bies", "halfcheetah", "medium")], timed, n_jobs=1) == 305.0  # its method's
-    assert time_left([("runs", "es_wp", "hopper", "medium")], timed, n_jobs=1) == 110.0  # every run's
+    """The longest shared key prefix decides (task, then env, then method, then kind), each level giving another
+    median here; the median, not the mean, of the matches; the slots divide the sum, but one job does not split;
+    a kind nothing finished of cannot be estimated."""
+    timed = [(("runs", "bies", "hopper", "medium"), 100.0), (("runs", "bies", "hopper", "medium"), 120.0),
+             (("runs", "bies", "hopper", "medium"), 900.0), (("runs", "bies", "hopper", "random"), 700.0),
+             (("runs", "bies", "walker2d", "medium"), 500.0), (("runs", "bc", "hopper", "medium"), 20.0),
+             (("S-MDP", "medium", "hopper"), 4000.0)]
+    assert time_left([("runs", "bies", "hopper", "medium")], timed, n_jobs=1) == 120.0  # its task's (mean: 373)
+    assert time_left([("runs", "bies", "hopper", "expert")], timed, n_jobs=1) == 410.0  # its env's: 100 120 700 900
+    assert time_left([("runs", "bies", "halfcheetah", "medium")], timed, n_jobs=1) == 500.0  # its method's
+    assert time_left([("runs", "es_wp", "hopper", "medium")], timed, n_jobs=1) == 310.0  # every run's
     assert time_left([("S-MDP", "mixed", "walker2d")] * 3 + [("runs", "bc", "hopper", "medium")], timed,
                      n_jobs=2) == (3 * 4000.0 + 20.0) / 2
+    assert time_left([("S-MDP", "mixed", "walker2d"), ("runs", "bc", "hopper", "medium")], timed,
+                     n_jobs=4) == 4000.0  # the S-MDP alone takes longer than the work spread over 4 slots
     assert time_left([], timed, n_jobs=2) == 0.0
     assert time_left([("S-MDP", "medium", "hopper")], [(("runs", "bc"), 20.0)], n_jobs=1) is None
     with pytest.raises(ValueError, match="n_jobs"):

@@ -122,10 +122,19 @@ def atomic_copy(src: str | os.PathLike, dst: str | os.PathLike) -> Path:
 
 
 def write_csv(rows: list[dict], path: str | os.PathLike, fieldnames: list[str] | None = None) -> None:
-    """``rows`` as CSV with a header (``fieldnames``: the columns, default the first row's keys; keys not in
-    them are left out), written atomically."""
+    """``rows`` as CSV with a header, written atomically. ``fieldnames``: the columns (keys not in them are
+    left out); default every key of the rows, in the order they first appear, so a column that only later
+    rows have (a resumed run whose first rows were written before the column existed) is kept.
+
+    >>> import tempfile
+    >>> path = Path(tempfile.mkdtemp()) / "m.csv"
+    >>> write_csv([{"epoch": 1}, {"epoch": 2, "eval_length": 1000.0}], path)
+    >>> path.read_text().splitlines()
+    ['epoch,eval_length', '1,', '2,1000.0']
+    """
     buf = io.StringIO(newline="")
-    writer = csv.DictWriter(buf, fieldnames=fieldnames or list(rows[0]), extrasaction="ignore")
+    writer = csv.DictWriter(buf, fieldnames=fieldnames or list(dict.fromkeys(k for row in rows for k in row)),
+                            extrasaction="ignore")
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_text(buf.getvalue(), path)

@@ -201,16 +201,20 @@ def time_left(left: Sequence[Sequence[str]], timed: Iterable[tuple[Sequence[str]
     "random")``. A job left takes the median duration of the ``timed`` (finished) jobs that share
     the longest prefix of its key, at least its first element (its kind), so a run is timed by
     the same method on the same task if one finished, else on the same env, else by the method,
-    else by every run. The estimate is the sum over the jobs left divided by ``n_jobs``: the
-    slots kept busy, ignoring the time a run waits for its S-MDP (a lower bound when the queue
-    stalls). ``None`` if a job left has no finished job of its kind to go by.
+    else by every run. The estimate is the sum over the jobs left divided by ``n_jobs`` (the
+    slots kept busy), or the longest job left if that is longer (one job does not split over
+    slots). It ignores the time a run waits for its S-MDP (an S-MDP and its runs form a chain),
+    so it is a lower bound when the queue stalls. ``None`` if a job left has no finished job of
+    its kind to go by.
 
     Example:
         >>> timed = [(("S-MDP", "medium"), 4000.0), (("S-MDP", "medium"), 5000.0),
         ...          (("runs", "bies", "hopper"), 100.0), (("runs", "bies", "walker2d"), 300.0)]
-        >>> time_left([("S-MDP", "mixed"), ("runs", "bies", "hopper"), ("runs", "bies", "halfcheetah")],
-        ...           timed, n_jobs=2)  # (4500 + 100 + 200) / 2
-        2400.0
+        >>> time_left([("S-MDP", "mixed")] * 2 + [("runs", "bies", "hopper"), ("runs", "bies", "halfcheetah")],
+        ...           timed, n_jobs=2)  # (2 × 4500 + 100 + 200) / 2
+        4650.0
+        >>> time_left([("S-MDP", "mixed")], timed, n_jobs=2)  # one job: its own time, not half of it
+        4500.0
         >>> time_left([("S-MDP", "mixed")], [], n_jobs=2) is None
         True
     """
@@ -220,11 +224,11 @@ def time_left(left: Sequence[Sequence[str]], timed: Iterable[tuple[Sequence[str]
     for key, seconds in timed:
         for depth in range(1, len(key) + 1):
             by_prefix.setdefault(tuple(key[:depth]), []).append(float(seconds))
-    total = 0.0
+    each = []
     for key in left:
         match = next((by_prefix[tuple(key[:depth])] for depth in range(len(key), 0, -1)
                       if tuple(key[:depth]) in by_prefix), None)
         if match is None:
             return None
-        total += statistics.median(match)
-    return total / n_jobs
+        each.append(statistics.median(match))
+    return max(sum(each) / n_jobs, max(each, default=0.0))

@@ -164,6 +164,9 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
             assert proc.returncode != 0 and "algo=bc run has none" in proc.stderr  # no θ saved: one line, not a trace
         else:
             assert summary["iterations"] == 2 and (run_dir / "plots" / "population_cloud.png").is_file()
+            # its deployed θ (the knee of its front) is rebuilt by replaying the checkpoint's ask/tells
+            again = json.loads(_run([str(REPO / "examples" / "evaluate.py"), str(run_dir)], root, tmp_path).stdout)
+            assert again["score_mean"] == summary["final_score"] and again["iteration"] == 2
 
 
 @pytest.mark.parametrize("logger", ["tensorboard", "wandb"])
@@ -385,11 +388,13 @@ def test_sweep_skips_what_the_archive_or_the_sweep_directory_already_holds(tmp_p
     with its configuration (``bies_ars_alive_sgd`` for ``bies``) is not rerun; an S-MDP is needed while one of
     its runs is pending, and not when its runs are all finished, even with its own product gone."""
     sweep, archive, reports = tmp_path / "sweep", tmp_path / "archive", tmp_path / "smdp"
-    times = {"hopper-random/bc/seed0": {"smdp_s": 3600.0, "bc_s": 20.0, "es_s": 0.0},  # its S-MDP's time is not its own
-             "hopper-random/bies_ars_alive_sgd/seed1": {"smdp_s": 0.1, "bc_s": 20.0, "es_s": 980.0}}
-    for run, stages in times.items():
+    summaries = {"hopper-random/bc/seed0": {"times": {"smdp_s": 3600.0, "bc_s": 20.0, "es_s": 0.0}},  # S-MDP: not its
+                 # resumed: times["es_s"] is the last piece's (80 s), es_wall_time_s the whole search's
+                 "hopper-random/bies_ars_alive_sgd/seed1": {"times": {"smdp_s": 0.1, "bc_s": 20.0, "es_s": 80.0},
+                                                            "es_wall_time_s": 980.0}}
+    for run, summary in summaries.items():
         (archive / run).mkdir(parents=True)
-        (archive / run / "summary.json").write_text(json.dumps({"times": stages}))
+        (archive / run / "summary.json").write_text(json.dumps(summary))
     reports.mkdir()
     (reports / "hopper-medium-seed0.json").write_text(json.dumps({"train_wall_s": 3600.0}))
     base = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--dir", str(sweep)]

@@ -11,7 +11,8 @@ from the archived runs, so the text can cite a generated table instead of number
 - **M − E**: model score − real score of the final θ (its last evaluation): > 0, the S-MDP promises more
   than the policy delivers (exploitation); < 0, it under-predicts;
 - **length**: the final θ's mean real episode length (``summary.json``'s ``final_length``; runs from
-  before it was logged have none): with the score it tells a policy that falls, stands or moves.
+  before it was logged have none): with the score it tells a policy that falls, stands or moves (on
+  hopper and walker2d; halfcheetah's episodes never end early).
 
 Example:
     >>> rows = [{"iteration": "1", "alpha": "0.4", "grad_cos": "-0.5", "model_score": "", "eval_score": ""},

@@ -93,7 +93,10 @@ class ESLoop:
 
     # -- checkpointing -----------------------------------------------------------------------------
     def state_dict(self) -> dict:
-        return {"searcher": self.searcher.state_dict(), "problem": self.problem.state_dict(),
+        # "theta": the deployed θ itself, so the policy can be rebuilt without the searcher (COMO-CMA-ES's state
+        # is a replay of its ask/tells from θ₀, which the checkpoint does not keep); resuming does not read it
+        return {"theta": self.searcher.theta.detach().cpu(), "searcher": self.searcher.state_dict(),
+                "problem": self.problem.state_dict(),
                 "history": self.history, "clouds": self.clouds, "initial_eval": self.initial_eval,
                 "elapsed": self.elapsed, "config_key": self.config_key, "extra": self.extra}
 
