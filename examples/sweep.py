@@ -209,10 +209,18 @@ def main() -> None:
               "timed as the median of the finished ones most like it, a job in flight counted whole)"
               if seconds is not None else "no finished job of each kind to estimate the time from"), flush=True)
     if args.status:
+        per_task = {}
         for job, state in queue_status(jobs):
             if job.done in archived:
                 state = "archived" if job.kind == "runs" else "not needed: its runs are done or archived"
-            print(f"{job.kind:>5}  {job.done.parent.relative_to(sweep)}  {state}")
+            where = job.done.parent.relative_to(sweep)
+            print(f"{job.kind:>5}  {where}  {state}")
+            if job.kind == "runs":  # the table cells: done (finished or archived) / in the making / not started
+                counts = per_task.setdefault(where.parts[1], {"done": 0, "unfinished": 0, "pending": 0})
+                counts["done" if state in ("finished", "archived") else state.split(":")[0]] += 1
+        print("[sweep] runs per task: " + "; ".join(
+            f"{task} {c['done']}/{sum(c.values())} done" + (f", {c['unfinished']} unfinished" if c["unfinished"] else "")
+            for task, c in per_task.items()))
         return
 
     # Run them: a finished S-MDP's runs go before the next S-MDP; each product is copied out as it appears

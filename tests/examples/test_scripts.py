@@ -404,6 +404,7 @@ def test_sweep_skips_what_the_archive_or_the_sweep_directory_already_holds(tmp_p
     assert status.returncode == 0, status.stderr[-2000:]
     # left: 2 S-MDPs at hopper-medium's 3600 s, bies seed 0 at its alias's 1000 s, bc seed 1 at bc seed 0's 20 s
     assert "[sweep] left: 2 S-MDP, 2 runs: about 2.3 h at 1 side by side" in status.stdout, status.stdout
+    assert "[sweep] runs per task: hopper-random 2/4 done" in status.stdout  # the two archived cells
     states = dict(line.split()[1:3] for line in status.stdout.splitlines() if not line.startswith("[sweep]"))
     assert states == {"smdp/hopper-random/seed0": "pending",  # its bies run is pending
                       "runs/hopper-random/bc/seed0": "archived", "runs/hopper-random/bies/seed0": "pending",
