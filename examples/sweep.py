@@ -14,9 +14,9 @@ The sweep directory is fixed (``sweeps/<preset>`` or ``--dir``), so running the 
 kill skips the finished jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the
 unfinished ones from their checkpoints; ``--status`` prints what is finished, unfinished and pending,
 and runs nothing. Both say how long what is left takes, each job timed by the finished ones most
-like it (:func:`torchrl_bies.sweep.time_left`; the sweep's, ``--archive``'s, ``--smdp-reports``'). ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and
-each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR``
-each finished run's summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>``
+like it (:func:`torchrl_bies.sweep.time_left`; the sweep's, ``--archive``'s, ``--smdp-reports``').
+``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and each logs a line per
+S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR`` each finished run's summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>``
 (the layout of ``docs/results_runs``) the moment it finishes, so that they can be committed one by
 one while the sweep goes on, and a run already there is not rerun (nor an S-MDP whose runs all are),
 so a fresh machine or sweep directory continues from the committed archive; ``--smdp-reports DIR``
@@ -205,9 +205,10 @@ def main() -> None:
         seconds = time_left([keys[job.done] for job in left], timed_products(sweep, args.archive, args.smdp_reports),
                             args.jobs)
         counts = ", ".join(f"{sum(job.kind == kind for job in left)} {kind}" for kind in ("S-MDP", "runs"))
-        print(f"[sweep] left: {counts}: " + (f"about {f'{seconds / 3600:.1f} h' if seconds >= 3600 else f'{seconds / 60:.0f} min'} at {args.jobs} side by side (each job "
-              "timed as the median of the finished ones most like it, a job in flight counted whole)"
-              if seconds is not None else "no finished job of each kind to estimate the time from"), flush=True)
+        took = None if seconds is None else f"{seconds / 3600:.1f} h" if seconds >= 3600 else f"{seconds / 60:.0f} min"
+        print(f"[sweep] left: {counts}: " + (f"about {took} at {args.jobs} side by side (each job timed as the median "
+              "of the finished ones most like it, a job in flight counted whole)" if took is not None else
+              "no finished job of each kind to estimate the time from"), flush=True)
     if args.status:
         per_task = {}
         for job, state in queue_status(jobs):
@@ -218,9 +219,8 @@ def main() -> None:
             if job.kind == "runs":  # the table cells: done (finished or archived) / in the making / not started
                 counts = per_task.setdefault(where.parts[1], {"done": 0, "unfinished": 0, "pending": 0})
                 counts["done" if state in ("finished", "archived") else state.split(":")[0]] += 1
-        print("[sweep] runs per task: " + "; ".join(
-            f"{task} {c['done']}/{sum(c.values())} done" + (f", {c['unfinished']} unfinished" if c["unfinished"] else "")
-            for task, c in per_task.items()))
+        print("[sweep] runs per task: " + "; ".join(f"{task} {c['done']}/{sum(c.values())} done" + (
+            f", {c['unfinished']} unfinished" if c["unfinished"] else "") for task, c in per_task.items()))
         return
 
     # Run them: a finished S-MDP's runs go before the next S-MDP; each product is copied out as it appears
