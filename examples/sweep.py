@@ -16,9 +16,9 @@ unfinished ones from their checkpoints; ``--status`` prints what is finished, un
 and runs nothing. Both say how long what is left takes, each job timed by the finished ones most
 like it (:func:`torchrl_bies.sweep.time_left`; the sweep's, ``--archive``'s, ``--smdp-reports``').
 ``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and each logs a line per
-S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR`` each finished run's summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>``
-(the layout of ``docs/results_runs``) the moment it finishes, so that they can be committed one by
-one while the sweep goes on, and a run already there is not rerun (nor an S-MDP whose runs all are),
+S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR`` each finished run's
+summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>`` (the layout of
+``docs/results_runs``) the moment it finishes, so that they can be committed one by one while the sweep goes on, and a run already there is not rerun (nor an S-MDP whose runs all are),
 so a fresh machine or sweep directory continues from the committed archive; ``--smdp-reports DIR``
 does the same for each trained S-MDP's model-quality report (``DIR/<task>-seed<k>.json``, the layout
 of ``docs/smdp``). Anything after ``--`` is passed to every job (e.g. ``-- model=tiny
