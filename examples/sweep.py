@@ -12,17 +12,18 @@ in that order whose S-MDP is trained starts (:mod:`torchrl_bies.sweep`), so a fi
 go before the next S-MDP and the tables fill (task, seed) by (task, seed), not after every S-MDP.
 The sweep directory is fixed (``sweeps/<preset>`` or ``--dir``), so running the same command after a
 kill skips the finished jobs (their ``summary.json`` / ``smdp_report.json`` exists) and resumes the
-unfinished ones from their checkpoints; ``--status`` prints what is finished, unfinished and pending,
-and runs nothing. Both say how long what is left takes, each job timed by the finished ones most
-like it (:func:`torchrl_bies.sweep.time_left`; the sweep's, ``--archive``'s, ``--smdp-reports``').
-``--jobs`` jobs run side by side, each with ``cpus // jobs`` torch threads, and each logs a line per
-S-MDP epoch or per ~5 % of its run to its ``job.log``. With ``--archive DIR`` each finished run's
-summary, metrics and curve are also copied to ``DIR/<task>/<method>/seed<k>`` (the layout of
-``docs/results_runs``) the moment it finishes, so that they can be committed one by one while the sweep goes on, and a run already there is not rerun (nor an S-MDP whose runs all are),
-so a fresh machine or sweep directory continues from the committed archive; ``--smdp-reports DIR``
-does the same for each trained S-MDP's model-quality report (``DIR/<task>-seed<k>.json``, the layout
-of ``docs/smdp``). Anything after ``--`` is passed to every job (e.g. ``-- model=tiny
-+experiment=quick``).
+unfinished ones from their checkpoints; ``--status`` prints what is finished, unfinished and
+pending, and runs nothing. A run and ``--status`` both say how long what is left takes, each job
+timed by the finished ones most like it (:func:`torchrl_bies.sweep.time_left`; the sweep's,
+``--archive``'s, ``--smdp-reports``'). ``--jobs`` jobs run side by side, each with ``cpus // jobs``
+torch threads, and each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With
+``--archive DIR`` each finished run's summary, metrics and curve are also copied to
+``DIR/<task>/<method>/seed<k>`` (the layout of ``docs/results_runs``) the moment it finishes, so
+that they can be committed one by one while the sweep goes on, and a run already there is not rerun
+(nor an S-MDP whose runs all are), so a fresh machine or sweep directory continues from the
+committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's model-quality
+report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after ``--`` is passed
+to every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
 
