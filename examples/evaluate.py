@@ -34,6 +34,7 @@ from torchrl_bies.checkpoint import CheckpointError, load_checkpoint  # noqa: E4
 from torchrl_bies.evaluation.real_env import evaluate_policy  # noqa: E402
 from torchrl_bies.runtime import configure_threads  # noqa: E402
 from torchrl_bies.seeding import run_seeds  # noqa: E402
+from torchrl_bies.trainers.loop import mean_length  # noqa: E402
 
 
 def main() -> None:
@@ -81,7 +82,7 @@ def main() -> None:
                       "seed": cfg.seed, "iteration": state["searcher"].get("iteration"), "eval_seed": seed,
                       "score_mean": out["score_mean"], "score_std": out["score_std"],
                       "return_mean": sum(out["returns"]) / len(out["returns"]),
-                      "length_mean": sum(lengths) / len(lengths), "length_min": min(lengths),
+                      "length_mean": mean_length(out), "length_min": min(lengths),
                       "length_max": max(lengths), "scores": out["scores"], "lengths": lengths}, indent=1))
 
 
