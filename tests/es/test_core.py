@@ -207,3 +207,18 @@ def test_a_step_that_makes_theta_non_finite_stops_the_run():
     x = es.ask()
     with pytest.raises(FloatingPointError, match="non-finite at iteration 1"):
         es.tell(-(x - 1e3).pow(2).sum(-1), None)
+
+
+@pytest.mark.parametrize("optimizer", ["sgd", "adam"])
+def test_step_norm_is_how_far_theta_moved(optimizer):
+    """``step_norm`` = ||θ_{t+1} − θ_t||: lr·||g|| for SGD; lr·√d for Adam's first step (m̂/√v̂ = ±1 per coordinate)."""
+    d, n = 30, 8
+    es = BiES(torch.zeros(d), BiESConfig(num_pairs=n, num_elites=4, sigma=0.1, lr=0.01, optimizer=optimizer,
+                                         grad_normalization="ars", seed=1))
+    before = es.theta.clone()
+    x = es.ask()
+    info = es.tell(-(x - 2).pow(2).sum(-1), -(x - torch.linspace(-1, 3, d)).pow(2).sum(-1))
+    moved = float((es.theta - before).norm())
+    assert info["step_norm"] == pytest.approx(moved, rel=1e-6) and moved > 0
+    expected = 0.01 * info["grad_norm"] if optimizer == "sgd" else 0.01 * d ** 0.5
+    assert info["step_norm"] == pytest.approx(expected, rel=1e-4)

@@ -4,13 +4,16 @@ import math
 from torchrl_bies.evaluation.diagnosis import diagnosis_table, run_diagnosis
 
 
-def _rows(alphas, cosines, evaluations):
-    """metrics.csv rows as collect_runs reads them (strings, empty where not logged); evaluations: {i: (M, E)}."""
+def _rows(alphas, cosines, evaluations, steps=None):
+    """metrics.csv rows as collect_runs reads them (strings, empty where not logged); evaluations: {i: (M, E)};
+    steps: the ``step_norm`` column (archived runs from before it have none)."""
     rows = []
     for i, (a, c) in enumerate(zip(alphas, cosines), start=1):
         m, e = evaluations.get(i, ("", ""))
         rows.append({"iteration": str(i), "alpha": "" if a is None else str(a),
                      "grad_cos": "" if c is None else str(c), "model_score": str(m), "eval_score": str(e)})
+        if steps is not None:
+            rows[-1]["step_norm"] = str(steps[i - 1])
     return rows
 
 
@@ -32,7 +35,15 @@ def test_es_wp_has_no_alpha_or_cosine_and_a_run_without_evaluations_no_gap():
     es = run_diagnosis(_run("es_wp", 0, 50.0, 50.0, 9.0, _rows([1.0, 1.0], [None, None], {2: (60, 50)})))
     assert es["cos"] is None and es["alpha"] is None and es["model_gap"] == 10.0  # α = 1 is not MGDA's
     bc = run_diagnosis({"algo": "bc", "final_score": 9.0, "best_score": 9.0, "initial_score": 9.0, "metrics": []})
-    assert bc == {"gain": 0.0, "drop": 0.0, "cos": None, "alpha": None, "model_gap": None, "length": None}
+    assert bc == {"gain": 0.0, "drop": 0.0, "cos": None, "alpha": None, "step": None, "model_gap": None,
+                  "length": None}
+
+
+def test_the_step_is_the_median_of_the_logged_step_norms_for_every_optimiser():
+    es = run_diagnosis(_run("es_wp", 0, 50.0, 50.0, 9.0, _rows([1.0] * 3, [None] * 3, {}, [0.3, 0.36, 9.0])))
+    assert es["step"] == 0.36  # the median: one huge step does not move it (the mean: 3.22)
+    old = run_diagnosis(_run("bies", 0, 50.0, 50.0, 9.0, _rows([0.5], [-0.5], {})))
+    assert old["step"] is None  # a run from before step_norm was logged
 
 
 def test_the_table_averages_over_seeds_shows_ranges_where_one_seed_can_dominate_and_lists_only_tasks_with_runs():
@@ -46,9 +57,9 @@ def test_the_table_averages_over_seeds_shows_ranges_where_one_seed_can_dominate_
     lines = diagnosis_table(runs).splitlines()
     # seed 0 from the α study's run of the same configuration; seed 1 from bies's own run, not the study's;
     # only seed 1 has an evaluation with a model score, so the gap is over 1 of the 2 seeds
-    assert lines[2] == ("| hopper-medium | bies | 2 | 88.4 | +46.6 | 0.0 [0.0, 0.0] | -0.20 | 0.50 | "
+    assert lines[2] == ("| hopper-medium | bies | 2 | 88.4 | +46.6 | 0.0 [0.0, 0.0] | -0.20 | 0.50 | – | "
                         "0.0 (1/2) | – |")
-    assert lines[3] == ("| hopper-medium-replay | bies | 2 | 54.9 | +45.9 | 0.4 [0.0, 0.8] | -0.55 | 0.50 | "
+    assert lines[3] == ("| hopper-medium-replay | bies | 2 | 54.9 | +45.9 | 0.4 [0.0, 0.8] | -0.55 | 0.50 | – | "
                         "-1.0 [-3.0, +1.0] | 573 [146, 1000] |")  # one seed falls, one stays up: the range says so
-    assert lines[4] == "| hopper-medium-replay | es_wp | 1 | 40.0 | +31.0 | 50.9 | – | – | +54.8 | – |"
+    assert lines[4] == "| hopper-medium-replay | es_wp | 1 | 40.0 | +31.0 | 50.9 | – | – | – | +54.8 | – |"
     assert len(lines) == 5

@@ -53,7 +53,7 @@ def test_table_from_known_runs(tmp_path):
     assert text.startswith("# Results") and "| medium | hopper | bies | 2 |" in text
     assert "![hopper-medium](results_curves/hopper-medium.png)" in text
     diagnostics = text[text.index("### Diagnostics per task"):]  # gains 30, 30; drops 20, 20; no α, cos or model
-    assert "| hopper-medium | bies | 2 | 55.0 | +30.0 | 20.0 [20.0, 20.0] | – | – | – | – |" in diagnostics
+    assert "| hopper-medium | bies | 2 | 55.0 | +30.0 | 20.0 [20.0, 20.0] | – | – | – | – | – |" in diagnostics
     assert (out.parent / "results.csv").is_file()
     assert (out.parent / "results_curves" / "hopper-medium.png").read_bytes()[:4] == b"\x89PNG"
 

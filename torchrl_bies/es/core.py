@@ -260,6 +260,7 @@ class BiES:
                         grad_cos=float(cos), elites_q=top_q.tolist(), diverged=max(diverged_r, diverged_q))
         if not torch.isfinite(g).all():
             raise FloatingPointError(f"non-finite search direction at iteration {self.iteration + 1}")
+        before = self.theta.clone()
         self.opt.zero_grad(set_to_none=True)
         self._theta.grad = -g  # ascent
         self.opt.step()
@@ -267,7 +268,8 @@ class BiES:
             raise FloatingPointError(f"θ became non-finite at iteration {self.iteration + 1}")
         self.iteration += 1
         self._eps = None
-        info.update(alpha=float(alpha), grad_norm=float(g.norm()))
+        # ||θ_{t+1} − θ_t||: what the optimiser made of g (SGD: lr·||g||; Adam: about lr·√d at first, whatever g's norm)
+        info.update(alpha=float(alpha), grad_norm=float(g.norm()), step_norm=float((self.theta - before).norm()))
         return info
 
     def state_dict(self) -> dict:

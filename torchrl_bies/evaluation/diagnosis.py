@@ -8,6 +8,10 @@ from the archived runs, so the text can cite a generated table instead of number
 - **cos**: the median over iterations of cos(g^r, g^q), the two objectives' ES gradients (BiES only): near
   −1 they point against each other and MGDA's common direction is short, near 0 it is not shortened;
 - **α**: the median MGDA weight on g^r (BiES only);
+- **step**: the median over iterations of ||θ_{t+1} − θ_t||, what the optimiser made of the search direction
+  (SGD: lr·||g||, short where MGDA's common direction is; Adam: about lr·√d per step whatever ||g||), so
+  methods with different optimisers can be compared by how far they move (runs from before it was logged
+  have none);
 - **M − E**: model score − real score of the final θ (its last evaluation): > 0, the S-MDP promises more
   than the policy delivers (exploitation); < 0, it under-predicts;
 - **length**: the final θ's mean real episode length (``summary.json``'s ``final_length``; runs from
@@ -15,13 +19,15 @@ from the archived runs, so the text can cite a generated table instead of number
   hopper and walker2d; halfcheetah's episodes never end early).
 
 Example:
-    >>> rows = [{"iteration": "1", "alpha": "0.4", "grad_cos": "-0.5", "model_score": "", "eval_score": ""},
-    ...         {"iteration": "2", "alpha": "0.5", "grad_cos": "-0.3", "model_score": "50", "eval_score": "45"}]
+    >>> rows = [{"iteration": "1", "alpha": "0.4", "grad_cos": "-0.5", "step_norm": "0.2", "model_score": "",
+    ...          "eval_score": ""},
+    ...         {"iteration": "2", "alpha": "0.5", "grad_cos": "-0.3", "step_norm": "0.1", "model_score": "50",
+    ...          "eval_score": "45"}]
     >>> run = {"env": "hopper", "level": "medium", "algo": "bies", "seed": 0, "final_score": 45.0,
     ...        "best_score": 47.0, "initial_score": 40.0, "metrics": rows}
     >>> d = run_diagnosis(run)
-    >>> d["gain"], d["drop"], round(d["cos"], 2), round(d["alpha"], 2), d["model_gap"], d["length"]
-    (5.0, 2.0, -0.4, 0.45, 5.0, None)
+    >>> d["gain"], d["drop"], round(d["cos"], 2), round(d["alpha"], 2), round(d["step"], 2), d["model_gap"]
+    (5.0, 2.0, -0.4, 0.45, 0.15, 5.0)
 """
 from __future__ import annotations
 
@@ -51,7 +57,8 @@ def _median(rows: list[dict], key: str) -> float | None:
 
 
 def run_diagnosis(run: dict) -> dict:
-    """One run's ``gain``, ``drop``, ``cos``, ``alpha``, ``model_gap`` and ``length`` (see the module docstring); a fact
+    """One run's ``gain``, ``drop``, ``cos``, ``alpha``, ``step``, ``model_gap`` and ``length`` (see the module
+    docstring); a fact
     the run does not log (no start score, no cosine) is ``None``, and so is α for the methods without an
     MGDA weight (ES w/p logs a constant 1)."""
     final, best, start = (_number(run.get(k)) for k in ("final_score", "best_score", "initial_score"))
@@ -64,13 +71,15 @@ def run_diagnosis(run: dict) -> dict:
         "drop": None if final is None or best is None else best - final,
         "cos": _median(rows, "grad_cos"),
         "alpha": None if run.get("algo") in WITHOUT_ALPHA else _median(rows, "alpha"),
+        "step": _median(rows, "step_norm"),
         "model_gap": None if last is None else _number(last["model_score"]) - _number(last["eval_score"]),
         "length": _number(run.get("final_length")),
     }
 
 
-#: how each fact is printed: scores to 0.1 (signed where the sign is the point), cosine and α to 0.01
-_FORMATS = {"gain": "{:+.1f}", "drop": "{:.1f}", "cos": "{:+.2f}", "alpha": "{:.2f}", "model_gap": "{:+.1f}",
+#: how each fact is printed: scores to 0.1 (signed where the sign is the point), cosine and α to 0.01, step to 0.001
+_FORMATS = {"gain": "{:+.1f}", "drop": "{:.1f}", "cos": "{:+.2f}", "alpha": "{:.2f}", "step": "{:.3f}",
+            "model_gap": "{:+.1f}",
             "length": "{:.0f}"}
 #: the facts one seed can dominate (a single late collapse): their cells also show the range over seeds
 _RANGED = ("drop", "model_gap", "length")
@@ -102,12 +111,13 @@ def diagnosis_table(runs: list[dict], tasks=None, methods=DIAGNOSED_METHODS) -> 
     >>> runs = [{"env": "halfcheetah", "level": "medium-replay", "algo": "bies", "seed": s, "final_score": 1.6,
     ...          "best_score": 2.0, "initial_score": 2.2, "metrics": rows} for s in (0, 1)]
     >>> print(diagnosis_table(runs).splitlines()[2])
-    | halfcheetah-medium-replay | bies | 2 | 1.6 | -0.6 | 0.4 [0.4, 0.4] | -0.80 | 0.50 | +1.0 [+1.0, +1.0] | – |
+    | halfcheetah-medium-replay | bies | 2 | 1.6 | -0.6 | 0.4 [0.4, 0.4] | -0.80 | 0.50 | – | +1.0 [+1.0, +1.0] | – |
     """
     if tasks is None:
         tasks = PAPER_TABLES["Table 4: BC initialisation, with vs without"][0]
     md = ["| task | method | seeds | final | gain over start | best − final | median cos(g^r, g^q) | median α | "
-          "M − E at the end | real episode length at the end |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+          "median ‖θ_{t+1} − θ_t‖ | M − E at the end | real episode length at the end |",
+          "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for env, level in tasks:
         for method in methods:
             by_seed = seed_runs(runs, env, level, method)
