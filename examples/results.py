@@ -16,7 +16,8 @@ import csv
 from pathlib import Path
 
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
-from torchrl_bies.evaluation.paper import PAPER_TABLES, claims_table, load_paper_numbers, paper_table
+from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_TABLES, claims_table, load_paper_numbers,
+                                           paper_table, verdicts_table)
 from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, plot_model_accuracy,
                                              plot_task_curves, results_table, safeguard_table)
 
@@ -78,6 +79,13 @@ def main() -> None:
                    "score of the final θ (> 0: the S-MDP promises more than θ delivers), and the final θ's mean "
                    "real episode length (on hopper and walker2d 1000 means it never fell; halfcheetah's episodes "
                    "always last 1000; – for runs from before it was logged).\n\n" + diagnosis_table(runs))
+        claim, methods = OPTIMISER_ABLATION["claim"], OPTIMISER_ABLATION["methods"]
+        if any(r["algo"] == claim[2] for r in runs):
+            tables += ("\n\n### Ablation: ES w/p with the default's optimiser\n\n`es_wp_sgd` is ES w/p's objective "
+                       "stepped like the default BiES (SGD, lr 0.01, σ_R-scaled gradients; `es_wp`: Adam on the raw "
+                       "gradient); protocol in the preamble. Final normalised score, mean ± std (seeds).\n\n"
+                       + paper_table(runs, claim[4], methods) + "\n\n" + verdicts_table(runs, [claim]) + "\n\n"
+                       + diagnosis_table(runs, claim[4], methods))
         out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
                                           + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:

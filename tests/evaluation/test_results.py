@@ -54,8 +54,25 @@ def test_table_from_known_runs(tmp_path):
     assert "![hopper-medium](results_curves/hopper-medium.png)" in text
     diagnostics = text[text.index("### Diagnostics per task"):]  # gains 30, 30; drops 20, 20; no α, cos or model
     assert "| hopper-medium | bies | 2 | 55.0 | +30.0 | 20.0 [20.0, 20.0] | – | – | – | – | – |" in diagnostics
+    assert "### Ablation" not in text  # no es_wp_sgd runs: no section
     assert (out.parent / "results.csv").is_file()
     assert (out.parent / "results_curves" / "hopper-medium.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_optimiser_ablation_has_its_own_table_verdicts_and_diagnostics(tmp_path):
+    for algo, scores in (("bies", (90.0, 80.0)), ("es_wp", (95.0, 97.0)), ("es_wp_sgd", (60.0, 62.0))):
+        for seed, score in enumerate(scores):
+            _fake_run(tmp_path / algo / f"s{seed}", algo, seed, score, initial_score=40.0, best_score=score)
+    out = tmp_path / "out" / "results"
+    proc = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path), "--out", str(out),
+                           "--paper-tables"], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 0, proc.stderr
+    ablation = (out.parent / "results.md").read_text().split("### Ablation: ES w/p with the default's optimiser")[1]
+    assert "| hopper-medium | – | – | 85.0 ± 5.0 (2) | 96.0 ± 1.0 (2) | 61.0 ± 1.0 (2) |" in ablation
+    # 85 ± 5 against 61 ± 1: ahead by more than the larger std, on the one task of Table 3's 10 with runs
+    assert "| BiES ≫ ES w/p with the default's optimiser (hopper and walker2d) | 1 | 0 | 0 | 0 | 9 | – |" in ablation
+    assert "| hopper-medium | es_wp_sgd | 2 | 61.0 | +21.0 |" in ablation  # its diagnostics row
 
 
 def test_refuses_directory_without_runs(tmp_path):

@@ -21,7 +21,8 @@ from pathlib import Path
 from torchrl_bies.evaluation.results import mean_std, seeds_cell
 
 __all__ = ["PAPER_TABLES", "SAME_AS", "seed_runs", "seed_scores", "PAPER_METHODS", "load_paper_numbers",
-           "paper_table", "PAPER_CLAIMS", "claim_verdict", "PROJECT_METHODS", "claims_table"]
+           "paper_table", "PAPER_CLAIMS", "claim_verdict", "PROJECT_METHODS", "claims_table", "verdicts_table",
+           "OPTIMISER_ABLATION"]
 
 _ENVS3 = ("halfcheetah", "hopper", "walker2d")
 #: the paper's tables: ``title -> (tasks as (env, level), methods)``
@@ -135,6 +136,16 @@ PAPER_CLAIMS = (
 )
 
 
+#: the ablation of "BiES ≫ ES w/p" (docs/results_preamble.md, "Ablation: ES w/p with the default's optimiser"):
+#: ES w/p's objective stepped like the default BiES; ``(claim, method, baseline, strict, tasks)`` as a claim, with
+#: the methods its table shows
+OPTIMISER_ABLATION = {
+    "claim": ("BiES ≫ ES w/p with the default's optimiser (hopper and walker2d)", "bies", "es_wp_sgd", True,
+              PAPER_TABLES["Table 3: BiES vs ES w/p on hopper and walker2d"][0]),
+    "methods": ["bies", "es_wp", "es_wp_sgd"],
+}
+
+
 def claim_verdict(method: list[float], baseline: list[float], strict: bool) -> str:
     """``holds``, ``within spread`` (a strict claim whose mean is ahead but not by more than the larger seed
     std), ``one seed`` (a strict claim ahead where neither side has two seeds, so there is no spread to
@@ -172,6 +183,33 @@ def _best_mean(runs: list[dict], covered: list, methods) -> str:
     return ", ".join(f"{m} {means[m]:.1f}" for m in ranked) + f"; BiES is {place}"
 
 
+def verdicts_table(runs: list[dict], claims) -> str:
+    """Markdown: for each claim ``(claim, method, baseline, strict, tasks)``, on how many of its tasks it
+    holds, is ahead within the seed spread, is ahead on one seed only, fails, or has no runs yet
+    (:func:`claim_verdict`), and the tasks where it does not hold (method vs baseline mean, seeds).
+
+    >>> runs = [{"env": "hopper", "level": "medium", "algo": a, "seed": s, "final_score": v}
+    ...         for a, s, v in (("bies", 0, 90.0), ("bies", 1, 80.0), ("es_wp", 0, 95.0))]
+    >>> print(verdicts_table(runs, [("a ≫ b", "bies", "es_wp", True, [("hopper", "medium")])]).splitlines()[2])
+    | a ≫ b | 0 | 0 | 0 | 1 | 0 | hopper-medium 85.0 vs 95.0 (2/1) |
+    """
+    md = ["| claim | holds | within spread | ahead, one seed | fails | no runs | "
+          "where it does not hold (method vs baseline, seeds) |",
+          "|---|---:|---:|---:|---:|---:|---|"]
+    for claim, method, baseline, strict, tasks in claims:
+        counts, where = dict.fromkeys(("holds", "within spread", "one seed", "fails", "missing"), 0), []
+        for env, level in tasks:
+            a, b = seed_scores(runs, env, level, method), seed_scores(runs, env, level, baseline)
+            verdict = claim_verdict(a, b, strict)
+            counts[verdict] += 1
+            if verdict in ("fails", "within spread", "one seed"):
+                where.append(f"{env}-{level} {mean_std(a)[0]:.1f} vs {mean_std(b)[0]:.1f} ({len(a)}/{len(b)})"
+                             + ("" if verdict == "fails" else f" ({verdict})"))
+        md.append(f"| {claim} | {counts['holds']} | {counts['within spread']} | {counts['one seed']} | "
+                  f"{counts['fails']} | {counts['missing']} | {'; '.join(where) or '–'} |")
+    return "\n".join(md)
+
+
 def claims_table(runs: list[dict]) -> str:
     """Markdown: for each of the paper's claims (:data:`PAPER_CLAIMS`), on how many of its tasks it holds,
     is ahead within the seed spread, is ahead on one seed only (no spread to judge a ≫ claim by), fails, or
@@ -184,20 +222,7 @@ def claims_table(runs: list[dict]) -> str:
     >>> print(claims_table(runs).splitlines()[2])
     | BiES ≥ BC (Table 2) | 1 | 0 | 0 | 0 | 11 | – |
     """
-    md = ["| claim | holds | within spread | ahead, one seed | fails | no runs | "
-          "where it does not hold (method vs baseline, seeds) |",
-          "|---|---:|---:|---:|---:|---:|---|"]
-    for claim, method, baseline, strict, tasks in PAPER_CLAIMS:
-        counts, where = dict.fromkeys(("holds", "within spread", "one seed", "fails", "missing"), 0), []
-        for env, level in tasks:
-            a, b = seed_scores(runs, env, level, method), seed_scores(runs, env, level, baseline)
-            verdict = claim_verdict(a, b, strict)
-            counts[verdict] += 1
-            if verdict in ("fails", "within spread", "one seed"):
-                where.append(f"{env}-{level} {mean_std(a)[0]:.1f} vs {mean_std(b)[0]:.1f} ({len(a)}/{len(b)})"
-                             + ("" if verdict == "fails" else f" ({verdict})"))
-        md.append(f"| {claim} | {counts['holds']} | {counts['within spread']} | {counts['one seed']} | "
-                  f"{counts['fails']} | {counts['missing']} | {'; '.join(where) or '–'} |")
+    md = [verdicts_table(runs, PAPER_CLAIMS)]
     tasks, methods = PAPER_TABLES["Table 2: the 12 D4RL-style tasks"]
     covered = [(e, lv) for e, lv in tasks if seed_scores(runs, e, lv, "bies")]
     compared = [m for m in methods if covered and all(seed_scores(runs, e, lv, m) for e, lv in covered)]

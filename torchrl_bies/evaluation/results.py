@@ -29,7 +29,7 @@ __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alp
 ADAPTIVE_IQR = 0.05
 
 #: column order (methods not listed come after, alphabetically)
-METHOD_ORDER = ["bc", "bies", "bies_paper", "es_wp", "bies_no_bc", "bies_paper_no_bc", "bies_fixed_alpha",
+METHOD_ORDER = ["bc", "bies", "bies_paper", "es_wp", "es_wp_sgd", "bies_no_bc", "bies_paper_no_bc", "bies_fixed_alpha",
                 "bies_l2_alive", "como_cma_es", "mopo", "mbpo"]
 
 
@@ -138,7 +138,7 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
 
 
 #: methods whose summaries carry no meaningful MGDA weight (single objective, or not an ES on (J^r, J^q))
-WITHOUT_ALPHA = {"bc", "es_wp", "como_cma_es", "mopo", "mbpo"}
+WITHOUT_ALPHA = {"bc", "es_wp", "es_wp_sgd", "como_cma_es", "mopo", "mbpo"}
 
 #: stage wall times of ``summary.json["times"]`` shown by :func:`details_table` (seconds)
 STAGES = ("data_s", "smdp_s", "bc_s", "es_s")
