@@ -75,17 +75,19 @@ def main() -> None:
         tables += ("\n\n### Diagnostics per task\n\nThe facts the claims text explains its verdicts with, mean over "
                    "seeds (`torchrl_bies.evaluation.diagnosis`): the gain over the run's start (BC for the methods "
                    "that start from it), best − final score (a late loss), the median over iterations of the cosine "
-                   "between BiES's two ES gradients and of its MGDA weight α, the model score minus the real "
+                   "between BiES's two ES gradients, of its MGDA weight α and of the step ‖θ_{t+1} − θ_t‖ the "
+                   "optimiser took (– for runs from before it was logged), the model score minus the real "
                    "score of the final θ (> 0: the S-MDP promises more than θ delivers), and the final θ's mean "
                    "real episode length (on hopper and walker2d 1000 means it never fell; halfcheetah's episodes "
                    "always last 1000; – for runs from before it was logged).\n\n" + diagnosis_table(runs))
         claim, methods = OPTIMISER_ABLATION["claim"], OPTIMISER_ABLATION["methods"]
-        if any(r["algo"] == claim[2] for r in runs):
+        _, _, baseline, _, ablated = claim
+        if any(r["algo"] == baseline for r in runs):
             tables += ("\n\n### Ablation: ES w/p with the default's optimiser\n\n`es_wp_sgd` is ES w/p's objective "
                        "stepped like the default BiES (SGD, lr 0.01, σ_R-scaled gradients; `es_wp`: Adam on the raw "
                        "gradient); protocol in the preamble. Final normalised score, mean ± std (seeds).\n\n"
-                       + paper_table(runs, claim[4], methods) + "\n\n" + verdicts_table(runs, [claim]) + "\n\n"
-                       + diagnosis_table(runs, claim[4], methods))
+                       + paper_table(runs, ablated, methods) + "\n\n" + verdicts_table(runs, [claim]) + "\n\n"
+                       + diagnosis_table(runs, ablated, methods))
         out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
                                           + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:

@@ -89,6 +89,22 @@ def test_the_ablations_of_the_default_differ_from_it_in_their_one_part():
             assert ablation == {**default, "name": name, **part}, name
 
 
+def test_es_wp_sgd_is_es_wp_stepped_like_the_default():
+    """The optimiser ablation (docs/results_preamble.md): ``es_wp``'s config with the default's optimiser, lr and
+    gradient scaling, nothing else."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+        algo = {n: OmegaConf.to_container(compose("config", overrides=[f"algo={n}"]).algo)
+                for n in ("bies", "es_wp", "es_wp_sgd")}
+    stepping = {k: algo["bies"][k] for k in ("optimizer", "lr", "grad_normalization")}
+    assert stepping == {"optimizer": "sgd", "lr": 0.01, "grad_normalization": "ars"}
+    assert algo["es_wp_sgd"] == {**algo["es_wp"], "name": "es_wp_sgd", **stepping}
+
+
 def test_a_run_from_before_holdout_unit_keeps_its_resume_key():
     """Generated data resolves ``holdout_unit: auto`` to ``rows``, which leaves the run key as it was, so runs
     checkpointed before the option existed still resume; Minari data (episodes) gets another key."""

@@ -39,7 +39,7 @@ def test_es_wp_has_no_alpha_or_cosine_and_a_run_without_evaluations_no_gap():
                   "length": None}
 
 
-def test_the_step_is_the_median_of_the_logged_step_norms_for_every_optimiser():
+def test_the_step_is_the_median_of_the_logged_step_norms_for_every_method():
     es = run_diagnosis(_run("es_wp", 0, 50.0, 50.0, 9.0, _rows([1.0] * 3, [None] * 3, {}, [0.3, 0.36, 9.0])))
     assert es["step"] == 0.36  # the median: one huge step does not move it (the mean: 3.22)
     old = run_diagnosis(_run("bies", 0, 50.0, 50.0, 9.0, _rows([0.5], [-0.5], {})))

@@ -63,6 +63,9 @@ def test_the_optimiser_ablation_has_its_own_table_verdicts_and_diagnostics(tmp_p
     for algo, scores in (("bies", (90.0, 80.0)), ("es_wp", (95.0, 97.0)), ("es_wp_sgd", (60.0, 62.0))):
         for seed, score in enumerate(scores):
             _fake_run(tmp_path / algo / f"s{seed}", algo, seed, score, initial_score=40.0, best_score=score)
+            if algo == "es_wp_sgd":  # it logs a constant α = 1, which is not an MGDA weight, and its steps
+                (tmp_path / algo / f"s{seed}" / "metrics.csv").write_text(
+                    f"iteration,alpha,step_norm,eval_score\n1,1.0,0.2,10\n2,1.0,0.{3 + seed},\n3,1.0,0.25,{score}\n")
     out = tmp_path / "out" / "results"
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path), "--out", str(out),
                            "--paper-tables"], capture_output=True, text=True, timeout=300,
@@ -70,9 +73,12 @@ def test_the_optimiser_ablation_has_its_own_table_verdicts_and_diagnostics(tmp_p
     assert proc.returncode == 0, proc.stderr
     ablation = (out.parent / "results.md").read_text().split("### Ablation: ES w/p with the default's optimiser")[1]
     assert "| hopper-medium | – | – | 85.0 ± 5.0 (2) | 96.0 ± 1.0 (2) | 61.0 ± 1.0 (2) |" in ablation
-    # 85 ± 5 against 61 ± 1: ahead by more than the larger std, on the one task of Table 3's 10 with runs
-    assert "| BiES ≫ ES w/p with the default's optimiser (hopper and walker2d) | 1 | 0 | 0 | 0 | 9 | – |" in ablation
-    assert "| hopper-medium | es_wp_sgd | 2 | 61.0 | +21.0 |" in ablation  # its diagnostics row
+    # 85 ± 5 against 61 ± 1: ahead by more than the larger std, on the one task of the protocol's 5 with runs
+    assert "| BiES ≫ ES w/p with the default's optimiser (hopper and walker2d) | 1 | 0 | 0 | 0 | 4 | – |" in ablation
+    # its diagnostics: no cosine, α withheld, the median step (0.25 on both seeds), no model score, no length
+    assert "| hopper-medium | es_wp_sgd | 2 | 61.0 | +21.0 | 0.0 [0.0, 0.0] | – | – | 0.250 | – | – |" in ablation
+    assert "| hopper-random | – | – | – (0) | – (0) | – (0) |" in ablation  # the protocol's five tasks, no more
+    assert "walker2d-mixed" not in ablation
 
 
 def test_refuses_directory_without_runs(tmp_path):
@@ -116,10 +122,11 @@ def test_alpha_table_says_which_runs_adapt(tmp_path):
     _metrics_run(tmp_path / "a", "bies", 0, [0.1, 0.2, 0.3, 0.4, 0.5], {})
     _metrics_run(tmp_path / "b", "bies_l2_alive", 0, [0.5] * 5, {})
     _metrics_run(tmp_path / "c", "es_wp", 0, [1.0] * 5, {})
+    _metrics_run(tmp_path / "d", "es_wp_sgd", 0, [1.0] * 5, {})
     md = alpha_table(collect_runs([tmp_path]))
     assert "| medium | hopper | bies | 0 | 0.1 | 0.5 | 0.2 | yes |" in md
     assert "| medium | hopper | bies_l2_alive | 0 | 0.5 | 0.5 | 0 | no |" in md
-    assert "es_wp" not in md  # single objective: no MGDA weight
+    assert "es_wp" not in md  # single objective (either optimiser): no MGDA weight
 
 
 def test_figure2_accuracy_and_plot(tmp_path):

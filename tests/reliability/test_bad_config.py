@@ -50,7 +50,8 @@ def test_bad_como_value(override, message):
         validate_run_config(_cfg(override, algo="como_cma_es"))
 
 
-@pytest.mark.parametrize("algo", ["bies", "bies_paper", "es_wp", "bies_l2_alive", "como_cma_es", "bc", "bies_no_bc"])
+@pytest.mark.parametrize("algo", ["bies", "bies_paper", "es_wp", "es_wp_sgd", "bies_l2_alive", "como_cma_es",
+                                  "bc", "bies_no_bc"])
 def test_shipped_configs_are_valid(algo):
     validate_run_config(_cfg(algo=algo))
     validate_run_config(_cfg("+experiment=quick", algo=algo))

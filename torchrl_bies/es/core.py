@@ -268,8 +268,10 @@ class BiES:
             raise FloatingPointError(f"θ became non-finite at iteration {self.iteration + 1}")
         self.iteration += 1
         self._eps = None
-        # ||θ_{t+1} − θ_t||: what the optimiser made of g (SGD: lr·||g||; Adam: about lr·√d at first, whatever g's norm)
-        info.update(alpha=float(alpha), grad_norm=float(g.norm()), step_norm=float((self.theta - before).norm()))
+        # ||θ_{t+1} − θ_t||: what the optimiser made of g (SGD: lr·||g||; Adam: at most about lr·√d, exactly that
+        # on the first step, whatever g's scale, and less where g's signs flip between iterations)
+        info.update(alpha=float(alpha), grad_norm=float(g.norm()),
+                    step_norm=float((self.theta - before).norm()))
         return info
 
     def state_dict(self) -> dict:

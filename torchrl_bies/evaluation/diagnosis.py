@@ -9,7 +9,8 @@ from the archived runs, so the text can cite a generated table instead of number
   −1 they point against each other and MGDA's common direction is short, near 0 it is not shortened;
 - **α**: the median MGDA weight on g^r (BiES only);
 - **step**: the median over iterations of ||θ_{t+1} − θ_t||, what the optimiser made of the search direction
-  (SGD: lr·||g||, short where MGDA's common direction is; Adam: about lr·√d per step whatever ||g||), so
+  (SGD: lr·||g||, short where MGDA's common direction is; Adam: at most about lr·√d, exactly that on the
+  first step, whatever g's scale, and less where g's signs flip between iterations), so
   methods with different optimisers can be compared by how far they move (runs from before it was logged
   have none);
 - **M − E**: model score − real score of the final θ (its last evaluation): > 0, the S-MDP promises more
@@ -58,9 +59,8 @@ def _median(rows: list[dict], key: str) -> float | None:
 
 def run_diagnosis(run: dict) -> dict:
     """One run's ``gain``, ``drop``, ``cos``, ``alpha``, ``step``, ``model_gap`` and ``length`` (see the module
-    docstring); a fact
-    the run does not log (no start score, no cosine) is ``None``, and so is α for the methods without an
-    MGDA weight (ES w/p logs a constant 1)."""
+    docstring); a fact the run does not log (no start score, no cosine, no step) is ``None``, and so is α for
+    the methods without an MGDA weight (ES w/p logs a constant 1)."""
     final, best, start = (_number(run.get(k)) for k in ("final_score", "best_score", "initial_score"))
     rows = run.get("metrics") or []
     evaluated = [r for r in rows if _number(r.get("eval_score")) is not None and _number(r.get("model_score"))
@@ -79,8 +79,7 @@ def run_diagnosis(run: dict) -> dict:
 
 #: how each fact is printed: scores to 0.1 (signed where the sign is the point), cosine and α to 0.01, step to 0.001
 _FORMATS = {"gain": "{:+.1f}", "drop": "{:.1f}", "cos": "{:+.2f}", "alpha": "{:.2f}", "step": "{:.3f}",
-            "model_gap": "{:+.1f}",
-            "length": "{:.0f}"}
+            "model_gap": "{:+.1f}", "length": "{:.0f}"}
 #: the facts one seed can dominate (a single late collapse): their cells also show the range over seeds
 _RANGED = ("drop", "model_gap", "length")
 

@@ -3,7 +3,8 @@
 :data:`PAPER_TABLES` is each table's tasks and methods; :func:`paper_table` writes one in the
 paper's layout, every task a row even without runs (``– (0)``), next to the paper's published
 numbers (:func:`load_paper_numbers`); :func:`claims_table` counts the tasks where each of
-:data:`PAPER_CLAIMS` holds (:func:`claim_verdict`). A method's runs per seed come from
+:data:`PAPER_CLAIMS` holds (:func:`claim_verdict`), with :func:`verdicts_table` for any list of claims
+(also :data:`OPTIMISER_ABLATION`'s, the ablation of "BiES ≫ ES w/p"). A method's runs per seed come from
 :func:`seed_runs`, which also takes the runs archived under a name of the same configuration
 (:data:`SAME_AS`).
 
@@ -137,11 +138,12 @@ PAPER_CLAIMS = (
 
 
 #: the ablation of "BiES ≫ ES w/p" (docs/results_preamble.md, "Ablation: ES w/p with the default's optimiser"):
-#: ES w/p's objective stepped like the default BiES; ``(claim, method, baseline, strict, tasks)`` as a claim, with
-#: the methods its table shows
+#: ES w/p's objective stepped like the default BiES, on the five tasks of Table 3 its protocol runs; ``claim`` is
+#: ``(claim, method, baseline, strict, tasks)`` as in :data:`PAPER_CLAIMS`, ``methods`` the columns of its table
 OPTIMISER_ABLATION = {
     "claim": ("BiES ≫ ES w/p with the default's optimiser (hopper and walker2d)", "bies", "es_wp_sgd", True,
-              PAPER_TABLES["Table 3: BiES vs ES w/p on hopper and walker2d"][0]),
+              [("hopper", "random"), ("hopper", "medium"), ("walker2d", "medium"), ("hopper", "medium-replay"),
+               ("walker2d", "medium-replay")]),
     "methods": ["bies", "es_wp", "es_wp_sgd"],
 }
 

@@ -138,7 +138,7 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
 
 
 #: methods whose summaries carry no meaningful MGDA weight (single objective, or not an ES on (J^r, J^q))
-WITHOUT_ALPHA = {"bc", "es_wp", "es_wp_sgd", "como_cma_es", "mopo", "mbpo"}
+WITHOUT_ALPHA = {"bc", "es_wp", "es_wp_sgd", "es_wp_no_bc", "es_wp_sgd_no_bc", "como_cma_es", "mopo", "mbpo"}
 
 #: stage wall times of ``summary.json["times"]`` shown by :func:`details_table` (seconds)
 STAGES = ("data_s", "smdp_s", "bc_s", "es_s")

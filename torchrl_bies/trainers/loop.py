@@ -35,8 +35,8 @@ log = logging.getLogger(__name__)
 
 __all__ = ["ESLoop", "CSV_FIELDS", "mean_length"]
 CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "J_pen_mean", "J_pen_max",
-              "grad_r_norm", "grad_q_norm",
-              "grad_cos", "g_r_norm", "g_q_norm", "step_norm", "sigma_R_r", "sigma_R_q", "kappa_r", "kappa_q", "diverged",
+              "grad_r_norm", "grad_q_norm", "grad_cos", "g_r_norm", "g_q_norm", "step_norm",
+              "sigma_R_r", "sigma_R_q", "kappa_r", "kappa_q", "diverged",
               "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
               "eval_score_std", "eval_length", "front_size", "hypervolume", "wall_time_s"]
 
