@@ -22,15 +22,53 @@ from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_
                                              plot_task_curves, results_table, safeguard_table)
 
 
+SCORE_CELLS = "Final normalised score, mean ± std (seeds); a cell with one seed shows its score alone."
+
+
+def paper_tables(runs: list[dict], paper: dict, source: str) -> str:
+    """The "paper's tables" part of results.md: Tables 2-4 next to the published numbers (``paper``, from the
+    file ``source``), the claims' verdicts, the diagnostics per task and, once it has runs, the optimiser
+    ablation."""
+    md = [f"The `paper: <method>` columns are the paper's published numbers from `{source}` ({len(paper)} "
+          "transcribed; `–`: not transcribed). They are for D4RL's datasets, not ours: they orient, the comparisons "
+          "between methods on the same data are the result.",
+          "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` "
+          "runs, which have exactly its configuration."]
+    md += [f"### {title}\n\n{SCORE_CELLS}\n\n" + paper_table(runs, tasks, methods, paper)
+           for title, (tasks, methods) in PAPER_TABLES.items()]
+    md.append("### What holds of the paper's claims\n\nPer claim, the tasks of its table where it holds, is ahead "
+              "only within the seed spread (a ≫ claim whose mean leads by no more than the larger seed std), is ahead "
+              "where neither side has two seeds (no spread to judge a ≫ claim by), fails, or has no runs on one side "
+              "yet.\n\n" + claims_table(runs))
+    md.append("### Diagnostics per task\n\nThe facts the claims text explains its verdicts with, mean over seeds "
+              "(`torchrl_bies.evaluation.diagnosis`): the gain over the run's start (BC for the methods that start "
+              "from it), best − final score (a late loss), the median over iterations of the cosine between BiES's "
+              "two ES gradients, of its MGDA weight α and of the step ‖θ_{t+1} − θ_t‖ the optimiser took (– for runs "
+              "from before it was logged), the model score minus the real score of the final θ (> 0: the S-MDP "
+              "promises more than θ delivers), and the final θ's mean real episode length (on hopper and walker2d "
+              "1000 means it never fell; halfcheetah's episodes always last 1000; – for runs from before it was "
+              "logged).\n\n" + diagnosis_table(runs))
+    claim, methods = OPTIMISER_ABLATION["claim"], OPTIMISER_ABLATION["methods"]
+    _, _, baseline, _, ablated = claim
+    if any(r["algo"] == baseline for r in runs):
+        md.append("### Ablation: ES w/p with the default's optimiser\n\n`es_wp_sgd` is ES w/p's objective stepped "
+                  "like the default BiES (SGD, lr 0.01, σ_R-scaled gradients; `es_wp`: Adam on the raw gradient); "
+                  "protocol in the preamble. Final normalised score, mean ± std (seeds).\n\n"
+                  + paper_table(runs, ablated, methods) + "\n\n" + verdicts_table(runs, [claim]) + "\n\n"
+                  + diagnosis_table(runs, ablated, methods))
+    return "\n\n".join(md)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively)")
     parser.add_argument("--out", default="results", help="output prefix")
     parser.add_argument("--preamble", default=None,
                         help="a Markdown file put before the tables (title, commands, budgets)")
-    parser.add_argument("--paper-tables", action="store_true",
-                        help="also write the paper's Tables 2-4 layout (every task row, '– (0)' where runs are missing)")
-    parser.add_argument("--paper-numbers", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "paper_numbers.csv",
+    parser.add_argument("--paper-tables", action="store_true", help="also write the paper's Tables 2-4 layout "
+                        "(every task row, '– (0)' where runs are missing)")
+    parser.add_argument("--paper-numbers", type=Path,
+                        default=Path(__file__).resolve().parents[1] / "docs" / "paper_numbers.csv",
                         help="the paper's published numbers (env,level,method,mean,std,source), shown next to ours")
     parser.add_argument("--figure2", default="bies,bies_paper,es_wp",
                         help="comma-separated methods of the E/M/A plot (paper's Figure 2), per task")
@@ -62,34 +100,8 @@ def main() -> None:
         "A = 1 − |M − E| / |E| on the returns, at each evaluation.\n\n" + images + "\n")
     if args.paper_tables:
         paper = load_paper_numbers(args.paper_numbers) if args.paper_numbers.is_file() else {}
-        published = (f"The `paper: <method>` columns are the paper's published numbers from `{args.paper_numbers.name}` "
-                     f"({len(paper)} transcribed; `–`: not transcribed). They are for D4RL's datasets, not ours: "
-                     "they orient, the comparisons between methods on the same data are the result.\n\n")
-        tables = published + "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` runs, " \
-            "which have exactly its configuration.\n\n" + "\n\n".join(f"### {title}\n\nFinal normalised score, mean ± std (seeds); a cell with one seed shows its score alone.\n\n"
-                               + paper_table(runs, tasks, methods, paper) for title, (tasks, methods) in PAPER_TABLES.items())
-        tables += ("\n\n### What holds of the paper's claims\n\nPer claim, the tasks of its table where it holds, is "
-                   "ahead only within the seed spread (a ≫ claim whose mean leads by no more than the larger seed "
-                   "std), is ahead where neither side has two seeds (no spread to judge a ≫ claim by), fails, or has no "
-                   "runs on one side yet.\n\n" + claims_table(runs))
-        tables += ("\n\n### Diagnostics per task\n\nThe facts the claims text explains its verdicts with, mean over "
-                   "seeds (`torchrl_bies.evaluation.diagnosis`): the gain over the run's start (BC for the methods "
-                   "that start from it), best − final score (a late loss), the median over iterations of the cosine "
-                   "between BiES's two ES gradients, of its MGDA weight α and of the step ‖θ_{t+1} − θ_t‖ the "
-                   "optimiser took (– for runs from before it was logged), the model score minus the real "
-                   "score of the final θ (> 0: the S-MDP promises more than θ delivers), and the final θ's mean "
-                   "real episode length (on hopper and walker2d 1000 means it never fell; halfcheetah's episodes "
-                   "always last 1000; – for runs from before it was logged).\n\n" + diagnosis_table(runs))
-        claim, methods = OPTIMISER_ABLATION["claim"], OPTIMISER_ABLATION["methods"]
-        _, _, baseline, _, ablated = claim
-        if any(r["algo"] == baseline for r in runs):
-            tables += ("\n\n### Ablation: ES w/p with the default's optimiser\n\n`es_wp_sgd` is ES w/p's objective "
-                       "stepped like the default BiES (SGD, lr 0.01, σ_R-scaled gradients; `es_wp`: Adam on the raw "
-                       "gradient); protocol in the preamble. Final normalised score, mean ± std (seeds).\n\n"
-                       + paper_table(runs, ablated, methods) + "\n\n" + verdicts_table(runs, [claim]) + "\n\n"
-                       + diagnosis_table(runs, ablated, methods))
-        out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n" + tables
-                                          + "\n")
+        out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n"
+                                          + paper_tables(runs, paper, args.paper_numbers.name) + "\n")
     with open(out.with_suffix(".csv"), "w", newline="") as f:
         csv.writer(f).writerows(rows)
     print(md)
