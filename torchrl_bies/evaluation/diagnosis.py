@@ -36,7 +36,7 @@ import math
 import statistics
 
 from torchrl_bies.evaluation.paper import PAPER_TABLES, seed_runs
-from torchrl_bies.evaluation.results import WITHOUT_ALPHA
+from torchrl_bies.evaluation.results import without_alpha
 
 __all__ = ["run_diagnosis", "diagnosis_table", "DIAGNOSED_METHODS"]
 
@@ -70,7 +70,7 @@ def run_diagnosis(run: dict) -> dict:
         "gain": None if final is None or start is None else final - start,
         "drop": None if final is None or best is None else best - final,
         "cos": _median(rows, "grad_cos"),
-        "alpha": None if run.get("algo") in WITHOUT_ALPHA else _median(rows, "alpha"),
+        "alpha": None if without_alpha(run.get("algo") or "") else _median(rows, "alpha"),
         "step": _median(rows, "step_norm"),
         "model_gap": None if last is None else _number(last["model_score"]) - _number(last["eval_score"]),
         "length": _number(run.get("final_length")),

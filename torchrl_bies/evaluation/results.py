@@ -23,7 +23,7 @@ from torchrl_bies.checkpoint import atomic_copy
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR",
-           "archive_run", "ARCHIVED_FILES", "mean_std", "seeds_cell", "WITHOUT_ALPHA"]
+           "archive_run", "ARCHIVED_FILES", "mean_std", "seeds_cell", "WITHOUT_ALPHA", "without_alpha"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -138,7 +138,17 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
 
 
 #: methods whose summaries carry no meaningful MGDA weight (single objective, or not an ES on (J^r, J^q))
-WITHOUT_ALPHA = {"bc", "es_wp", "es_wp_sgd", "es_wp_no_bc", "es_wp_sgd_no_bc", "como_cma_es", "mopo", "mbpo"}
+WITHOUT_ALPHA = {"bc", "es_wp", "es_wp_sgd", "como_cma_es", "mopo", "mbpo"}
+
+
+def without_alpha(algo: str) -> bool:
+    """Whether ``algo`` has no MGDA weight: one of :data:`WITHOUT_ALPHA`, or its run without BC (``<name>_no_bc``,
+    the name ``algo/bc=none`` gives a method).
+
+    >>> without_alpha("es_wp_sgd_no_bc"), without_alpha("bies_no_bc")
+    (True, False)
+    """
+    return algo.removesuffix("_no_bc") in WITHOUT_ALPHA
 
 #: stage wall times of ``summary.json["times"]`` shown by :func:`details_table` (seconds)
 STAGES = ("data_s", "smdp_s", "bc_s", "es_s")
@@ -182,7 +192,7 @@ def details_table(runs: list[dict]) -> str:
         line = [level, env, algo, str(len(rs)), _cell([r.get("initial_score") for r in rs]),
                 _cell([r["final_score"] for r in rs]), _cell([r.get("best_score") for r in rs]),
                 _cell([r.get("model_return") for r in rs]),
-                _cell([r.get("alpha_mean") for r in rs]) if algo not in WITHOUT_ALPHA else "–",
+                _cell([r.get("alpha_mean") for r in rs]) if not without_alpha(algo) else "–",
                 *(_cell([t.get(st) for t in times]) for st in STAGES), _cell(totals)]
         md.append("| " + " | ".join(line) + " |")
     return "\n".join(md)
@@ -320,7 +330,7 @@ def alpha_table(runs: list[dict]) -> str:
           "|---|---|---|---:|---:|---:|---:|:---:|---:|---:|"]
     order = {m: i for i, m in enumerate(_methods(runs))}
     for r in sorted(runs, key=lambda r: (r["level"], r["env"], order[r["algo"]], r["seed"])):
-        if r["algo"] in WITHOUT_ALPHA:
+        if without_alpha(r["algo"]):
             continue
         st = alpha_statistics(r.get("metrics", []))
         if st is None:
