@@ -22,7 +22,10 @@ torch threads, and each logs a line per S-MDP epoch or per ~5 % of its run to it
 that they can be committed one by one while the sweep goes on, and a run already there is not rerun
 (nor an S-MDP whose runs all are), so a fresh machine or sweep directory continues from the
 committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's model-quality
-report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``). Anything after ``--`` is passed
+report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``), and ``--smdp-store DIR`` for the
+S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, which every job
+searches after its cache: commit it, and a fresh machine loads the S-MDP instead of training it for
+an hour). Anything after ``--`` is passed
 to every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
@@ -39,8 +42,10 @@ sys.path.insert(0, str(REPO))
 
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
 from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
+from torchrl_bies.data.root import data_root  # noqa: E402
 from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
 from torchrl_bies.evaluation.results import archive_run  # noqa: E402
+from torchrl_bies.models.cache import stored_ensemble  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 
@@ -133,6 +138,8 @@ def main() -> None:
                         help="copy each finished run's summary, metrics and curve to ARCHIVE/<task>/<method>/seed<k>")
     parser.add_argument("--smdp-reports", type=Path, default=None,
                         help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
+    parser.add_argument("--smdp-store", type=Path, default=None,
+                        help="copy each trained S-MDP to SMDP_STORE/<name>/ensemble.pt (e.g. artifacts/smdp)")
     parser.add_argument("--status", action="store_true",
                         help="print each job's state (finished / archived / unfinished: its log's last line / "
                              "pending) and the time left, and exit")
@@ -148,6 +155,7 @@ def main() -> None:
     threads = max(1, available_cpus() // args.jobs)
     args.archive = args.archive and args.archive.resolve()
     args.smdp_reports = args.smdp_reports and args.smdp_reports.resolve()
+    args.smdp_store = args.smdp_store and args.smdp_store.resolve()
 
     def copy_of(job):  # where --smdp-reports / --archive keeps a copy of the job's product (None: no copy)
         if job.kind == "S-MDP" and args.smdp_reports is not None:
@@ -156,17 +164,27 @@ def main() -> None:
             return args.archive / job.done.parent.relative_to(sweep / "runs")
         return None
 
+    def stored_copy(job):  # where --smdp-store keeps the S-MDP job's ensemble (None: no copy, or no name in its report)
+        if job.kind != "S-MDP" or args.smdp_store is None:
+            return None
+        name = json.loads(job.done.read_text()).get("model")  # reports from before the key have none
+        return None if name is None else args.smdp_store / name / "ensemble.pt"
+
     def export(job):
-        if (copy := copy_of(job)) is None:
-            return
-        if job.kind == "S-MDP":
-            print(f"[sweep] S-MDP report: {atomic_copy(job.done, copy)}", flush=True)
-        else:
-            print(f"[sweep] archived: {archive_run(job.done.parent, copy)}", flush=True)
+        if (copy := copy_of(job)) is not None:
+            if job.kind == "S-MDP":
+                print(f"[sweep] S-MDP report: {atomic_copy(job.done, copy)}", flush=True)
+            else:
+                print(f"[sweep] archived: {archive_run(job.done.parent, copy)}", flush=True)
+        if (stored := stored_copy(job)) is not None and not stored.is_file():
+            trained = stored_ensemble(data_root() / "models" / stored.parent.name / stored.name)
+            print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}" if trained is not None else
+                  f"[sweep] S-MDP not stored: {stored.parent.name} is in no cache or store here", flush=True)
 
     def copied(job):
-        copy = copy_of(job)
-        return copy is None or (copy / "summary.json" if job.kind == "runs" else copy).is_file()
+        copy, stored = copy_of(job), stored_copy(job)
+        return ((copy is None or (copy / "summary.json" if job.kind == "runs" else copy).is_file())
+                and (stored is None or stored.is_file()))
 
     # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
     jobs, keys = [], {}

@@ -80,7 +80,8 @@ def main(cfg: DictConfig) -> None:
     report = {"dataset": data.dataset_id, "transitions": len(data), "data_s": t_data, "smdp_s": t_model,
               "cache_hit": info["cache_hit"], "epochs": info["epochs"], "train_wall_s": info["wall_time_s"],
               "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],
-              "open_loop": quality, "open_loop_data": heldout_from, "threads": threads}
+              "open_loop": quality, "open_loop_data": heldout_from, "threads": threads,
+              "model": Path(info["path"]).parent.name}  # its name in any cache or store (cache.stored_ensemble)
     out = Path(HydraConfig.get().runtime.output_dir) / "smdp_report.json"
     write_json(report, out)
     print(json.dumps(report, indent=1))

@@ -254,6 +254,36 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
     assert "S-MDP epoch 1/" in (sweep / "smdp" / "hopper-random" / "seed0" / "job.log").read_text()
 
 
+def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp_path):
+    """``--smdp-store``: the trained S-MDP lands in the store under the name its report gives, and a job on
+    a fresh data root (a fresh machine: no cache, the dataset generated anew) loads it from there
+    instead of training it; a sweep whose S-MDP is already stored copies nothing."""
+    from torchrl_bies.models.cache import load_ensemble
+
+    store = tmp_path / "store"
+    cmd = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--methods", "bc",
+           "--seeds", "0", "--jobs", "1", "--dir", str(tmp_path / "sweep"), "--smdp-store", str(store), "--",
+           "model=tiny", "+experiment=quick", "data.num_steps=3000", "algo.bc.steps=50"]
+    env = {**os.environ, "TORCHRL_BIES_DATA": str(root), "TORCHRL_BIES_MODEL_STORE": "none"}
+    first = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    report = json.loads((tmp_path / "sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").read_text())
+    assert not report["cache_hit"] and report["model"].startswith("torchrl_bies__hopper__random")
+    stored = store / report["model"] / "ensemble.pt"
+    assert f"S-MDP stored: {stored}" in first.stdout
+    assert stored.read_bytes() == (root / "models" / report["model"] / "ensemble.pt").read_bytes()
+    load_ensemble(stored)  # a whole, loadable file
+    fresh = {**env, "TORCHRL_BIES_DATA": str(tmp_path / "fresh_root"), "TORCHRL_BIES_MODEL_STORE": str(store)}
+    elsewhere = [arg if arg != str(tmp_path / "sweep") else str(tmp_path / "fresh_sweep") for arg in cmd]
+    second = subprocess.run(elsewhere, cwd=tmp_path, env=fresh, capture_output=True, text=True, timeout=600)
+    assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
+    loaded = json.loads((tmp_path / "fresh_sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json")
+                        .read_text())
+    assert loaded["cache_hit"] and loaded["model"] == report["model"]
+    assert loaded["holdout_mse"] == report["holdout_mse"]
+    assert "S-MDP stored" not in second.stdout and not (tmp_path / "fresh_root" / "models").exists()
+
+
 def test_console_output_reads_well(root, tmp_path):
     """progress=true written to a pipe: no carriage-return bar frames from the search, the summary table's
     lines start at the start of a line, and bies.log records every stage and the result."""
