@@ -26,12 +26,13 @@ from __future__ import annotations
 
 import math
 import os
+import platform
 import sys
 from pathlib import Path
 
 import torch
 
-__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs", "show_bars"]
+__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs", "machine_name", "show_bars"]
 
 
 def flush_denormals() -> bool:
@@ -65,6 +66,23 @@ def available_cpus() -> int:
     if quota is not None:
         n = min(n, max(1, math.floor(quota)))
     return max(1, n)
+
+
+def machine_name() -> str:
+    """The CPU model (``/proc/cpuinfo``'s ``model name``), else :func:`platform.processor`, else the
+    architecture: where a run ran, recorded because a generated dataset is the same bit for bit only
+    on the same CPU model and library versions (MuJoCo's and BLAS's float rounding differ between CPUs).
+
+    >>> isinstance(machine_name(), str) and machine_name() != ""
+    True
+    """
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
 
 
 def launcher_jobs() -> int:

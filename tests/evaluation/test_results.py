@@ -252,3 +252,17 @@ def test_the_paper_numbers_need_their_columns_and_a_source_and_show_next_to_ours
     table = paper_table([], [("hopper", "medium")], ["bies", "mopo"], load_paper_numbers(f))
     assert table.splitlines()[0].endswith("| paper: bies | paper: mopo |")
     assert table.splitlines()[2].endswith("| – (0) | – (0) | – | 28.0 |")
+
+
+def test_the_behaviour_score_shows_every_regeneration_of_a_tasks_dataset():
+    """Runs of one task on two regenerations of its dataset (another CPU model) show both behaviour scores,
+    not the first one found."""
+    from torchrl_bies.evaluation.paper import paper_table
+
+    runs = [{"env": "hopper", "level": "medium", "algo": "bies", "seed": seed, "final_score": 50.0,
+             "dataset": "d/hopper/medium-v0", "dataset_score": score}
+            for seed, score in ((0, 45.093), (1, 45.093), (2, 45.494))]
+    row = paper_table(runs, [("hopper", "medium")], ["bies"]).splitlines()[2]
+    assert row == "| hopper-medium | d/hopper/medium-v0 | 45.1 / 45.5 (2 regenerations) | 50.0 ± 0.0 (3) |"
+    row = paper_table(runs[:2], [("hopper", "medium")], ["bies"]).splitlines()[2]
+    assert row == "| hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 ± 0.0 (2) |"

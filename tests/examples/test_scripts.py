@@ -78,6 +78,9 @@ def test_bies_end_to_end_outputs(root, tmp_path):
     assert "BC score" in proc.stdout and "alpha mean" in proc.stdout
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["iterations"] == 4 and 0 <= summary["alpha_min"] <= summary["alpha_max"] <= 1
+    from torchrl_bies.runtime import machine_name  # which data, on which CPU: a regeneration elsewhere may differ
+
+    assert summary["machine"] == machine_name() and len(summary["data_digest"]) == 16
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(lines) == 5 and lines[0].startswith("iteration,alpha")
     import csv
@@ -280,6 +283,7 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     loaded = json.loads((tmp_path / "fresh_sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json")
                         .read_text())
     assert loaded["cache_hit"] and loaded["model"] == report["model"]
+    assert loaded["data_digest"] == report["data_digest"]  # the dataset regenerated bit for bit, on this machine
     assert loaded["holdout_mse"] == report["holdout_mse"]
     assert "S-MDP stored" not in second.stdout and not (tmp_path / "fresh_root" / "models").exists()
 

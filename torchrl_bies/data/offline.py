@@ -106,6 +106,11 @@ class OfflineData:
     fingerprint: str = ""  # changes whenever the source data or its loading options change
 
     @property
+    def digest(self) -> str:
+        """:attr:`fingerprint` in 16 hex digits: runs whose digests are equal saw the same data, bit for bit."""
+        return hashlib.sha1(self.fingerprint.encode()).hexdigest()[:16]
+
+    @property
     def data(self) -> TensorDict:
         """The memory-mapped transitions (all rows of the buffer)."""
         return self.buffer.storage._storage

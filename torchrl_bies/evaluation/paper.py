@@ -93,7 +93,9 @@ def load_paper_numbers(path: str | Path) -> dict:
 
 def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> str:
     """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
-    dataset it used and its behaviour score, then one column per method, each cell ``mean ± std (n)``
+    dataset it used and its behaviour score (each value, where its runs saw more than one regeneration of
+    the dataset: a dataset regenerates bit for bit only on the same CPU model and library versions), then
+    one column per method, each cell ``mean ± std (n)``
     of the final normalised score; ``– (0)`` where a cell has no run yet, so no cell is dropped silently.
     With ``paper`` (:func:`load_paper_numbers`), a column ``paper: <m>`` per method of :data:`PAPER_METHODS`
     that is in ``methods`` follows, ``–`` where the paper's number was not transcribed.
@@ -113,7 +115,10 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> 
     for env, level in tasks:
         rs = [r for r in runs if (r["env"], r["level"]) == (env, level)]
         datasets = sorted({r.get("dataset") for r in rs if r.get("dataset")})
-        scores = [float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None]
+        scores = sorted({float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None})
+        behaviour = " / ".join(f"{score:.1f}" for score in scores) or "–"
+        if len(scores) > 1:  # its runs saw different data: regenerated on another CPU model or library version
+            behaviour += f" ({len(scores)} regenerations)"
         cells = []
         for m in methods:
             cells.append(seeds_cell(seed_scores(rs, env, level, m)))
@@ -121,7 +126,7 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> 
             mean, std = paper.get((env, level, m), (None, None))
             cells.append("–" if mean is None else f"{mean:.1f}" + ("" if std is None else f" ± {std:.1f}"))
         md.append(f"| {env}-{level} | {', '.join(datasets) or '–'} | "
-                  f"{f'{scores[0]:.1f}' if scores else '–'} | " + " | ".join(cells) + " |")
+                  f"{behaviour} | " + " | ".join(cells) + " |")
     return "\n".join(md)
 
 
