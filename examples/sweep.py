@@ -24,8 +24,10 @@ that they can be committed one by one while the sweep goes on, and a run already
 committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's model-quality
 report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``), and ``--smdp-store DIR`` for the
 S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, which every job
-searches after its cache: commit it, and a fresh machine loads the S-MDP instead of training it for
-an hour). Anything after ``--`` is passed
+searches after its cache: commit it, and a fresh machine of the same CPU model and library versions,
+whose regenerated dataset matches bit for bit, loads the S-MDP instead of training it for an hour).
+A report already in ``--smdp-reports`` that describes another S-MDP (another machine's) is kept, not
+overwritten. Anything after ``--`` is passed
 to every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
@@ -164,22 +166,36 @@ def main() -> None:
             return args.archive / job.done.parent.relative_to(sweep / "runs")
         return None
 
+    def model_of(report: Path) -> str | None:  # the S-MDP a report describes (None: a report from before the key)
+        try:
+            return json.loads(report.read_text()).get("model")
+        except (OSError, ValueError, AttributeError):
+            return None
+
     def stored_copy(job):  # where --smdp-store keeps the S-MDP job's ensemble (None: no copy, or no name in its report)
         if job.kind != "S-MDP" or args.smdp_store is None:
             return None
-        name = json.loads(job.done.read_text()).get("model")  # reports from before the key have none
+        name = model_of(job.done)
+        if name is None:
+            print(f"[sweep] S-MDP not stored: {job.done} names no model (it predates the key: delete it and rerun, "
+                  "a cache hit takes seconds)", flush=True)
         return None if name is None else args.smdp_store / name / "ensemble.pt"
 
     def export(job):
         if (copy := copy_of(job)) is not None:
-            if job.kind == "S-MDP":
+            if job.kind == "S-MDP" and copy.is_file() and model_of(copy) != model_of(job.done):
+                # another S-MDP's record (another machine's data, say): kept; this one's stays in the sweep
+                print(f"[sweep] S-MDP report not copied: {copy} describes another S-MDP ({model_of(copy)}); "
+                      f"this one's is {job.done}", flush=True)
+            elif job.kind == "S-MDP":
                 print(f"[sweep] S-MDP report: {atomic_copy(job.done, copy)}", flush=True)
             else:
                 print(f"[sweep] archived: {archive_run(job.done.parent, copy)}", flush=True)
         if (stored := stored_copy(job)) is not None and not stored.is_file():
             trained = stored_ensemble(data_root() / "models" / stored.parent.name / stored.name)
-            print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}" if trained is not None else
-                  f"[sweep] S-MDP not stored: {stored.parent.name} is in no cache or store here", flush=True)
+            print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)} (add it to {args.smdp_store / 'README.md'}"
+                  ")" if trained is not None else f"[sweep] S-MDP not stored: {stored.parent.name} is in no cache or "
+                  f"store under {data_root()}", flush=True)
 
     def copied(job):
         copy, stored = copy_of(job), stored_copy(job)

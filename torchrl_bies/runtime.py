@@ -1,4 +1,5 @@
-"""Process-wide numeric settings the entry points apply (``examples/``, ``benchmarks/``).
+"""Process-wide numeric settings the entry points apply (``examples/``, ``benchmarks/``), and where a
+process runs (:func:`machine_name`, :func:`library_versions`), which every run records.
 
 A trained ensemble carries weights and activations of ~1e-39 and below (weight decay
 drives them there). On x86 CPUs arithmetic on such *denormal* floats is many times
@@ -32,7 +33,8 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs", "machine_name", "show_bars"]
+__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs", "machine_name",
+           "library_versions", "show_bars"]
 
 
 def flush_denormals() -> bool:
@@ -83,6 +85,27 @@ def machine_name() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine() or "unknown"
+
+
+#: the distributions whose versions decide a generated dataset's bits and a run's arithmetic
+RECORDED_LIBRARIES = ("torch", "torchrl", "tensordict", "gymnasium", "mujoco", "numpy")
+
+
+def library_versions() -> dict[str, str | None]:
+    """The installed version of each of :data:`RECORDED_LIBRARIES` (``None``: not installed).
+
+    >>> sorted(library_versions()) == sorted(RECORDED_LIBRARIES) and library_versions()["torch"] is not None
+    True
+    """
+    from importlib.metadata import PackageNotFoundError, version
+
+    found = {}
+    for name in RECORDED_LIBRARIES:
+        try:
+            found[name] = version(name)
+        except PackageNotFoundError:
+            found[name] = None
+    return found
 
 
 def launcher_jobs() -> int:

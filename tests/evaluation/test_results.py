@@ -266,3 +266,6 @@ def test_the_behaviour_score_shows_every_regeneration_of_a_tasks_dataset():
     assert row == "| hopper-medium | d/hopper/medium-v0 | 45.1 / 45.5 (2 regenerations) | 50.0 ± 0.0 (3) |"
     row = paper_table(runs[:2], [("hopper", "medium")], ["bies"]).splitlines()[2]
     assert row == "| hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 ± 0.0 (2) |"
+    close = [{**runs[0], "data_digest": "a"}, {**runs[1], "dataset_score": 45.0931, "data_digest": "b"}]
+    row = paper_table(close, [("hopper", "medium")], ["bies"]).splitlines()[2]  # the same to one decimal
+    assert row == "| hopper-medium | d/hopper/medium-v0 | 45.1 (2 regenerations) | 50.0 ± 0.0 (2) |"

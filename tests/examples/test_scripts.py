@@ -78,9 +78,12 @@ def test_bies_end_to_end_outputs(root, tmp_path):
     assert "BC score" in proc.stdout and "alpha mean" in proc.stdout
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["iterations"] == 4 and 0 <= summary["alpha_min"] <= summary["alpha_max"] <= 1
+    import torch
+
     from torchrl_bies.runtime import machine_name  # which data, on which CPU: a regeneration elsewhere may differ
 
     assert summary["machine"] == machine_name() and len(summary["data_digest"]) == 16
+    assert summary["versions"]["mujoco"].startswith("4.0") and summary["versions"]["torch"] == torch.__version__
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(lines) == 5 and lines[0].startswith("iteration,alpha")
     import csv
@@ -265,17 +268,33 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
 
     store = tmp_path / "store"
     cmd = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--methods", "bc",
-           "--seeds", "0", "--jobs", "1", "--dir", str(tmp_path / "sweep"), "--smdp-store", str(store), "--",
+           "--seeds", "0", "--jobs", "1", "--dir", str(tmp_path / "sweep"), "--smdp-store", str(store),
+           "--smdp-reports", str(tmp_path / "reports"), "--",
            "model=tiny", "+experiment=quick", "data.num_steps=3000", "algo.bc.steps=50"]
     env = {**os.environ, "TORCHRL_BIES_DATA": str(root), "TORCHRL_BIES_MODEL_STORE": "none"}
+    (tmp_path / "reports").mkdir()
+    other = tmp_path / "reports" / "hopper-random-seed0.json"  # another machine's S-MDP of this (task, seed)
+    other.write_text(json.dumps({"model": "torchrl_bies__hopper__random-n3000-v0-seed0-0123456789abcdef"}))
     first = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    assert "S-MDP report not copied" in first.stdout and "0123456789abcdef" in other.read_text()  # kept
     report = json.loads((tmp_path / "sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").read_text())
     assert not report["cache_hit"] and report["model"].startswith("torchrl_bies__hopper__random")
     stored = store / report["model"] / "ensemble.pt"
     assert f"S-MDP stored: {stored}" in first.stdout
     assert stored.read_bytes() == (root / "models" / report["model"] / "ensemble.pt").read_bytes()
     load_ensemble(stored)  # a whole, loadable file
+    stored.unlink()  # as if killed between finishing the S-MDP and storing it: the next call stores it, runs nothing
+    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert f"S-MDP stored: {stored}" in again.stdout and "done in" not in again.stdout, again.stdout[-3000:]
+    report_file = tmp_path / "sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json"
+    report_file.write_text(json.dumps({k: v for k, v in report.items() if k != "model"}))  # an older report
+    stored.unlink()
+    old = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert old.returncode == 0 and "names no model" in old.stdout and not stored.exists(), old.stdout[-3000:]
+    report_file.write_text(json.dumps(report))
+    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert stored.is_file(), again.stdout[-3000:]
     fresh = {**env, "TORCHRL_BIES_DATA": str(tmp_path / "fresh_root"), "TORCHRL_BIES_MODEL_STORE": str(store)}
     elsewhere = [arg if arg != str(tmp_path / "sweep") else str(tmp_path / "fresh_sweep") for arg in cmd]
     second = subprocess.run(elsewhere, cwd=tmp_path, env=fresh, capture_output=True, text=True, timeout=600)

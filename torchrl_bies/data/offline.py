@@ -107,7 +107,8 @@ class OfflineData:
 
     @property
     def digest(self) -> str:
-        """:attr:`fingerprint` in 16 hex digits: runs whose digests are equal saw the same data, bit for bit."""
+        """:attr:`fingerprint` in 16 hex digits: runs with different digests saw different data (or loading
+        options); equal digests mean the same source bytes where the source is a file or folder."""
         return hashlib.sha1(self.fingerprint.encode()).hexdigest()[:16]
 
     @property

@@ -115,10 +115,12 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> 
     for env, level in tasks:
         rs = [r for r in runs if (r["env"], r["level"]) == (env, level)]
         datasets = sorted({r.get("dataset") for r in rs if r.get("dataset")})
-        scores = sorted({float(r["dataset_score"]) for r in rs if r.get("dataset_score") is not None})
-        behaviour = " / ".join(f"{score:.1f}" for score in scores) or "–"
-        if len(scores) > 1:  # its runs saw different data: regenerated on another CPU model or library version
-            behaviour += f" ({len(scores)} regenerations)"
+        # one score per regeneration of the dataset its runs saw (by data digest; runs from before it, by score)
+        seen = {r.get("data_digest") or float(r["dataset_score"]): float(r["dataset_score"])
+                for r in rs if r.get("dataset_score") is not None}
+        behaviour = " / ".join(dict.fromkeys(f"{score:.1f}" for score in sorted(seen.values()))) or "–"
+        if len(seen) > 1:  # regenerated on another CPU model or library version
+            behaviour += f" ({len(seen)} regenerations)"
         cells = []
         for m in methods:
             cells.append(seeds_cell(seed_scores(rs, env, level, m)))
