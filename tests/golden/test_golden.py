@@ -4,7 +4,14 @@ Written before the driver refactor of issue #12: a refactor must reproduce these
 (every metrics.csv column but the wall time, and the searcher's final state), or change them only
 where a bug fix says so in its commit. One torch thread, so float reductions are reproducible.
 
-Regenerate (after an intended change, stated in the commit message):
+Bit for bit holds on one CPU model only (float rounding differs between CPUs: on an AMD EPYC the quick
+preset's hopper-medium data already differs from the Intel Xeon's), so ``golden.json`` holds one record
+per CPU model (:func:`torchrl_bies.runtime.machine_name`) beside ``"reference"``, the Intel Xeon's that
+the driver refactor was checked on; a CPU without its own record is held to the reference and says how
+to record its own, which is only valid on a commit whose run matches the reference on a machine that has it.
+
+Regenerate this machine's record (after an intended change, stated in the commit message; regenerate
+every recorded machine's then):
 
     TORCHRL_BIES_UPDATE_GOLDEN=1 python -m pytest tests/golden
 """
@@ -18,6 +25,8 @@ from pathlib import Path
 
 import pytest
 import torch
+
+from torchrl_bies.runtime import machine_name
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).with_name("golden.json")
@@ -55,17 +64,29 @@ def records(tmp_path_factory):
                               timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
         out[algo] = _record(run_dir)
-    if os.environ.get("TORCHRL_BIES_UPDATE_GOLDEN") == "1":
-        GOLDEN.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    if os.environ.get("TORCHRL_BIES_UPDATE_GOLDEN") == "1":  # this machine's record only
+        recorded = json.loads(GOLDEN.read_text())
+        recorded[machine_name()] = out
+        GOLDEN.write_text(json.dumps(recorded, indent=1, sort_keys=True) + "\n")
     return out
+
+
+def _golden() -> tuple[str, dict]:
+    """This machine's record if it has one, else the reference's: ``(whose, record)``."""
+    recorded = json.loads(GOLDEN.read_text())
+    whose = machine_name() if machine_name() in recorded else "reference"
+    return whose, recorded[whose]
 
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_quick_preset_reproduces_the_golden_run(records, algo):
-    golden = json.loads(GOLDEN.read_text())[algo]
+    whose, goldens = _golden()
+    golden = goldens[algo]
     got = records[algo]
-    assert got["search"] == golden["search"], f"{algo}: the final search state changed"
+    hint = ("" if whose != "reference" else f" (against the reference machine's record: this CPU, {machine_name()!r}, "
+            "has none; if the code is unchanged, record it with TORCHRL_BIES_UPDATE_GOLDEN=1)")
+    assert got["search"] == golden["search"], f"{algo}: the final search state changed" + hint
     assert len(got["metrics"]) == len(golden["metrics"])
     for i, (a, b) in enumerate(zip(got["metrics"], golden["metrics"])):
-        assert a == b, f"{algo}: metrics.csv row {i + 1} changed: {set(k for k in a if a.get(k) != b.get(k))}"
+        assert a == b, f"{algo}: metrics.csv row {i + 1} changed: {set(k for k in a if a.get(k) != b.get(k))}" + hint
     assert got["final_score"] == golden["final_score"]
