@@ -71,20 +71,22 @@ def available_cpus() -> int:
 
 
 def machine_name() -> str:
-    """The CPU model (``/proc/cpuinfo``'s ``model name``), else :func:`platform.processor`, else the
-    architecture: where a run ran, recorded because a generated dataset is the same bit for bit only
-    on the same CPU model and library versions (MuJoCo's and BLAS's float rounding differ between CPUs).
+    """The CPU model (``/proc/cpuinfo``'s ``model name``, else :func:`platform.processor`, else the
+    architecture) and the vector instructions torch's CPU kernels use (e.g. ``"AMD EPYC, torch AVX2"``):
+    where a run ran, recorded because a generated dataset is the same bit for bit only on the same CPU
+    and library versions (float rounding differs between CPUs; a virtual machine may hide the model).
 
-    >>> isinstance(machine_name(), str) and machine_name() != ""
+    >>> machine_name().endswith(f", torch {torch.backends.cpu.get_cpu_capability()}")
     True
     """
+    model = None
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        model = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                      if line.startswith("model name")), None)
     except OSError:
         pass
-    return platform.processor() or platform.machine() or "unknown"
+    model = model or platform.processor() or platform.machine() or "unknown"
+    return f"{model}, torch {torch.backends.cpu.get_cpu_capability()}"
 
 
 #: the distributions whose versions decide a generated dataset's bits and a run's arithmetic

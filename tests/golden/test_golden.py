@@ -84,7 +84,7 @@ def test_quick_preset_reproduces_the_golden_run(records, algo):
     golden = goldens[algo]
     got = records[algo]
     hint = ("" if whose != "reference" else f" (against the reference machine's record: this CPU, {machine_name()!r}, "
-            "has none; if the code is unchanged, record it with TORCHRL_BIES_UPDATE_GOLDEN=1)")
+            "has none; record it with TORCHRL_BIES_UPDATE_GOLDEN=1 at a commit that matches the reference on its CPU)")
     assert got["search"] == golden["search"], f"{algo}: the final search state changed" + hint
     assert len(got["metrics"]) == len(golden["metrics"])
     for i, (a, b) in enumerate(zip(got["metrics"], golden["metrics"])):
