@@ -30,8 +30,7 @@ from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.policies import behavior_cloning
 from torchrl_bies.checkpoint import write_json
-from torchrl_bies.runtime import (configure_threads, flush_denormals, launcher_jobs, library_versions,
-                                  machine_name)
+from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
 from torchrl_bies.validation import ConfigError, validate_run_config
 from torchrl_bies.deploy import uncertainty_stop
 from torchrl_bies.seeding import run_seeds
@@ -126,8 +125,7 @@ def main(cfg: DictConfig) -> dict:
     last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
     summary = {
         "env": cfg.env.name, "level": cfg.data.level, "algo": method, "seed": cfg.seed,
-        "dataset": data.dataset_id, "data_digest": data.digest, "machine": machine_name(),
-        "versions": library_versions(),
+        "dataset": data.dataset_id, "data_digest": data.digest, **provenance(),
         "ref_source": data.stats.ref_source,
         "dataset_score": float(data.stats.normalized_score(data.stats.episode_returns.mean())), "initial_score": start["score_mean"],
         "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,

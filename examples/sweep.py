@@ -183,9 +183,10 @@ def main() -> None:
 
     def export(job):
         if (copy := copy_of(job)) is not None:
-            if job.kind == "S-MDP" and copy.is_file() and model_of(copy) != model_of(job.done):
+            kept = job.kind == "S-MDP" and copy.is_file()
+            if kept and (other := model_of(copy)) != model_of(job.done):
                 # another S-MDP's record (another machine's data, say): kept; this one's stays in the sweep
-                print(f"[sweep] S-MDP report not copied: {copy} describes another S-MDP ({model_of(copy)}); "
+                print(f"[sweep] S-MDP report not copied: {copy} describes another S-MDP ({other}); "
                       f"this one's is {job.done}", flush=True)
             elif job.kind == "S-MDP":
                 print(f"[sweep] S-MDP report: {atomic_copy(job.done, copy)}", flush=True)

@@ -27,8 +27,7 @@ from torchrl_bies.data import load_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.seeding import run_seeds
-from torchrl_bies.runtime import (configure_threads, flush_denormals, launcher_jobs, library_versions,
-                                  machine_name)
+from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
 from torchrl_bies.validation import ConfigError, validate_run_config
 
 log = logging.getLogger(__name__)
@@ -78,8 +77,7 @@ def main(cfg: DictConfig) -> None:
             continue
         quality = open_loop_report(model, segments, horizons=(1, 10, 100))
         break
-    report = {"dataset": data.dataset_id, "data_digest": data.digest, "machine": machine_name(),
-              "versions": library_versions(),
+    report = {"dataset": data.dataset_id, "data_digest": data.digest, **provenance(),
               "transitions": len(data), "data_s": t_data, "smdp_s": t_model,
               "cache_hit": info["cache_hit"], "epochs": info["epochs"], "train_wall_s": info["wall_time_s"],
               "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],

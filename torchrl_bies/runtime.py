@@ -34,7 +34,7 @@ from pathlib import Path
 import torch
 
 __all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs", "machine_name",
-           "library_versions", "show_bars"]
+           "library_versions", "provenance", "show_bars"]
 
 
 def flush_denormals() -> bool:
@@ -108,6 +108,12 @@ def library_versions() -> dict[str, str | None]:
         except PackageNotFoundError:
             found[name] = None
     return found
+
+
+def provenance() -> dict:
+    """Where this process runs, as a run records it: ``{"machine": machine_name(), "versions":
+    library_versions()}``."""
+    return {"machine": machine_name(), "versions": library_versions()}
 
 
 def launcher_jobs() -> int:
