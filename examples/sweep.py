@@ -23,8 +23,9 @@ that they can be committed one by one while the sweep goes on, and a run already
 (nor an S-MDP whose runs all are), so a fresh machine or sweep directory continues from the
 committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's model-quality
 report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``), and ``--smdp-store DIR`` for the
-S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, which every job
-searches after its cache: commit it, and a fresh machine of the same CPU model and library versions,
+S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, and its row in the
+store's index ``DIR/README.md``, :func:`torchrl_bies.models.cache.list_in_store`); every job searches the
+store after its cache: commit it, and a fresh machine of the same CPU model and library versions,
 whose regenerated dataset matches bit for bit, loads the S-MDP instead of training it for an hour).
 A report already in ``--smdp-reports`` that describes another S-MDP (another machine's) is kept, not
 overwritten. Anything after ``--`` is passed
@@ -47,7 +48,7 @@ from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
 from torchrl_bies.data.root import data_root  # noqa: E402
 from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
 from torchrl_bies.evaluation.results import archive_run  # noqa: E402
-from torchrl_bies.models.cache import stored_ensemble  # noqa: E402
+from torchrl_bies.models.cache import list_in_store, stored_ensemble  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 
@@ -141,7 +142,8 @@ def main() -> None:
     parser.add_argument("--smdp-reports", type=Path, default=None,
                         help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
     parser.add_argument("--smdp-store", type=Path, default=None,
-                        help="copy each trained S-MDP to SMDP_STORE/<name>/ensemble.pt (e.g. artifacts/smdp)")
+                        help="copy each trained S-MDP to SMDP_STORE/<name>/ensemble.pt and list it in SMDP_STORE/README.md "
+                             "(e.g. artifacts/smdp)")
     parser.add_argument("--status", action="store_true",
                         help="print each job's state (finished / archived / unfinished: its log's last line / "
                              "pending) and the time left, and exit")
@@ -194,14 +196,26 @@ def main() -> None:
                 print(f"[sweep] archived: {archive_run(job.done.parent, copy)}", flush=True)
         if (stored := stored_copy(job)) is not None and not stored.is_file():
             trained = stored_ensemble(data_root() / "models" / stored.parent.name / stored.name)
-            print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)} (add it to {args.smdp_store / 'README.md'}"
-                  ")" if trained is not None else f"[sweep] S-MDP not stored: {stored.parent.name} is in no cache or "
-                  f"store under {data_root()}", flush=True)
+            if trained is None:
+                print(f"[sweep] S-MDP not stored: {stored.parent.name} is in no cache or store under {data_root()}",
+                      flush=True)
+            else:
+                print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}", flush=True)
+        if stored is not None and stored.is_file():  # its row in the store's index (once; a kill in between: next run)
+            report = copy if copy is not None and model_of(copy) == model_of(job.done) else job.done
+            shown = report.relative_to(Path.cwd()) if report.is_relative_to(Path.cwd()) else report
+            task, seed = job.done.parent.parent.name, int(job.done.parent.name.removeprefix("seed"))
+            if list_in_store(args.smdp_store, json.loads(report.read_text()), task, seed, str(shown)):
+                print(f"[sweep] S-MDP listed in {args.smdp_store / 'README.md'}", flush=True)
 
     def copied(job):
         copy, stored = copy_of(job), stored_copy(job)
         return ((copy is None or (copy / "summary.json" if job.kind == "runs" else copy).is_file())
-                and (stored is None or stored.is_file()))
+                and (stored is None or stored.is_file() and listed(stored.parent.name)))
+
+    def listed(name):  # whether the store's index (README.md) has the S-MDP's row
+        index = args.smdp_store / "README.md"
+        return index.is_file() and f"`{name}`" in index.read_text()
 
     # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
     jobs, keys = [], {}

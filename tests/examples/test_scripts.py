@@ -284,9 +284,16 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     assert f"S-MDP stored: {stored}" in first.stdout
     assert stored.read_bytes() == (root / "models" / report["model"] / "ensemble.pt").read_bytes()
     load_ensemble(stored)  # a whole, loadable file
+    index = (store / "README.md").read_text()  # the store's index: one row per S-MDP, from its report
+    assert index.count(f"`{report['model']}`") == 1 and "| hopper-random | 0 | " in index, index
+    assert f"{min(report['holdout_mse']):.3g}–{max(report['holdout_mse']):.3g}" in index
+    (store / "README.md").write_text(index.replace(report["model"], "another"))  # killed before listing it
+    listed = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert "S-MDP listed in" in listed.stdout and "done in" not in listed.stdout, listed.stdout[-3000:]
     stored.unlink()  # as if killed between finishing the S-MDP and storing it: the next call stores it, runs nothing
     again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert f"S-MDP stored: {stored}" in again.stdout and "done in" not in again.stdout, again.stdout[-3000:]
+    assert (store / "README.md").read_text().count(f"`{report['model']}`") == 1  # listed once, not again
     report_file = tmp_path / "sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json"
     report_file.write_text(json.dumps({k: v for k, v in report.items() if k != "model"}))  # an older report
     stored.unlink()

@@ -31,7 +31,7 @@ from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
 from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, omit_original_values
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
-           "model_stores", "STORE_ENV_VAR", "SHIPPED_STORE"]
+           "model_stores", "list_in_store", "STORE_ENV_VAR", "SHIPPED_STORE"]
 
 #: read-only folders of trained ensembles (``os.pathsep``-separated), laid out like ``<data root>/models``
 #: (e.g. a checkout's ``artifacts/smdp``): searched after the cache, so a shipped S-MDP is never retrained
@@ -88,6 +88,47 @@ def stored_ensemble(path: Path) -> Path | None:
         if candidate.is_file():
             return candidate
     return None
+
+
+STORE_INDEX_HEADER = ("| folder | dataset | seed | holdout MSE (per member) | machine |\n"
+                      "|---|---|---:|---|---|\n")
+
+
+def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_path: str | None = None) -> bool:
+    """Adds the row of the S-MDP that training ``report`` (``examples/train_smdp.py``'s) describes to the
+    store's index, ``<store>/README.md`` (its table of folder, dataset, seed, holdout MSE, machine; the
+    table is started if the file has none). Returns False, writing nothing, when a row already names it.
+
+    Example:
+        >>> import pathlib, tempfile
+        >>> store = pathlib.Path(tempfile.mkdtemp())
+        >>> report = {"model": "torchrl_bies__hopper__random-v0-seed0-0123456789abcdef", "holdout_mse": [0.0021, 0.0017],
+        ...           "epochs": 40, "smdp_s": 812.4, "threads": 1, "machine": "AMD EPYC, torch AVX2"}
+        >>> list_in_store(store, report, "hopper-random", 0, "docs/smdp/hopper-random-seed0.json")
+        True
+        >>> print((store / "README.md").read_text().splitlines()[-1])
+        | `torchrl_bies__hopper__random-v0-seed0-0123456789abcdef` | hopper-random | 0 | 0.0017–0.0021 (`docs/smdp/hopper-random-seed0.json`; 40 epochs, 812 s, 1 thread) | AMD EPYC, torch AVX2 |
+        >>> list_in_store(store, report, "hopper-random", 0)  # listed already
+        False
+    """
+    index = Path(store) / "README.md"
+    name = report["model"]
+    text = index.read_text() if index.is_file() else ""
+    if f"`{name}`" in text:
+        return False
+    mse = [float(x) for x in report.get("holdout_mse") or []]
+    threads = report.get("threads")
+    facts = [f"{report['epochs']} epochs"] if report.get("epochs") is not None else []
+    facts += [f"{report['smdp_s']:.0f} s"] if report.get("smdp_s") is not None else []
+    facts += [f"{threads} thread{'s' if threads != 1 else ''}"] if threads is not None else []
+    facts = [part for part in (f"`{report_path}`" if report_path else "", ", ".join(facts)) if part]
+    quality = (f"{min(mse):.3g}–{max(mse):.3g}" if mse else "–") + (f" ({'; '.join(facts)})" if facts else "")
+    row = f"| `{name}` | {task} | {seed} | {quality} | {report.get('machine', 'not recorded')} |\n"
+    if STORE_INDEX_HEADER.splitlines()[0] not in text:
+        text += ("\n" if text and not text.endswith("\n\n") else "") + STORE_INDEX_HEADER
+    index.parent.mkdir(parents=True, exist_ok=True)
+    index.write_text(text + ("" if text.endswith("\n") else "\n") + row)
+    return True
 
 
 def save_ensemble(path: str | Path, model: GaussianEnsemble, info: dict) -> None:
