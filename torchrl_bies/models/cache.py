@@ -119,13 +119,13 @@ def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_
     mse = [float(x) for x in report.get("holdout_mse") or []]
     threads = report.get("threads")
     facts = [f"{report['epochs']} epochs"] if report.get("epochs") is not None else []
-    facts += [f"{report['smdp_s']:.0f} s"] if report.get("smdp_s") is not None else []
+    facts += [f"{report['smdp_s']:.0f} s"] if report.get("smdp_s") is not None and not report.get("cache_hit") else []
     facts += [f"{threads} thread{'s' if threads != 1 else ''}"] if threads is not None else []
     facts = [part for part in (f"`{report_path}`" if report_path else "", ", ".join(facts)) if part]
     quality = (f"{min(mse):.3g}–{max(mse):.3g}" if mse else "–") + (f" ({'; '.join(facts)})" if facts else "")
     row = f"| `{name}` | {task} | {seed} | {quality} | {report.get('machine', 'not recorded')} |\n"
     if STORE_INDEX_HEADER.splitlines()[0] not in text:
-        text += ("\n" if text and not text.endswith("\n\n") else "") + STORE_INDEX_HEADER
+        text = (text.rstrip("\n") + "\n\n" if text.strip() else "") + STORE_INDEX_HEADER
     index.parent.mkdir(parents=True, exist_ok=True)
     index.write_text(text + ("" if text.endswith("\n") else "\n") + row)
     return True
