@@ -203,7 +203,8 @@ def main() -> None:
                 print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}", flush=True)
         if stored is not None and stored.is_file():  # its row in the store's index (once; a kill in between: next run)
             report = copy if copy is not None and model_of(copy) == model_of(job.done) else job.done
-            shown = report.relative_to(Path.cwd()) if report.is_relative_to(Path.cwd()) else report
+            checkout = next((p for p in args.smdp_store.parents if (p / ".git").exists()), None)  # the store's
+            shown = report.relative_to(checkout) if checkout and report.is_relative_to(checkout) else report
             task, seed = job.done.parent.parent.name, int(job.done.parent.name.removeprefix("seed"))
             if list_in_store(args.smdp_store, json.loads(report.read_text()), task, seed, str(shown)):
                 print(f"[sweep] S-MDP listed in {args.smdp_store / 'README.md'}", flush=True)

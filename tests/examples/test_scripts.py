@@ -287,6 +287,7 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     index = (store / "README.md").read_text()  # the store's index: one row per S-MDP, from its report
     assert index.count(f"`{report['model']}`") == 1 and "| hopper-random | 0 | " in index, index
     assert f"{min(report['holdout_mse']):.3g}–{max(report['holdout_mse']):.3g}" in index
+    assert f"`{tmp_path / 'sweep' / 'smdp' / 'hopper-random' / 'seed0' / 'smdp_report.json'}`" in index  # no checkout
     (store / "README.md").write_text(index.replace(report["model"], "another"))  # killed before listing it
     listed = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert "S-MDP listed in" in listed.stdout and "done in" not in listed.stdout, listed.stdout[-3000:]
