@@ -103,7 +103,7 @@ def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_
         >>> import pathlib, tempfile
         >>> store = pathlib.Path(tempfile.mkdtemp())
         >>> report = {"model": "torchrl_bies__hopper__random-v0-seed0-0123456789abcdef", "holdout_mse": [0.0021, 0.0017],
-        ...           "epochs": 40, "smdp_s": 812.4, "threads": 1, "machine": "AMD EPYC, torch AVX2"}
+        ...           "epochs": 40, "train_wall_s": 812.4, "threads": 1, "machine": "AMD EPYC, torch AVX2"}
         >>> list_in_store(store, report, "hopper-random", 0, "docs/smdp/hopper-random-seed0.json")
         True
         >>> print((store / "README.md").read_text().splitlines()[-1])
@@ -119,7 +119,8 @@ def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_
     mse = [float(x) for x in report.get("holdout_mse") or []]
     threads = report.get("threads")
     facts = [f"{report['epochs']} epochs"] if report.get("epochs") is not None else []
-    facts += [f"{report['smdp_s']:.0f} s"] if report.get("smdp_s") is not None and not report.get("cache_hit") else []
+    seconds = report.get("train_wall_s", report.get("smdp_s"))  # the training's, summed over kills and resumes
+    facts += [f"{seconds:.0f} s"] if seconds is not None and not report.get("cache_hit") else []
     facts += [f"{threads} thread{'s' if threads != 1 else ''}"] if threads is not None else []
     facts = [part for part in (f"`{report_path}`" if report_path else "", ", ".join(facts)) if part]
     quality = (f"{min(mse):.3g}–{max(mse):.3g}" if mse else "–") + (f" ({'; '.join(facts)})" if facts else "")
