@@ -48,7 +48,7 @@ from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
 from torchrl_bies.data.root import data_root  # noqa: E402
 from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
 from torchrl_bies.evaluation.results import archive_run  # noqa: E402
-from torchrl_bies.models.cache import list_in_store, stored_ensemble  # noqa: E402
+from torchrl_bies.models.cache import list_in_store, listed_in_store, stored_ensemble  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 
@@ -212,11 +212,7 @@ def main() -> None:
     def copied(job):
         copy, stored = copy_of(job), stored_copy(job)
         return ((copy is None or (copy / "summary.json" if job.kind == "runs" else copy).is_file())
-                and (stored is None or stored.is_file() and listed(stored.parent.name)))
-
-    def listed(name):  # whether the store's index (README.md) has the S-MDP's row
-        index = args.smdp_store / "README.md"
-        return index.is_file() and f"`{name}`" in index.read_text()
+                and (stored is None or stored.is_file() and listed_in_store(args.smdp_store, stored.parent.name)))
 
     # Create the jobs: per (task, seed), its S-MDP, then every method on it (the order they start in)
     jobs, keys = [], {}

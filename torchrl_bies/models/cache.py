@@ -31,7 +31,7 @@ from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
 from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, omit_original_values
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
-           "model_stores", "list_in_store", "STORE_ENV_VAR", "SHIPPED_STORE"]
+           "model_stores", "list_in_store", "listed_in_store", "STORE_ENV_VAR", "SHIPPED_STORE"]
 
 #: read-only folders of trained ensembles (``os.pathsep``-separated), laid out like ``<data root>/models``
 #: (e.g. a checkout's ``artifacts/smdp``): searched after the cache, so a shipped S-MDP is never retrained
@@ -94,6 +94,12 @@ STORE_INDEX_HEADER = ("| folder | dataset | seed | holdout MSE (per member) | ma
                       "|---|---|---:|---|---|\n")
 
 
+def listed_in_store(store: str | Path, name: str) -> bool:
+    """Whether the store's index, ``<store>/README.md``, has a row naming the S-MDP folder ``name``."""
+    index = Path(store) / "README.md"
+    return index.is_file() and f"`{name}`" in index.read_text()
+
+
 def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_path: str | None = None) -> bool:
     """Adds the row of the S-MDP that training ``report`` (``examples/train_smdp.py``'s) describes to the
     store's index, ``<store>/README.md`` (its table of folder, dataset, seed, holdout MSE, machine; the
@@ -111,11 +117,10 @@ def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_
         >>> list_in_store(store, report, "hopper-random", 0)  # listed already
         False
     """
-    index = Path(store) / "README.md"
-    name = report["model"]
-    text = index.read_text() if index.is_file() else ""
-    if f"`{name}`" in text:
+    index, name = Path(store) / "README.md", report["model"]
+    if listed_in_store(store, name):
         return False
+    text = index.read_text() if index.is_file() else ""
     mse = [float(x) for x in report.get("holdout_mse") or []]
     threads = report.get("threads")
     facts = [f"{report['epochs']} epochs"] if report.get("epochs") is not None else []
