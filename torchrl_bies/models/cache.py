@@ -122,13 +122,13 @@ def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_
         return False
     text = index.read_text() if index.is_file() else ""
     mse = [float(x) for x in report.get("holdout_mse") or []]
-    threads = report.get("threads")
-    facts = [f"{report['epochs']} epochs"] if report.get("epochs") is not None else []
-    seconds = report.get("train_wall_s", report.get("smdp_s"))  # the training's, summed over kills and resumes
-    facts += [f"{seconds:.0f} s"] if seconds is not None and not report.get("cache_hit") else []
-    facts += [f"{threads} thread{'s' if threads != 1 else ''}"] if threads is not None else []
-    facts = [part for part in (f"`{report_path}`" if report_path else "", ", ".join(facts)) if part]
-    quality = (f"{min(mse):.3g}–{max(mse):.3g}" if mse else "–") + (f" ({'; '.join(facts)})" if facts else "")
+    epochs, threads = report.get("epochs"), report.get("threads")
+    seconds = None if report.get("cache_hit") else report.get("train_wall_s", report.get("smdp_s"))  # summed over resumes
+    training = ", ".join(fact for fact in (epochs is not None and f"{epochs} epochs", seconds is not None and
+                                           f"{seconds:.0f} s", threads is not None and
+                                           f"{threads} thread{'s' if threads != 1 else ''}") if fact)
+    notes = "; ".join(part for part in (report_path and f"`{report_path}`", training) if part)
+    quality = (f"{min(mse):.3g}–{max(mse):.3g}" if mse else "–") + (f" ({notes})" if notes else "")
     row = f"| `{name}` | {task} | {seed} | {quality} | {report.get('machine', 'not recorded')} |\n"
     if STORE_INDEX_HEADER.splitlines()[0] not in text:
         text = (text.rstrip("\n") + "\n\n" if text.strip() else "") + STORE_INDEX_HEADER
