@@ -27,6 +27,7 @@ from torchrl_bies.data import load_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.seeding import run_seeds
+from torchrl_bies.models.trainer import thread_pieces
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
 from torchrl_bies.validation import ConfigError, validate_run_config
 
@@ -81,7 +82,8 @@ def main(cfg: DictConfig) -> None:
               "transitions": len(data), "data_s": t_data, "smdp_s": t_model,
               "cache_hit": info["cache_hit"], "epochs": info["epochs"], "train_wall_s": info["wall_time_s"],
               "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],
-              "open_loop": quality, "open_loop_data": heldout_from, "threads": threads,
+              "open_loop": quality, "open_loop_data": heldout_from, "threads": threads,  # this process's
+              "train_pieces": thread_pieces(info.get("history") or []),  # every piece's, if resumed
               "model": Path(info["path"]).parent.name}  # its name in any cache or store (cache.stored_ensemble)
     out = Path(HydraConfig.get().runtime.output_dir) / "smdp_report.json"
     write_json(report, out)

@@ -280,6 +280,7 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     assert "S-MDP report not copied" in first.stdout and "0123456789abcdef" in other.read_text()  # kept
     report = json.loads((tmp_path / "sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json").read_text())
     assert not report["cache_hit"] and report["model"].startswith("torchrl_bies__hopper__random")
+    assert [(p["epochs"], p["threads"]) for p in report["train_pieces"]] == [([1, report["epochs"]], report["threads"])]
     stored = store / report["model"] / "ensemble.pt"
     assert f"S-MDP stored: {stored}" in first.stdout
     assert stored.read_bytes() == (root / "models" / report["model"] / "ensemble.pt").read_bytes()

@@ -4,7 +4,7 @@ import torch
 from tensordict import TensorDict
 
 from torchrl_bies.models.ensemble import GaussianEnsemble
-from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
+from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, thread_pieces
 
 
 def _toy_rows(n=2000, seed=0):
@@ -106,6 +106,29 @@ def test_killed_training_resumes_to_the_same_model(tmp_path, monkeypatch, caplog
     assert "resumes after epoch 3" in caplog.text  # the user is told the run continues
     for (k, v), (_, w) in zip(full.state_dict().items(), resumed.state_dict().items()):
         torch.testing.assert_close(v, w, msg=k)
+
+
+def test_a_resume_at_another_thread_count_is_recorded_per_piece(tmp_path, monkeypatch):
+    """A training killed at one thread count and resumed at another says how each piece ran (the
+    process that finishes knows only its own count); the pieces' seconds add up to the training's."""
+    rows, cfg, ckpt = _toy_rows(800), TrainConfig(max_epochs=5, max_holdout=100), tmp_path / "partial.pt"
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        killed = _small()
+        _dies_after_epochs(killed, monkeypatch, 2)
+        with pytest.raises(KeyboardInterrupt):
+            fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt)
+        torch.set_num_threads(2)
+        report = fit_ensemble(_small(), rows, cfg, progress=False, checkpoint=ckpt)
+    finally:
+        torch.set_num_threads(before)
+    pieces = thread_pieces(report.history)
+    assert [(p["epochs"], p["threads"]) for p in pieces] == [([1, 2], 1), ([3, 5], 2)]
+    assert sum(p["seconds"] for p in pieces) == pytest.approx(report.history[-1]["time_s"])
+    assert report.history[-1]["time_s"] <= report.wall_time_s
+    old = [{k: v for k, v in h.items() if k != "threads"} for h in report.history[:2]] + report.history[2:]
+    assert [p["threads"] for p in thread_pieces(old)] == [None, 2]  # a checkpoint from before threads were kept
 
 
 def test_episode_holdout_holds_out_whole_episodes_and_reports_them():

@@ -153,6 +153,31 @@ class TrainReport:
     holdout_episodes: list[int] | None = None  # the held-out episode ids (``holdout_unit="episodes"``)
 
 
+def thread_pieces(history: list[dict]) -> list[dict]:
+    """How a training's epochs ran: one entry per run of consecutive epochs at one torch thread count
+    (a killed training may resume at another), ``{"epochs": [first, last], "threads": n, "seconds": s}``;
+    ``threads`` and ``seconds`` are None where the history does not record them (epochs trained before
+    it recorded its thread count).
+
+    Example:
+        >>> history = [{"epoch": 1, "time_s": 380.0, "threads": 1}, {"epoch": 2, "time_s": 760.0, "threads": 1},
+        ...            {"epoch": 3, "time_s": 1005.0, "threads": 2}]
+        >>> thread_pieces(history)
+        [{'epochs': [1, 2], 'threads': 1, 'seconds': 760.0}, {'epochs': [3, 3], 'threads': 2, 'seconds': 245.0}]
+    """
+    pieces, before = [], 0.0  # ``time_s`` is the training's own time up to the end of each epoch
+    for h in history:
+        threads, end = h.get("threads"), h.get("time_s")
+        if not pieces or pieces[-1]["threads"] != threads:
+            pieces.append({"epochs": [h["epoch"], h["epoch"]], "threads": threads, "seconds": 0.0})
+        piece = pieces[-1]
+        piece["epochs"][1] = h["epoch"]
+        piece["seconds"] = None if end is None or before is None or piece["seconds"] is None \
+            else piece["seconds"] + end - before
+        before = end
+    return pieces
+
+
 def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | None = None,
                  device: str | torch.device | None = None, progress: bool = True,
                  checkpoint: str | Path | None = None) -> TrainReport:
@@ -252,7 +277,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             since_update += 1
         train_loss = float(torch.stack(losses).mean())
         history.append({"epoch": epoch, "train_loss": train_loss, "holdout_mse": mse.tolist(),
-                        "time_s": time.perf_counter() - t0})
+                        "time_s": time.perf_counter() - t0,  # summed over kills and resumes
+                        "threads": torch.get_num_threads()})  # a resume may run at another count
         bar.set_description(f"ensemble epoch {epoch}" + (f"/{cfg.max_epochs}" if cfg.max_epochs else ""))
         bar.set_postfix(train_loss=f"{train_loss:.4f}", holdout_mse=f"{float(mse.mean()):.5f}")
         if progress and not show_bars(progress):  # a file: one line per epoch instead of bar frames
