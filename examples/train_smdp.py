@@ -3,8 +3,9 @@
     python examples/train_smdp.py env=hopper data=medium
     python examples/train_smdp.py env=hopper data=medium model.train.max_time_s=3600
 
-Writes ``smdp_report.json`` in the Hydra run directory: training wall time,
-epochs, holdout MSE per member, elites, and the 1/10/100-step open-loop
+Writes ``smdp_report.json`` in the Hydra run directory: training wall time
+(summed over kills and resumes), epochs, the thread count of each piece of the
+training (``train_pieces``: a resume may run at another), holdout MSE per member, elites, and the 1/10/100-step open-loop
 prediction errors and return gap on held-out real trajectories: a dataset of
 the same level generated with another seed for ``data.source=generated``, the
 episodes the S-MDP's training held out for every other source (Minari, D4RL;
@@ -25,9 +26,9 @@ from omegaconf import DictConfig
 from torchrl_bies.builders import make_offline_data, make_smdp_model
 from torchrl_bies.data import load_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
+from torchrl_bies.models.trainer import thread_pieces
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.seeding import run_seeds
-from torchrl_bies.models.trainer import thread_pieces
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
 from torchrl_bies.validation import ConfigError, validate_run_config
 

@@ -313,6 +313,7 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     assert loaded["cache_hit"] and loaded["model"] == report["model"]
     assert loaded["data_digest"] == report["data_digest"]  # the dataset regenerated bit for bit, on this machine
     assert loaded["holdout_mse"] == report["holdout_mse"]
+    assert loaded["train_pieces"] == report["train_pieces"]  # how it was trained travels with the ensemble
     assert "S-MDP stored" not in second.stdout and not (tmp_path / "fresh_root" / "models").exists()
 
 

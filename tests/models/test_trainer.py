@@ -123,12 +123,13 @@ def test_a_resume_at_another_thread_count_is_recorded_per_piece(tmp_path, monkey
         report = fit_ensemble(_small(), rows, cfg, progress=False, checkpoint=ckpt)
     finally:
         torch.set_num_threads(before)
-    pieces = thread_pieces(report.history)
+    pieces, time_s = thread_pieces(report.history), [h["time_s"] for h in report.history]
     assert [(p["epochs"], p["threads"]) for p in pieces] == [([1, 2], 1), ([3, 5], 2)]
-    assert sum(p["seconds"] for p in pieces) == pytest.approx(report.history[-1]["time_s"])
-    assert report.history[-1]["time_s"] <= report.wall_time_s
+    assert time_s == sorted(time_s) and time_s[-1] <= report.wall_time_s  # summed over the kill and resume
+    assert pieces[0]["seconds"] == pytest.approx(time_s[1]) and pieces[0]["seconds"] > 0
+    assert pieces[1]["seconds"] == pytest.approx(time_s[4] - time_s[1]) and pieces[1]["seconds"] > 0
     old = [{k: v for k, v in h.items() if k != "threads"} for h in report.history[:2]] + report.history[2:]
-    assert [p["threads"] for p in thread_pieces(old)] == [None, 2]  # a checkpoint from before threads were kept
+    assert thread_pieces(old) == [{**pieces[0], "threads": None}, pieces[1]]  # a checkpoint from before threads
 
 
 def test_episode_holdout_holds_out_whole_episodes_and_reports_them():

@@ -116,30 +116,30 @@ def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_
         | `torchrl_bies__hopper__random-v0-seed0-0123456789abcdef` | hopper-random | 0 | 0.0017–0.0021 (`docs/smdp/hopper-random-seed0.json`; 40 epochs, 812 s, 1 thread) | AMD EPYC, torch AVX2 |
         >>> list_in_store(store, report, "hopper-random", 0)  # listed already
         False
-        >>> resumed = {**report, "model": "torchrl_bies__hopper__random-v0-seed1-0123456789abcdef", "train_wall_s": 5255.0,
-        ...            "train_pieces": [
-        ...     {"epochs": [1, 5], "threads": 1, "seconds": 1883.0}, {"epochs": [6, 40], "threads": 2, "seconds": 3372.0}]}
-        >>> list_in_store(store, resumed, "hopper-random", 1)  # killed after epoch 5, resumed at 2 threads
+        >>> resumed = {**report, "model": "torchrl_bies__hopper__random-v0-seed1-0123456789abcdef", "train_wall_s": 900.5,
+        ...            "train_pieces": [{"epochs": [1, 10], "threads": 1, "seconds": 300.0},
+        ...                             {"epochs": [11, 40], "threads": 2, "seconds": 600.0}]}
+        >>> list_in_store(store, resumed, "hopper-random", 1)  # killed after epoch 10, resumed at 2 threads
         True
         >>> print((store / "README.md").read_text().splitlines()[-1])
-        | `torchrl_bies__hopper__random-v0-seed1-0123456789abcdef` | hopper-random | 1 | 0.0017–0.0021 (40 epochs, 5255 s: epochs 1–5 at 1 thread (1883 s), epochs 6–40 at 2 threads (3372 s)) | AMD EPYC, torch AVX2 |
+        | `torchrl_bies__hopper__random-v0-seed1-0123456789abcdef` | hopper-random | 1 | 0.0017–0.0021 (40 epochs, 900 s: epochs 1–10 at 1 thread (300 s), epochs 11–40 at 2 threads (600 s)) | AMD EPYC, torch AVX2 |
     """
     index, name = Path(store) / "README.md", report["model"]
     if listed_in_store(store, name):
         return False
     text = index.read_text() if index.is_file() else ""
     mse = [float(x) for x in report.get("holdout_mse") or []]
-    epochs, threads, pieces = report.get("epochs"), report.get("threads"), report.get("train_pieces") or []
-    seconds = None if report.get("cache_hit") else report.get("train_wall_s", report.get("smdp_s"))  # summed over resumes
-    resumed = len(pieces) > 1  # at another thread count: how each piece ran, not only the last process
+    trained = not report.get("cache_hit")  # seconds only of a training this report ran
+    epochs, pieces = report.get("epochs"), report.get("train_pieces") or []
+    seconds = report.get("train_wall_s", report.get("smdp_s")) if trained else None  # summed over resumes
+    if pieces:  # the training's own counts, stored with the ensemble (so a cache hit's too)
+        threads = pieces[0]["threads"] if len(pieces) == 1 else None
+    else:  # an older report: its process's count, which on a cache hit is the loader's
+        threads = report.get("threads") if trained else None
     training = ", ".join(fact for fact in (epochs is not None and f"{epochs} epochs", seconds is not None and
-                                           f"{seconds:.0f} s", threads is not None and not resumed and
-                                           _threads(threads)) if fact)
-    if resumed:
-        training += ": " + ", ".join(
-            f"epochs {p['epochs'][0]}–{p['epochs'][1]} at " +
-            (_threads(p["threads"]) if p["threads"] is not None else "a thread count not recorded") +
-            (f" ({p['seconds']:.0f} s)" if p["seconds"] is not None else "") for p in pieces)
+                                           f"{seconds:.0f} s", threads is not None and _threads(threads)) if fact)
+    if len(pieces) > 1:  # resumed at another thread count: how each piece ran, not only the last process
+        training = (training + ": " if training else "") + ", ".join(_piece(p, trained) for p in pieces)
     notes = "; ".join(part for part in (report_path and f"`{report_path}`", training) if part)
     quality = (f"{min(mse):.3g}–{max(mse):.3g}" if mse else "–") + (f" ({notes})" if notes else "")
     row = f"| `{name}` | {task} | {seed} | {quality} | {report.get('machine', 'not recorded')} |\n"
@@ -152,6 +152,13 @@ def list_in_store(store: str | Path, report: dict, task: str, seed: int, report_
 
 def _threads(n: int) -> str:
     return f"{n} thread{'s' if n != 1 else ''}"
+
+
+def _piece(piece: dict, trained: bool) -> str:
+    (first, last), threads, seconds = piece["epochs"], piece["threads"], piece["seconds"]
+    return (f"epoch {first}" if first == last else f"epochs {first}–{last}") + " at " + \
+        (_threads(threads) if threads is not None else "a thread count not recorded") + \
+        (f" ({seconds:.0f} s)" if trained and seconds is not None else "")
 
 
 def save_ensemble(path: str | Path, model: GaussianEnsemble, info: dict) -> None:
@@ -218,7 +225,7 @@ def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path):
     info = {k: v for k, v in dataclasses.asdict(report).items() if k != "history"}
     info["history"] = [{"epoch": h["epoch"], "train_loss": h["train_loss"],
                         "holdout_mse_mean": float(sum(h["holdout_mse"]) / len(h["holdout_mse"])),
-                        "time_s": h.get("time_s"), "threads": h.get("threads")}  # absent in older checkpoints
+                        "time_s": h["time_s"], "threads": h.get("threads")}  # threads: not in older checkpoints
                        for h in report.history]
     info.update(dataset_id=data.dataset_id, train_config=_config_dict(train_cfg))
     if cache:

@@ -42,7 +42,7 @@ from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.runtime import show_bars
 
-__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "omit_original_values"]
+__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "omit_original_values", "thread_pieces"]
 
 log = logging.getLogger(__name__)
 
@@ -155,15 +155,19 @@ class TrainReport:
 
 def thread_pieces(history: list[dict]) -> list[dict]:
     """How a training's epochs ran: one entry per run of consecutive epochs at one torch thread count
-    (a killed training may resume at another), ``{"epochs": [first, last], "threads": n, "seconds": s}``;
-    ``threads`` and ``seconds`` are None where the history does not record them (epochs trained before
-    it recorded its thread count).
+    (a killed training may resume at another; a resume at the same count continues its piece, and
+    1 → 2 → 1 threads make three), ``{"epochs": [first, last], "threads": n, "seconds": s}``.
+    ``threads`` is None for epochs trained before the history recorded it (a checkpoint from then),
+    ``seconds`` where the history has no ``time_s`` (the history kept in an ``ensemble.pt`` saved
+    before then) for the piece's or the previous piece's last epoch.
 
     Example:
         >>> history = [{"epoch": 1, "time_s": 380.0, "threads": 1}, {"epoch": 2, "time_s": 760.0, "threads": 1},
         ...            {"epoch": 3, "time_s": 1005.0, "threads": 2}]
         >>> thread_pieces(history)
         [{'epochs': [1, 2], 'threads': 1, 'seconds': 760.0}, {'epochs': [3, 3], 'threads': 2, 'seconds': 245.0}]
+        >>> thread_pieces([{"epoch": 1}, {"epoch": 2}])  # an older ensemble's history: nothing recorded
+        [{'epochs': [1, 2], 'threads': None, 'seconds': None}]
     """
     pieces, before = [], 0.0  # ``time_s`` is the training's own time up to the end of each epoch
     for h in history:
