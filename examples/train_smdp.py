@@ -5,7 +5,8 @@
 
 Writes ``smdp_report.json`` in the Hydra run directory: training wall time
 (summed over kills and resumes), epochs, the thread count of each piece of the
-training (``train_pieces``: a resume may run at another), holdout MSE per
+training (``train_pieces``: a resume may run at another; ``smdp_s`` and
+``threads`` are this process's, after a resume its last piece's), holdout MSE per
 member, elites, and the 1/10/100-step open-loop prediction errors and return
 gap on held-out real trajectories: a dataset of the same level generated with
 another seed for ``data.source=generated``, the
