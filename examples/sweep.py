@@ -24,8 +24,9 @@ that they can be committed one by one while the sweep goes on, and a run already
 committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's model-quality
 report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``), and ``--smdp-store DIR`` for the
 S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, and its row in the
-store's index ``DIR/README.md``, :func:`torchrl_bies.models.cache.list_in_store`); every job searches the
-store after its cache: commit it, and a fresh machine of the same CPU model and library versions,
+store's index ``DIR/README.md``, :func:`torchrl_bies.models.cache.list_in_store`, which links its report:
+the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_report.json``); every job
+searches the store after its cache: commit it, and a fresh machine of the same CPU model and library versions,
 whose regenerated dataset matches bit for bit, loads the S-MDP instead of training it for an hour).
 A report already in ``--smdp-reports`` that describes another S-MDP (another machine's) is kept, not
 overwritten. Anything after ``--`` is passed
@@ -203,6 +204,9 @@ def main() -> None:
                 print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}", flush=True)
         if stored is not None and stored.is_file():  # its row in the store's index (once; a kill in between: next run)
             report = copy if copy is not None and model_of(copy) == model_of(job.done) else job.done
+            if report == job.done:  # no copy of its report to link to: one beside the stored ensemble, in the store
+                beside = stored.parent / "smdp_report.json"
+                report = beside if beside.is_file() else atomic_copy(job.done, beside)
             checkout = next((p for p in args.smdp_store.parents if (p / ".git").exists()), None)  # the store's
             shown = report.relative_to(checkout) if checkout and report.is_relative_to(checkout) else report
             task, seed = job.done.parent.parent.name, int(job.done.parent.name.removeprefix("seed"))

@@ -263,7 +263,8 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
 def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp_path):
     """``--smdp-store``: the trained S-MDP lands in the store under the name its report gives, and a job on
     a fresh data root (a fresh machine: no cache, the dataset generated anew) loads it from there
-    instead of training it; a sweep whose S-MDP is already stored copies nothing."""
+    instead of training it; a sweep whose S-MDP is already stored copies nothing. The store's index links
+    the S-MDP's report, kept beside it when ``--smdp-reports`` holds another S-MDP's."""
     from torchrl_bies.models.cache import load_ensemble
 
     store = tmp_path / "store"
@@ -288,7 +289,8 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     index = (store / "README.md").read_text()  # the store's index: one row per S-MDP, from its report
     assert index.count(f"`{report['model']}`") == 1 and "| hopper-random | 0 | " in index, index
     assert f"{min(report['holdout_mse']):.3g}–{max(report['holdout_mse']):.3g}" in index
-    assert f"`{tmp_path / 'sweep' / 'smdp' / 'hopper-random' / 'seed0' / 'smdp_report.json'}`" in index  # no checkout
+    beside = store / report["model"] / "smdp_report.json"  # its report has no --smdp-reports copy: kept in the store
+    assert f"`{beside}`" in index and json.loads(beside.read_text()) == report  # (no checkout: the full path)
     (store / "README.md").write_text(index.replace(report["model"], "another"))  # killed before listing it
     listed = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert "S-MDP listed in" in listed.stdout and "done in" not in listed.stdout, listed.stdout[-3000:]
