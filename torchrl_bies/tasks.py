@@ -10,12 +10,18 @@ Example:
 """
 from __future__ import annotations
 
+import contextlib
+import warnings
+
 __all__ = [
     "ENVS",
     "LEVELS",
     "COMPOSITE_LEVELS",
     "D4RL_REF_SCORES",
     "gym_id",
+    "gym_make",
+    "mujoco_warnings",
+    "MujocoWarning",
     "check_env",
     "check_level",
     "normalized_score",
@@ -85,11 +91,60 @@ def gym_id(env: str) -> str:
     return ENVS[check_env(env)]
 
 
-def action_bounds(env: str) -> tuple[list[float], list[float]]:
-    """``(low, high)`` of the env's action space."""
+class MujocoWarning(UserWarning):
+    """A warning from MuJoCo's C library, e.g. a deprecated attribute in one of Gymnasium's model files."""
+
+
+@contextlib.contextmanager
+def mujoco_warnings():
+    """Raises MuJoCo's warnings as Python warnings (:class:`MujocoWarning`) when the block ends.
+
+    MuJoCo's own handler prints every warning and appends it to ``MUJOCO_LOG.TXT`` in the working
+    directory, each time: MuJoCo 4.0 warns that Gymnasium's ``HalfCheetah-v5`` model uses the deprecated
+    ``settotalmass`` every time one is made (about a hundred times in one run's evaluations). As
+    Python warnings they are shown once per place by the default filter, can be filtered, and turn
+    into errors under ``-W error``. They are collected while MuJoCo runs and raised after it returns:
+    a Python exception raised inside MuJoCo's C callback would abort the process. MuJoCo's previous
+    handler is restored, nested blocks included; the same message is raised once per block.
+
+    Example:
+        >>> import mujoco
+        >>> with warnings.catch_warnings(record=True) as caught:
+        ...     warnings.simplefilter("always")
+        ...     with mujoco_warnings():
+        ...         _ = mujoco.MjModel.from_xml_string(
+        ...             '<mujoco><compiler settotalmass="1"/><worldbody><body><freejoint/>'
+        ...             '<geom size="1"/></body></worldbody></mujoco>')
+        >>> [w.category.__name__ for w in caught], "settotalmass" in str(caught[0].message)
+        (['MujocoWarning'], True)
+    """
+    import mujoco
+
+    raised: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(raised.append)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+        for message in dict.fromkeys(raised):
+            warnings.warn(message, MujocoWarning, stacklevel=3)
+
+
+def gym_make(env: str, **kwargs):
+    """``gymnasium.make`` of a short env name (``hopper`` -> ``Hopper-v5``), MuJoCo's warnings as
+    :class:`MujocoWarning` (:func:`mujoco_warnings`); ``kwargs`` go to ``gymnasium.make``."""
     import gymnasium as gym
 
-    space = gym.spec(gym_id(env)).make().action_space
+    with mujoco_warnings():
+        return gym.make(gym_id(env), **kwargs)
+
+
+def action_bounds(env: str) -> tuple[list[float], list[float]]:
+    """``(low, high)`` of the env's action space."""
+    made = gym_make(env)
+    space = made.action_space
+    made.close()
     return space.low.tolist(), space.high.tolist()
 
 

@@ -30,7 +30,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm.auto import tqdm
 
-from torchrl_bies.tasks import gym_id
+from torchrl_bies.tasks import gym_make
 from torchrl_bies.runtime import show_bars
 
 __all__ = ["RandomBehavior", "PolicyBehavior", "LinearBehavior", "collect_episodes", "collect_sharded",
@@ -119,7 +119,7 @@ def collect_episodes(env: str, behavior, num_steps: int, seed: int = 0, num_envs
     if num_steps <= 0:
         raise ValueError(f"num_steps must be positive, got {num_steps}")
     num_envs = min(num_envs, num_steps)
-    envs = [gym.make(gym_id(env)) for _ in range(num_envs)]
+    envs = [gym_make(env) for _ in range(num_envs)]
     space = envs[0].action_space
     rng = np.random.default_rng(seed)
     next_episode = first_episode

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from torchrl_bies.seeding import EVAL_SEED_OFFSET
-from torchrl_bies.tasks import gym_id, normalized_score
+from torchrl_bies.tasks import gym_make, normalized_score
 
 __all__ = ["fit_linear", "episode_return", "random_search"]
 
@@ -45,9 +45,7 @@ def random_search(env_name: str, weight: np.ndarray, bias: np.ndarray, target: f
                   max_iterations: int = 300) -> tuple[np.ndarray, np.ndarray, float]:
     """Antithetic random search on ``[W, b]`` until the mean normalised score over 5 episodes reaches
     ``target``; returns ``(W, b, score)``."""
-    import gymnasium as gym
-
-    env = gym.make(gym_id(env_name))
+    env = gym_make(env_name)
     rng = np.random.default_rng(seed)
     theta = np.concatenate([weight, bias[:, None]], 1)
 

@@ -39,7 +39,7 @@ from tqdm.auto import tqdm
 from torchrl_bies.agents.sac import SACAgent
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_json
 from torchrl_bies.policies.actor import ActorSpec, save_snapshot
-from torchrl_bies.tasks import gym_id
+from torchrl_bies.tasks import gym_id, mujoco_warnings
 from torchrl_bies.runtime import show_bars
 from torchrl_bies.seeding import EVAL_SEED_OFFSET
 
@@ -72,7 +72,8 @@ class SACConfig:
 
 def make_gym_env(env: str, seed: int | None = None) -> TransformedEnv:
     """The TorchRL env used for behaviour training: ``GymEnv(<v5 id>)`` in float32."""
-    base = GymEnv(gym_id(env), device="cpu")
+    with mujoco_warnings():
+        base = GymEnv(gym_id(env), device="cpu")
     out = TransformedEnv(base, DoubleToFloat())
     if seed is not None:
         out.set_seed(seed)

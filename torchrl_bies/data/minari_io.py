@@ -30,7 +30,6 @@ import shutil
 import uuid
 from pathlib import Path
 
-import gymnasium as gym
 import minari
 import numpy as np
 import torch
@@ -39,7 +38,7 @@ from tensordict import TensorDict
 
 from torchrl_bies.data.errors import OfflineDataError
 from torchrl_bies.checkpoint import remove_stale_temporaries
-from torchrl_bies.tasks import gym_id
+from torchrl_bies.tasks import gym_id, gym_make, mujoco_warnings
 
 __all__ = ["write_minari_dataset", "read_minari_dataset", "minari_dataset_path", "episodes_to_tensordict"]
 
@@ -93,9 +92,9 @@ def write_minari_dataset(dataset_id: str, episodes: list[dict], root: str | Path
                       terminations=ep["terminations"], truncations=ep["truncations"], infos={})
         for i, ep in enumerate(episodes)
     ]
-    gym_env = gym.make(gym_id(env))
+    gym_env = gym_make(env)
     try:
-        with _minari_root(tmp_root):
+        with _minari_root(tmp_root), mujoco_warnings():  # Minari makes the env to record its spec
             minari.create_dataset_from_buffers(
                 dataset_id=dataset_id, buffer=buffers, env=gym_id(env), eval_env=gym_id(env),
                 action_space=gym_env.action_space, observation_space=gym_env.observation_space,

@@ -13,13 +13,12 @@ Example:
 """
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
 from torchrl_bies.runtime import show_bars
-from torchrl_bies.tasks import gym_id, normalized_score
+from torchrl_bies.tasks import gym_make, normalized_score
 
 __all__ = ["evaluate_policy"]
 
@@ -33,7 +32,7 @@ def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed:
     ``progress`` shows a transient bar (real-env steps of all episodes, with the episodes still running)
     on a terminal; it leaves no line behind, so it nests under the ES bar.
     """
-    envs = [gym.make(gym_id(env), max_episode_steps=max_steps) for _ in range(episodes)]
+    envs = [gym_make(env, max_episode_steps=max_steps) for _ in range(episodes)]
     obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(envs)]).astype(np.float32)
     returns = np.zeros(episodes)
     length = np.zeros(episodes, dtype=np.int64)
