@@ -5,6 +5,7 @@ import mujoco
 import pytest
 import torch
 
+from torchrl_bies.behavior.sac import make_gym_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.tasks import MujocoWarning, gym_make, mujoco_warnings
 
@@ -46,10 +47,24 @@ def test_an_error_filter_raises_in_python_instead_of_aborting_the_process():
     assert mujoco.get_mju_user_warning() is None
 
 
+def test_a_block_that_raises_propagates_its_own_exception_and_restores_the_handler():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("error", MujocoWarning)  # a warning raised on the way out would mask the KeyError
+        with pytest.raises(KeyError, match="boom"):
+            with mujoco_warnings():
+                mujoco.MjModel.from_xml_string(DEPRECATED)
+                raise KeyError("boom")
+    assert caught == []
+    assert mujoco.get_mju_user_warning() is None
+
+
 def test_halfcheetah_warns_in_python_and_writes_no_mujoco_log(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    with pytest.warns(MujocoWarning, match="settotalmass"):
+    with pytest.warns(MujocoWarning, match="settotalmass") as caught:
         gym_make("halfcheetah").close()
+    assert caught[0].filename == __file__  # it points at gym_make's caller, so a filter by module can reach it
+    with pytest.warns(MujocoWarning, match="settotalmass"):
+        make_gym_env("halfcheetah").close()  # the TorchRL GymEnv of behaviour training
     policy = torch.nn.Linear(17, 6)
     with pytest.warns(MujocoWarning, match="settotalmass"):
         out = evaluate_policy("halfcheetah", policy, episodes=2, max_steps=5)

@@ -96,16 +96,23 @@ class MujocoWarning(UserWarning):
 
 
 @contextlib.contextmanager
-def mujoco_warnings():
-    """Raises MuJoCo's warnings as Python warnings (:class:`MujocoWarning`) when the block ends.
+def mujoco_warnings(stacklevel: int = 3):
+    """Raises the warnings MuJoCo issues inside the block as Python warnings (:class:`MujocoWarning`)
+    when the block ends.
 
     MuJoCo's own handler prints every warning and appends it to ``MUJOCO_LOG.TXT`` in the working
     directory, each time: MuJoCo 4.0 warns that Gymnasium's ``HalfCheetah-v5`` model uses the deprecated
     ``settotalmass`` every time one is made (about a hundred times in one run's evaluations). As
     Python warnings they are shown once per place by the default filter, can be filtered, and turn
-    into errors under ``-W error``. They are collected while MuJoCo runs and raised after it returns:
-    a Python exception raised inside MuJoCo's C callback would abort the process. MuJoCo's previous
-    handler is restored, nested blocks included; the same message is raised once per block.
+    into errors under ``-W error``. They are collected while MuJoCo runs and raised after the block
+    ends without an exception (a block that raises propagates its own exception, unmasked): a Python
+    exception raised inside MuJoCo's C callback would abort the process. MuJoCo's previous handler is
+    restored either way, nested blocks included; the same message is raised once per block. The
+    handler is process-wide: use it from one thread at a time.
+
+    Args:
+        stacklevel: as in :func:`warnings.warn`, counted from the ``with`` statement's frame (3): a
+            function that makes something inside the block passes 4 to point at its caller.
 
     Example:
         >>> import mujoco
@@ -127,16 +134,18 @@ def mujoco_warnings():
         yield
     finally:
         mujoco.set_mju_user_warning(previous)
-        for message in dict.fromkeys(raised):
-            warnings.warn(message, MujocoWarning, stacklevel=3)
+    for message in dict.fromkeys(raised):
+        warnings.warn(message, MujocoWarning, stacklevel=stacklevel)
 
 
 def gym_make(env: str, **kwargs):
-    """``gymnasium.make`` of a short env name (``hopper`` -> ``Hopper-v5``), MuJoCo's warnings as
-    :class:`MujocoWarning` (:func:`mujoco_warnings`); ``kwargs`` go to ``gymnasium.make``."""
+    """``gymnasium.make`` of a short env name (``hopper`` -> ``Hopper-v5``); the warnings MuJoCo issues
+    while making it are raised as :class:`MujocoWarning` pointing at the caller (:func:`mujoco_warnings`;
+    those it issues while stepping, e.g. an unstable simulation, keep MuJoCo's handler). ``kwargs`` go
+    to ``gymnasium.make``."""
     import gymnasium as gym
 
-    with mujoco_warnings():
+    with mujoco_warnings(stacklevel=4):
         return gym.make(gym_id(env), **kwargs)
 
 
