@@ -1,6 +1,6 @@
 """The tasks the project knows: environments (and making them, MuJoCo's warnings as Python warnings),
-their dims and action bounds, dataset levels, D4RL reference returns. A ground-floor module: it imports nothing of the package, and data, behaviour
-policies, models, envs and evaluation all read it.
+their dims and action bounds, dataset levels, D4RL reference returns. A ground-floor module: it imports
+nothing of the package, and data, behaviour policies, models, envs and evaluation all read it.
 
 Example:
     >>> gym_id("hopper")
