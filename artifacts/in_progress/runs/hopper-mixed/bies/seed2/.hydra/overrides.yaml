@@ -1,0 +1,4 @@
+- env=hopper
+- data=mixed
+- algo=bies
+- seed=2
