@@ -1,4 +1,0 @@
-- env=hopper
-- data=mixed
-- algo=bies
-- seed=2
