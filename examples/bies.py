@@ -23,12 +23,11 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchrl_bies.builders import (make_bc_config, make_evaluator, make_logger, make_offline_data, make_policy,
+from torchrl_bies.builders import (make_evaluator, make_initial_policy, make_logger, make_offline_data,
                                    make_problem, make_searcher, make_smdp_model, method_name, run_config_key,
                                    run_hparams, search_iterations)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
-from torchrl_bies.policies import behavior_cloning
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
 from torchrl_bies.validation import ConfigError, validate_run_config
@@ -75,11 +74,8 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the policy: behaviour cloning gives theta_0 (unless resuming or ablated)
     t0 = time.perf_counter()
-    torch.manual_seed(seeds.policy)  # theta_0 must not depend on whether the S-MDP came from the cache
-    policy = make_policy(cfg.algo.policy, data).to(cfg.device)
-    bc_report = None
-    if cfg.algo.bc.enabled and not resuming:
-        bc_report = behavior_cloning(policy, data, make_bc_config(cfg.algo.bc, seeds.bc), device=cfg.device, progress=cfg.progress)
+    policy, bc_report = make_initial_policy(cfg, data, seeds, cfg.device, cfg.progress, fit=not resuming)
+    if bc_report is not None:
         log.info("behaviour cloning: held-out MSE %.4f", bc_report["holdout_loss"])
     times["bc_s"] = time.perf_counter() - t0
 

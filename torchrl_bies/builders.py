@@ -171,6 +171,23 @@ def make_bc_config(cfg: DictConfig, seed: int):
     return BCConfig(**{k: cfg[k] for k in fields}, seed=seed)
 
 
+def make_initial_policy(cfg: DictConfig, data: OfflineData, seeds, device: str = "cpu", progress: bool = True,
+                        fit: bool = True):
+    """θ₀ of a run: the policy of ``cfg.algo.policy``, initialised from ``seeds.policy`` and behaviour-cloned
+    (``cfg.algo.bc``, ``seeds.bc``) unless the algo turns BC off or ``fit`` is False (a resumed run loads its
+    θ). Returns ``(policy, bc_report)``, the report ``None`` without BC. The same seeds give the same clone
+    as the run's, so a probe of a run's θ₀ (``examples/probe_clone.py``) rebuilds it exactly."""
+    from torchrl_bies.policies import behavior_cloning
+
+    torch.manual_seed(seeds.policy)  # theta_0 must not depend on what ran before (e.g. a cached S-MDP or not)
+    policy = make_policy(cfg.algo.policy, data).to(device)
+    report = None
+    if cfg.algo.bc.enabled and fit:
+        report = behavior_cloning(policy, data, make_bc_config(cfg.algo.bc, seeds.bc), device=device,
+                                  progress=progress)
+    return policy, report
+
+
 def make_evaluator(cfg: DictConfig, env: str, seed: int, ref_scores=None, progress: bool = False):
     """``policy -> scores`` in the real env from ``cfg.algo.eval``: ``episodes`` episodes reset with seeds
     ``seed, seed + 1, …`` (the run's ``run_seeds(k).eval``)."""

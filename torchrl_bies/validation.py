@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from typing import Callable
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 __all__ = ["ConfigError", "validate_run_config", "RULES"]
 
@@ -82,6 +82,9 @@ RULES: dict[str, tuple[Callable, str]] = {
     "model.train.max_time_s": (lambda x: x is None or _positive(x), "must be null or > 0"),
     "model.ensemble.num_members": (lambda x: _int(x) and x >= 2, "must be an integer ≥ 2 (q needs two members)"),
     "model.ensemble.num_elites": (_positive_int, "must be a positive integer ≤ model.ensemble.num_members"),
+    "probe.k": (_positive_int, "must be a positive integer"),
+    "probe.steps": (lambda x: isinstance(x, list) and len(x) > 0 and all(_nonneg_int(v) for v in x),
+                    "must be a non-empty list of non-negative integers"),
 }
 
 
@@ -91,7 +94,7 @@ def _get(cfg: DictConfig, key: str):
         if not isinstance(node, DictConfig) or part not in node:
             return _MISSING
         node = node[part]
-    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, (DictConfig, ListConfig)) else node
 
 
 _MISSING = object()

@@ -17,3 +17,19 @@ def test_evaluation_is_seeded_and_its_bar_reads_well(monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "real-env eval (3 episodes)" in err and err.endswith("\r")  # transient: cleared when done
     assert all(0 < n <= 50 for n in quiet["length"])
+
+
+def test_recorded_episodes_replay_the_evaluation():
+    """record=True changes no score and returns each episode's states and actions, one row per step: the
+    first state is the reset's, and the policy's action in each recorded state is the recorded action."""
+    torch.manual_seed(0)
+    policy = MLPPolicy(11, 3, hidden=(8,))
+    plain = real_env.evaluate_policy("hopper", policy, episodes=2, seed=3, max_steps=40)
+    recorded = real_env.evaluate_policy("hopper", policy, episodes=2, seed=3, max_steps=40, record=True)
+    assert {k: recorded[k] for k in plain} == plain
+    env = real_env.gym_make("hopper")
+    for i, (obs, act) in enumerate(zip(recorded["observations"], recorded["actions"])):
+        assert obs.shape == (plain["length"][i], 11) and act.shape == (plain["length"][i], 3)
+        assert torch.allclose(torch.as_tensor(obs[0]), torch.as_tensor(env.reset(seed=3 + i)[0], dtype=torch.float32))
+        with torch.no_grad():
+            assert torch.allclose(policy(torch.as_tensor(obs)), torch.as_tensor(act), atol=1e-6)

@@ -168,6 +168,13 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
             proc = subprocess.run([sys.executable, str(REPO / "examples" / "evaluate.py"), str(run_dir)],
                                   capture_output=True, text=True, timeout=120)
             assert proc.returncode != 0 and "algo=bc run has none" in proc.stderr  # no θ saved: one line, not a trace
+            # the clone probe rebuilds the same clone: its evaluation is the BC run's, score for score
+            probe_dir = tmp_path / "probe"
+            _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", "data=random", "data.num_steps=5000",
+                  "algo.bc.steps=200", "algo.eval.episodes=2", "probe.k=10", "progress=false",
+                  f"hydra.run.dir={probe_dir}"], root, tmp_path)
+            probe = json.loads((probe_dir / "clone_probe.json").read_text())
+            assert probe["score_mean"] == summary["final_score"] and probe["bc"] == summary["bc"]
         else:
             assert summary["iterations"] == 2 and (run_dir / "plots" / "population_cloud.png").is_file()
             # its deployed θ (the knee of its front) is rebuilt by replaying the checkpoint's ask/tells
@@ -483,3 +490,21 @@ def test_sweep_skips_what_the_archive_or_the_sweep_directory_already_holds(tmp_p
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     assert "S-MDP: 1 jobs, 0 already done, 1 not needed" in done.stdout and "[sweep] complete" in done.stdout
     assert not (sweep / "smdp").exists()
+
+
+def test_probe_clone_labels_a_composite_by_part(root, tmp_path):
+    """On medium-expert, every probed state's k nearest rows are split between medium and expert; a
+    config without BC is refused in one line before any work."""
+    run_dir = tmp_path / "probe"
+    proc = _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", "data=medium-expert",
+                 "data.num_steps=1000", "algo.bc.steps=50", "algo.eval.episodes=2", "probe.k=10",
+                 "probe.steps=[0,3,5000]", "progress=false", f"hydra.run.dir={run_dir}"], root, tmp_path)
+    probe = json.loads((run_dir / "clone_probe.json").read_text())
+    assert list(probe["parts"]) == ["medium", "expert"] and sum(probe["parts"].values()) >= 2000
+    assert [(p["episode"], p["step"]) for p in probe["probes"]] == [(0, 0), (0, 3), (1, 0), (1, 3)]  # 5000: never reached
+    for p in probe["probes"]:
+        assert sum(part["rows"] for part in p["parts"].values()) == 10 and len(p["clone_action"]) == 3
+    assert "step | clone |a|" in proc.stdout
+    bad = subprocess.run([sys.executable, str(REPO / "examples" / "probe_clone.py"), "algo=bies_no_bc"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and bad.stderr.strip().endswith("there is no clone to probe")

@@ -66,3 +66,16 @@ def test_script_refuses_before_any_work(tmp_path):
     assert proc.returncode != 0
     assert proc.stderr.strip().splitlines()[-1] == "error: algo.sigma=0: must be > 0"
     assert not (tmp_path / "root").exists()
+
+
+@pytest.mark.parametrize("override,message", [("probe.k=0", "probe.k=0: must be a positive integer"),
+                                              ("probe.steps=[]", "probe.steps=[]: must be a non-empty list"),
+                                              ("probe.steps=[0,-1]", "probe.steps=[0, -1]: must be a non-empty list")])
+def test_bad_probe_value(override, message):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("probe_clone", overrides=[override])
+    with pytest.raises(ConfigError) as err:
+        validate_run_config(cfg)
+    assert str(err.value).startswith(message)
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        validate_run_config(compose("probe_clone"))  # the shipped probe config is valid

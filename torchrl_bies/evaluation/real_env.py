@@ -10,6 +10,9 @@ Example:
     >>> out = evaluate_policy("hopper", MLPPolicy(11, 3, hidden=(8,)), episodes=2, seed=0)
     >>> sorted(out)
     ['length', 'returns', 'score_mean', 'score_std', 'scores']
+    >>> out = evaluate_policy("hopper", MLPPolicy(11, 3, hidden=(8,)), episodes=1, record=True)
+    >>> out["observations"][0].shape == (out["length"][0], 11), out["actions"][0].shape[1]
+    (True, 3)
 """
 from __future__ import annotations
 
@@ -26,8 +29,11 @@ __all__ = ["evaluate_policy"]
 @torch.no_grad()
 def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed: int = 0,
                     max_steps: int = 1000, ref_scores: tuple[float, float] | None = None,
-                    progress: bool = False) -> dict:
+                    progress: bool = False, record: bool = False) -> dict:
     """Undiscounted returns and normalised scores of ``policy`` (obs -> action) over ``episodes`` episodes.
+
+    ``record`` adds each episode's ``observations`` and ``actions`` (arrays ``[length, dim]``, the state an
+    action was taken in and that action) to the result, for probes of where a policy goes.
 
     ``progress`` shows a transient bar (real-env steps of all episodes, with the episodes still running)
     on a terminal; it leaves no line behind, so it nests under the ES bar.
@@ -37,6 +43,8 @@ def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed:
     returns = np.zeros(episodes)
     length = np.zeros(episodes, dtype=np.int64)
     running = np.ones(episodes, dtype=bool)
+    visited = [[] for _ in range(episodes)] if record else None
+    taken = [[] for _ in range(episodes)] if record else None
     device = next((b.device for b in policy.buffers()), torch.device("cpu"))
     bar = tqdm(total=episodes * max_steps, desc=f"real-env eval ({episodes} episodes)", unit="step", leave=False,
                disable=not show_bars(progress), smoothing=0.1)
@@ -44,6 +52,9 @@ def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed:
         live = np.flatnonzero(running)
         actions = policy(torch.as_tensor(obs[live], device=device)).cpu().numpy()
         for k, i in enumerate(live):
+            if record:
+                visited[i].append(obs[i].copy())
+                taken[i].append(actions[k])
             o, r, term, trunc, _ = envs[i].step(actions[k])
             returns[i] += r
             length[i] += 1
@@ -57,5 +68,9 @@ def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed:
     for e in envs:
         e.close()
     scores = normalized_score(env, returns, ref_scores)
-    return {"returns": returns.tolist(), "scores": scores.tolist(), "length": length.tolist(),
-            "score_mean": float(scores.mean()), "score_std": float(scores.std())}
+    out = {"returns": returns.tolist(), "scores": scores.tolist(), "length": length.tolist(),
+           "score_mean": float(scores.mean()), "score_std": float(scores.std())}
+    if record:
+        out["observations"] = [np.stack(v) for v in visited]
+        out["actions"] = [np.stack(v) for v in taken]
+    return out

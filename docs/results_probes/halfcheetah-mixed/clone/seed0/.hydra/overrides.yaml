@@ -1,0 +1,4 @@
+- env=halfcheetah
+- data=mixed
+- seed=0
+- progress=false

@@ -1,0 +1,52 @@
+"""The clone probe: exact nearest rows whatever the chunking, per-part counts and mean actions."""
+import pytest
+import torch
+
+from torchrl_bies.evaluation.clone_probe import mean_abs, nearest_rows, neighbour_actions, part_labels
+
+
+def test_nearest_rows_match_a_full_sort_for_any_chunk():
+    g = torch.Generator().manual_seed(0)
+    z, q = torch.randn(1000, 5, generator=g), torch.randn(7, 5, generator=g)
+    full = ((q[:, None] - z[None]) ** 2).sum(-1)
+    want_d, want_i = full.sort(dim=1)
+    for chunk in (1, 13, 256, 5000):
+        d, i = nearest_rows(z, q, k=20, chunk=chunk)
+        assert torch.equal(i, want_i[:, :20])
+        assert torch.allclose(d, want_d[:, :20], atol=1e-4)
+
+
+def test_nonfinite_rows_rank_last_and_bad_arguments_are_refused():
+    z = torch.tensor([[0.0], [float("nan")], [3.0]])
+    _, i = nearest_rows(z, torch.tensor([[0.5]]), k=3)
+    assert i.tolist() == [[0, 2, 1]]
+    with pytest.raises(ValueError, match=r"k must be in \[1, 3\]"):
+        nearest_rows(z, torch.tensor([[0.5]]), k=4)
+    with pytest.raises(ValueError, match="must share d"):
+        nearest_rows(z, torch.zeros(1, 2), k=1)
+    with pytest.raises(ValueError, match="one row each"):
+        neighbour_actions(z, torch.zeros(2, 1), part_labels([3]), torch.zeros(1, 1), 1, ("random",))
+    with pytest.raises(ValueError, match="labels must be in"):
+        neighbour_actions(z, torch.zeros(3, 1), part_labels([1, 2]), torch.zeros(1, 1), 1, ("random",))
+
+
+def test_neighbour_actions_split_by_part():
+    """Two clusters; the query sits in the first, where part 'random' (mean action 0) outnumbers 'expert'."""
+    z = torch.cat([torch.zeros(6, 2), torch.full((4, 2), 10.0)])
+    z[:, 0] += torch.arange(10) * 0.01  # distinct distances
+    actions = torch.tensor([[0.5], [-0.5], [0.5], [-0.5], [1.0], [1.0], [-1.0], [-1.0], [-1.0], [-1.0]])
+    labels = torch.tensor([0, 0, 0, 0, 1, 1, 1, 1, 1, 1])  # rows 0-3 random, 4-9 expert
+    (probe,) = neighbour_actions(z, actions, labels, torch.zeros(1, 2), k=6, parts=("random", "expert"))
+    assert probe["parts"]["random"] == {"rows": 4, "mean_action": [0.0]}
+    assert probe["parts"]["expert"] == {"rows": 2, "mean_action": [1.0]}
+    assert probe["mean_action"] == [pytest.approx(1 / 3, abs=1e-4)]
+    (far,) = neighbour_actions(z, actions, labels, torch.full((1, 2), 10.0), k=3, parts=("random", "expert"))
+    assert far["parts"]["random"] == {"rows": 0, "mean_action": None}
+    assert far["parts"]["expert"]["mean_action"] == [-1.0]
+
+
+def test_part_labels_and_mean_abs():
+    assert part_labels([2, 0, 1]).tolist() == [0, 0, 2]
+    with pytest.raises(ValueError, match=">= 0"):
+        part_labels([1, -1])
+    assert mean_abs([0.5, -0.25]) == 0.375
