@@ -1,0 +1,4 @@
+- env=hopper
+- data=mixed
+- seed=0
+- progress=false

@@ -1,0 +1,4 @@
+- env=walker2d
+- data=mixed
+- seed=0
+- progress=false
