@@ -1,7 +1,7 @@
 # Where a run's behaviour clone goes, next to its dataset's actions near the states it visits:
 #   python examples/probe_clone.py env=halfcheetah data=mixed seed=0
 # The clone is the run's θ₀ (the same config and seeds as examples/bies.py's, so the same clone); the probe
-# writes clone_probe.json to the run directory.
+# writes clone_probe.json to its own directory (below; any override that changes the result adds a hash).
 defaults:
   - env: hopper
   - data: medium
@@ -19,4 +19,8 @@ probe:
 
 hydra:
   run:
-    dir: outputs/probes/${env.name}-${data.level}/clone/seed${seed}
+    dir: outputs/probes/${env.name}-${data.level}/clone/seed${seed}${run_tag:${hydra:job.override_dirname}}
+  job:
+    config:
+      override_dirname:
+        exclude_keys: [progress, device, threads]

@@ -74,7 +74,7 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the policy: behaviour cloning gives theta_0 (unless resuming or ablated)
     t0 = time.perf_counter()
-    policy, bc_report = make_initial_policy(cfg, data, seeds, cfg.device, cfg.progress, fit=not resuming)
+    policy, bc_report = make_initial_policy(cfg.algo, data, seeds, cfg.device, cfg.progress, fit=not resuming)
     if bc_report is not None:
         log.info("behaviour cloning: held-out MSE %.4f", bc_report["holdout_loss"])
     times["bc_s"] = time.perf_counter() - t0

@@ -19,7 +19,7 @@ from torchrl_bies.data import OfflineData, load_offline_data
 from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
 from torchrl_bies.models.trainer import omit_original_values
 
-__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
+__all__ = ["make_offline_data", "make_smdp_model", "ensemble_configs", "make_policy", "make_initial_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
            "make_logger", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
@@ -173,18 +173,30 @@ def make_bc_config(cfg: DictConfig, seed: int):
 
 def make_initial_policy(cfg: DictConfig, data: OfflineData, seeds, device: str = "cpu", progress: bool = True,
                         fit: bool = True):
-    """θ₀ of a run: the policy of ``cfg.algo.policy``, initialised from ``seeds.policy`` and behaviour-cloned
-    (``cfg.algo.bc``, ``seeds.bc``) unless the algo turns BC off or ``fit`` is False (a resumed run loads its
-    θ). Returns ``(policy, bc_report)``, the report ``None`` without BC. The same seeds give the same clone
-    as the run's, so a probe of a run's θ₀ (``examples/probe_clone.py``) rebuilds it exactly."""
+    """θ₀ of a run from ``cfg.algo``: the policy of ``cfg.policy``, initialised from ``seeds.policy`` and
+    behaviour-cloned (``cfg.bc``, ``seeds.bc``) unless ``cfg.bc.enabled`` is false or ``fit`` is (a resumed
+    run loads its θ). The same seeds give the run's clone, so ``examples/probe_clone.py`` rebuilds it exactly.
+
+    Args:
+        cfg: the ``algo`` config.
+        data: the dataset (its state statistics normalise the policy; BC fits its rows).
+        seeds: the run's :func:`~torchrl_bies.seeding.run_seeds`.
+        device: where the policy lives and BC runs.
+        progress: show BC's bar.
+        fit: run BC (when ``cfg.bc.enabled``).
+
+    Returns ``(policy, bc_report)``, the report ``None`` without BC.
+
+    Example:
+        >>> policy, report = make_initial_policy(cfg.algo, data, run_seeds(0))  # doctest: +SKIP
+    """
     from torchrl_bies.policies import behavior_cloning
 
     torch.manual_seed(seeds.policy)  # theta_0 must not depend on what ran before (e.g. a cached S-MDP or not)
-    policy = make_policy(cfg.algo.policy, data).to(device)
+    policy = make_policy(cfg.policy, data).to(device)
     report = None
-    if cfg.algo.bc.enabled and fit:
-        report = behavior_cloning(policy, data, make_bc_config(cfg.algo.bc, seeds.bc), device=device,
-                                  progress=progress)
+    if cfg.bc.enabled and fit:
+        report = behavior_cloning(policy, data, make_bc_config(cfg.bc, seeds.bc), device=device, progress=progress)
     return policy, report
 
 

@@ -5,15 +5,21 @@ import torch
 from torchrl_bies.evaluation.clone_probe import mean_abs, nearest_rows, neighbour_actions, part_labels
 
 
-def test_nearest_rows_match_a_full_sort_for_any_chunk():
+DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA"))]
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("offset", [0.0, 1000.0])  # far from the origin the matrix-product shortcut loses digits
+def test_nearest_rows_match_a_full_sort_for_any_chunk(device, offset):
     g = torch.Generator().manual_seed(0)
-    z, q = torch.randn(1000, 5, generator=g), torch.randn(7, 5, generator=g)
+    z, q = torch.randn(1000, 5, generator=g) + offset, torch.randn(7, 5, generator=g) * 3 + offset
     full = ((q[:, None] - z[None]) ** 2).sum(-1)
     want_d, want_i = full.sort(dim=1)
     for chunk in (1, 13, 256, 5000):
-        d, i = nearest_rows(z, q, k=20, chunk=chunk)
-        assert torch.equal(i, want_i[:, :20])
-        assert torch.allclose(d, want_d[:, :20], atol=1e-4)
+        d, i = nearest_rows(z.to(device), q.to(device), k=20, chunk=chunk)
+        assert i.device.type == device
+        assert torch.equal(i.cpu(), want_i[:, :20])
+        assert torch.allclose(d.cpu(), want_d[:, :20], rtol=1e-5, atol=1e-5)
 
 
 def test_nonfinite_rows_rank_last_and_bad_arguments_are_refused():

@@ -33,3 +33,4 @@ def test_recorded_episodes_replay_the_evaluation():
         assert torch.allclose(torch.as_tensor(obs[0]), torch.as_tensor(env.reset(seed=3 + i)[0], dtype=torch.float32))
         with torch.no_grad():
             assert torch.allclose(policy(torch.as_tensor(obs)), torch.as_tensor(act), atol=1e-6)
+    env.close()

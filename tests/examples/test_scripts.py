@@ -493,18 +493,37 @@ def test_sweep_skips_what_the_archive_or_the_sweep_directory_already_holds(tmp_p
 
 
 def test_probe_clone_labels_a_composite_by_part(root, tmp_path):
-    """On medium-expert, every probed state's k nearest rows are split between medium and expert; a
-    config without BC is refused in one line before any work."""
+    """On medium-expert (generated: medium's rows, then expert's), every probed state's k nearest rows are
+    split between the two parts, whose lengths are the parts' own; bad values are refused in one line, a
+    config without BC before any work."""
     run_dir = tmp_path / "probe"
     proc = _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", "data=medium-expert",
                  "data.num_steps=1000", "algo.bc.steps=50", "algo.eval.episodes=2", "probe.k=10",
                  "probe.steps=[0,3,5000]", "progress=false", f"hydra.run.dir={run_dir}"], root, tmp_path)
     probe = json.loads((run_dir / "clone_probe.json").read_text())
-    assert list(probe["parts"]) == ["medium", "expert"] and sum(probe["parts"].values()) >= 2000
+    parts = {}
+    for level in ("medium", "expert"):  # each part alone, as the sweep's generated datasets are
+        part_dir = tmp_path / level
+        _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", f"data={level}", "data.num_steps=1000",
+              "algo.bc.steps=5", "algo.eval.episodes=1", "probe.k=1", "probe.steps=[0]", "progress=false",
+              f"hydra.run.dir={part_dir}"], root, tmp_path)
+        parts[level] = json.loads((part_dir / "clone_probe.json").read_text())["rows"]
+    assert probe["parts"] == parts and probe["rows"] == sum(parts.values())
     assert [(p["episode"], p["step"]) for p in probe["probes"]] == [(0, 0), (0, 3), (1, 0), (1, 3)]  # 5000: never reached
     for p in probe["probes"]:
         assert sum(part["rows"] for part in p["parts"].values()) == 10 and len(p["clone_action"]) == 3
     assert "step | clone |a|" in proc.stdout
-    bad = subprocess.run([sys.executable, str(REPO / "examples" / "probe_clone.py"), "algo=bies_no_bc"],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=120)
-    assert bad.returncode != 0 and bad.stderr.strip().endswith("there is no clone to probe")
+    env = {**os.environ, "TORCHRL_BIES_DATA": str(tmp_path / "fresh"), "OMP_NUM_THREADS": "1"}
+    for override, message in [("algo=bies_no_bc", "error: algo.bc.enabled=false (method bies_no_bc): there is no "
+                                                   "clone to probe"),
+                              ("probe.k=0", "error: probe.k=0: must be a positive integer")]:
+        bad = subprocess.run([sys.executable, str(REPO / "examples" / "probe_clone.py"), override,
+                              f"hydra.run.dir={tmp_path / 'bad'}"], cwd=tmp_path, env=env, capture_output=True,
+                             text=True, timeout=120)
+        assert bad.returncode != 0 and bad.stderr.strip().splitlines()[-1] == message
+    assert not (tmp_path / "fresh").exists() and not (tmp_path / "bad" / "clone_probe.json").exists()
+    far = subprocess.run([sys.executable, str(REPO / "examples" / "probe_clone.py"), "env=hopper",
+                          "data=medium-expert", "data.num_steps=1000", "algo.bc.steps=5", "algo.eval.episodes=1",
+                          "probe.steps=[5000]", "progress=false", f"hydra.run.dir={tmp_path / 'far'}"], cwd=tmp_path,
+                         env={**env, "TORCHRL_BIES_DATA": str(root)}, capture_output=True, text=True, timeout=300)
+    assert far.returncode != 0 and "probe.steps=[5000]: no episode reaches any of them" in far.stderr

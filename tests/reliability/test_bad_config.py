@@ -77,5 +77,8 @@ def test_bad_probe_value(override, message):
     with pytest.raises(ConfigError) as err:
         validate_run_config(cfg)
     assert str(err.value).startswith(message)
+
+
+def test_shipped_probe_config_is_valid():
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        validate_run_config(compose("probe_clone"))  # the shipped probe config is valid
+        validate_run_config(compose("probe_clone"))

@@ -36,23 +36,24 @@ def nearest_rows(z: torch.Tensor, queries: torch.Tensor, k: int, chunk: int = 26
                  ) -> tuple[torch.Tensor, torch.Tensor]:
     """Squared distances and indices (``[Q, k]``, nearest first) of each query's ``k`` nearest rows of ``z``.
 
-    Exact; ``z`` is scanned in chunks of ``chunk`` rows, keeping a running top-k, so memory stays
-    ``O(Q * (chunk + k))`` whatever the dataset's size. Non-finite distances rank last.
+    Exact (differences squared, not the matrix-product shortcut ``cdist`` takes for speed); ``z`` is
+    scanned in chunks of ``chunk`` rows, each chunk's top-k merged into a running one, so memory stays
+    ``O(Q * chunk)`` whatever the dataset's size. Non-finite distances rank last. Runs on ``z``'s device.
     """
     if z.ndim != 2 or queries.ndim != 2 or z.shape[1] != queries.shape[1]:
         raise ValueError(f"z [N, d] and queries [Q, d] must share d, got {tuple(z.shape)} and {tuple(queries.shape)}")
     if not 1 <= k <= z.shape[0]:
         raise ValueError(f"k must be in [1, {z.shape[0]}] (the number of rows), got {k}")
-    queries = queries.to(z.dtype)
-    best_d = torch.full((queries.shape[0], 0), float("inf"), dtype=z.dtype)
-    best_i = torch.zeros((queries.shape[0], 0), dtype=torch.long)
+    queries = queries.to(device=z.device, dtype=z.dtype)
+    best_d = torch.empty((queries.shape[0], 0), dtype=z.dtype, device=z.device)
+    best_i = torch.empty((queries.shape[0], 0), dtype=torch.long, device=z.device)
     for start in range(0, z.shape[0], chunk):  # chunks, not rows: a few for millions of rows
         block = z[start:start + chunk]
-        d2 = torch.cdist(queries, block).square().nan_to_num(nan=float("inf"))
-        d = torch.cat([best_d, d2], dim=1)
-        i = torch.cat([best_i, torch.arange(start, start + block.shape[0]).expand(queries.shape[0], -1)], dim=1)
-        best_d, pos = d.topk(min(k, d.shape[1]), dim=1, largest=False)
-        best_i = i.gather(1, pos)
+        d2 = torch.cdist(queries, block, compute_mode="donot_use_mm_for_euclid_dist").square()
+        d2, pos = d2.nan_to_num(nan=float("inf")).topk(min(k, block.shape[0]), dim=1, largest=False)
+        d, i = torch.cat([best_d, d2], dim=1), torch.cat([best_i, pos + start], dim=1)
+        best_d, keep = d.topk(min(k, d.shape[1]), dim=1, largest=False)
+        best_i = i.gather(1, keep)
     return best_d, best_i
 
 

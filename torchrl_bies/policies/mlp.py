@@ -61,8 +61,12 @@ class MLPPolicy(nn.Module):
     def squash(self, out: torch.Tensor) -> torch.Tensor:
         return self.low + (torch.tanh(out) + 1) * (self.high - self.low) / 2
 
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        """The state as the network sees it: ``(obs - μ) / sqrt(diag(Σ))``, the dataset's statistics."""
+        return (obs - self.obs_mean) * self.obs_scale
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        h = (obs - self.obs_mean) * self.obs_scale
+        h = self.normalize(obs)
         act = _ACTIVATIONS[self.activation]
         for layer in self.layers[:-1]:
             h = act(layer(h))
