@@ -1,4 +1,5 @@
 - env=halfcheetah
 - data=mixed
 - seed=0
+- probe.k=300
 - progress=false

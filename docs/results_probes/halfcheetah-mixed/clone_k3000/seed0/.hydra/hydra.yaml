@@ -121,7 +121,7 @@ hydra:
   job:
     name: probe_clone
     chdir: null
-    override_dirname: data=mixed,env=halfcheetah,probe.k=3000,progress=false,seed=0
+    override_dirname: data=mixed,env=halfcheetah,probe.k=3000,seed=0
     id: ???
     num: ???
     config_name: probe_clone
@@ -131,7 +131,10 @@ hydra:
       override_dirname:
         kv_sep: '='
         item_sep: ','
-        exclude_keys: []
+        exclude_keys:
+        - progress
+        - device
+        - threads
   runtime:
     version: 1.3.8
     version_base: '1.3'

@@ -116,11 +116,12 @@ hydra:
     - env=hopper
     - data=mixed
     - seed=0
+    - probe.k=300
     - progress=false
   job:
     name: probe_clone
     chdir: null
-    override_dirname: data=mixed,env=hopper,progress=false,seed=0
+    override_dirname: data=mixed,env=hopper,probe.k=300,seed=0
     id: ???
     num: ???
     config_name: probe_clone
@@ -130,7 +131,10 @@ hydra:
       override_dirname:
         kv_sep: '='
         item_sep: ','
-        exclude_keys: []
+        exclude_keys:
+        - progress
+        - device
+        - threads
   runtime:
     version: 1.3.8
     version_base: '1.3'

@@ -1,4 +1,5 @@
 - env=walker2d
 - data=mixed
 - seed=0
+- probe.k=300
 - progress=false
