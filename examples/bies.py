@@ -81,7 +81,7 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the searcher, the problem and the loop
     searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
-    problem = make_problem(cfg.algo, env, policy)
+    problem = make_problem(cfg.algo, env, policy, seed=cfg.seed)
     logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}")
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     ref = data.stats.ref_scores

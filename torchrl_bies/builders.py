@@ -256,8 +256,9 @@ def make_policy(cfg: DictConfig, data: OfflineData):
                      obs_mean=data.stats.obs_mean, obs_var=data.stats.obs_var)
 
 
-#: ``algo.objective`` -> the evaluation entries BiES is told (bi: BiES; penalized: ES w/p, Eq. 2)
-OBJECTIVES = {"bi": ("J_r", "J_q"), "penalized": ("J_pen",)}
+#: ``algo.objective`` -> the evaluation entries BiES is told (bi: BiES; penalized: ES w/p, Eq. 2; lcb: BiES on the
+#: members' lower confidence bound of J^r, ``algo.lcb_k``)
+OBJECTIVES = {"bi": ("J_r", "J_q"), "penalized": ("J_pen",), "lcb": ("J_r_lcb", "J_q")}
 
 
 def make_searcher(cfg: DictConfig, theta0, seed: int):
@@ -282,14 +283,18 @@ def search_iterations(cfg: DictConfig) -> int:
     return 0 if cfg.searcher == "bc" else int(cfg.iterations)
 
 
-def make_problem(cfg: DictConfig, env, policy):
-    """The S-MDP evaluation problem of ``cfg.algo``."""
+def make_problem(cfg: DictConfig, env, policy, seed: int = 0):
+    """The S-MDP evaluation problem of ``cfg.algo`` (``seed``: that of θ's fixed-draw diagnostics)."""
     from torchrl_bies.es.problem import SMDPProblem
     from torchrl_bies.policies import PolicyPopulation
 
+    if (cfg.objective == "lcb") != (cfg.get("lcb_k") is not None):
+        raise ValueError(f"algo.objective=lcb and algo.lcb_k go together (got objective={cfg.objective!r}, "
+                         f"lcb_k={cfg.get('lcb_k')!r})")
     return SMDPProblem(env, PolicyPopulation(policy), horizon=cfg.horizon, num_starts=cfg.num_starts,
                        q_average=cfg.q_average, penalty_lambda=cfg.penalty_lambda, rollout=cfg.rollout,
-                       compile=cfg.compile)
+                       compile=cfg.compile, crn=cfg.get("crn", "none"), lcb_k=cfg.get("lcb_k"),
+                       diag_starts=cfg.get("diag_starts"), diag_seed=seed)
 
 
 def logger_callback(logger):

@@ -61,6 +61,22 @@ RULES: dict[str, tuple[Callable, str]] = {
     "algo.lr": (_positive, "must be > 0"),
     "algo.alpha": (lambda x: x is None or (_num(x) and 0 <= x <= 1), "must be null (MGDA) or in [0, 1]"),
     "algo.penalty_lambda": (_nonneg, "must be ≥ 0"),
+    "algo.optimizer": (lambda x: x in ("adam", "sgd"), "must be one of adam, sgd"),
+    "algo.grad_normalization": (lambda x: x in ("none", "ars", "ars_initial", "ars_ema", "l2"),
+                                "must be one of none, ars, ars_initial, ars_ema, l2"),
+    "algo.weighting": (lambda x: x in ("mgda", "constrained", "cagrad"), "must be one of mgda, constrained, cagrad"),
+    "algo.objective": (lambda x: x in ("bi", "penalized", "lcb"), "must be one of bi, penalized, lcb"),
+    "algo.q_average": (lambda x: x in ("horizon", "alive"), "must be one of horizon, alive"),
+    "algo.crn": (lambda x: x in ("none", "pairs", "population"), "must be one of none, pairs, population"),
+    "algo.scale_ema": (lambda x: _num(x) and 0 < x <= 1, "must be in (0, 1]"),
+    "algo.lr_decay": (lambda x: _num(x) and 0 < x <= 1, "must be in (0, 1]"),
+    "algo.sigma_decay": (lambda x: _num(x) and 0 < x <= 1, "must be in (0, 1]"),
+    "algo.constraint_delta": (_nonneg, "must be ≥ 0"),
+    "algo.dual_lr": (_nonneg, "must be ≥ 0"),
+    "algo.multiplier_init": (_nonneg, "must be ≥ 0"),
+    "algo.cagrad_c": (_nonneg, "must be ≥ 0"),
+    "algo.lcb_k": (lambda x: x is None or _nonneg(x), "must be null or ≥ 0"),
+    "algo.diag_starts": (lambda x: x is None or _positive_int(x), "must be null or a positive integer"),
     "algo.horizon": (_positive_int, "must be a positive integer"),
     "algo.num_starts": (_positive_int, "must be a positive integer"),
     "algo.cloud_every": (_positive_int, "must be a positive integer"),
@@ -106,6 +122,13 @@ def validate_run_config(cfg: DictConfig) -> None:
         value = _get(cfg, key)
         if value is not _MISSING and not check(value):
             raise ConfigError(f"{key}={value!r}: {valid}")
+    objective, lcb_k = _get(cfg, "algo.objective"), _get(cfg, "algo.lcb_k")
+    if objective is not _MISSING and lcb_k is not _MISSING and (objective == "lcb") != (lcb_k is not None):
+        raise ConfigError(f"algo.objective={objective!r}, algo.lcb_k={lcb_k!r}: objective=lcb needs a number "
+                          f"lcb_k, and lcb_k is read only with objective=lcb")
+    if _get(cfg, "algo.rollout") == "env" and (_get(cfg, "algo.crn") not in (_MISSING, "none") or lcb_k not in
+                                               (_MISSING, None) or _get(cfg, "algo.diag_starts") not in (_MISSING, None)):
+        raise ConfigError("algo.rollout=env: algo.crn, algo.lcb_k and algo.diag_starts need algo.rollout=fused")
     pairs, elites = _get(cfg, "algo.num_pairs"), _get(cfg, "algo.num_elites")
     if pairs is not _MISSING and elites is not _MISSING and elites > pairs:
         raise ConfigError(f"algo.num_elites={elites!r}: must be ≤ algo.num_pairs={pairs}")

@@ -120,7 +120,7 @@ def test_ars_gradient_matches_a_hand_computation():
     # every elite value equal: σ_R = 0 is guarded (g = 0, not NaN)
     g0, _, _ = objective_gradient(torch.ones(3), torch.ones(3), eps, 2, sigma=0.1, normalization="ars")
     assert torch.equal(g0, torch.zeros(3))
-    with pytest.raises(ValueError, match="valid choices: none, ars, l2"):
+    with pytest.raises(ValueError, match="valid choices: none, ars, ars_initial, ars_ema, l2"):
         objective_gradient(j_plus, j_minus, eps, 2, 0.1, "rank")
 
 

@@ -78,6 +78,11 @@ def _golden() -> tuple[str, dict]:
     return whose, recorded[whose]
 
 
+#: metrics columns added after a machine's record was made (the trade-off study's): compared where a record has them
+COLUMNS_ADDED = {"lr", "sigma", "scale_r", "scale_q", "multiplier", "J_q_bound", "J_r_lcb_mean",
+                 "model_return_member_min", "model_return_member_max", "model_return_member_std", "model_return_lcb"}
+
+
 @pytest.mark.parametrize("algo", ALGOS)
 def test_quick_preset_reproduces_the_golden_run(records, algo):
     whose, goldens = _golden()
@@ -88,5 +93,9 @@ def test_quick_preset_reproduces_the_golden_run(records, algo):
     assert got["search"] == golden["search"], f"{algo}: the final search state changed" + hint
     assert len(got["metrics"]) == len(golden["metrics"])
     for i, (a, b) in enumerate(zip(got["metrics"], golden["metrics"])):
-        assert a == b, f"{algo}: metrics.csv row {i + 1} changed: {set(k for k in a if a.get(k) != b.get(k))}" + hint
+        # a record made before a column existed holds the columns it had; a new column is an addition only
+        added = set(a) - set(b)
+        assert added <= COLUMNS_ADDED, f"{algo}: metrics.csv has columns no record knows: {added - COLUMNS_ADDED}"
+        a = {k: v for k, v in a.items() if k in b}
+        assert a == b, f"{algo}: metrics.csv row {i + 1} changed: {set(k for k in b if a.get(k) != b.get(k))}" + hint
     assert got["final_score"] == golden["final_score"]

@@ -90,23 +90,45 @@ class SMDPWorldModel(nn.Module):
         self.grad = False  # the S-MDP is a simulator: no autograd graph unless asked for
         self.chunk_rows = 512  # rows per ensemble forward (benchmarks/rollout.py: best rate at ~512)
 
-    def forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None):
+    def forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None,
+                draws: tuple[torch.Tensor, torch.Tensor] | None = None):
         """One transition for every row; ``rows`` (indices into the flattened batch) restricts the
         ensemble to those rows (the others are reported terminated, with zero reward, ``q`` and ``u``
         and their observation unchanged). The random draws are made for every row either way, so a
-        row's transition never depends on which other rows were computed."""
-        with torch.set_grad_enabled(self.grad and torch.is_grad_enabled()):
-            return self._forward(obs, action, rows)
+        row's transition never depends on which other rows were computed.
 
-    def _forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None):
+        ``draws``: the rows' ``(member, noise)`` from :meth:`draw` (or made by the caller: e.g. one draw
+        shared by the rows of an antithetic pair, or one fixed member per row) instead of fresh draws
+        from :attr:`generator`; given draws set the next state in either ``next_state`` mode."""
+        with torch.set_grad_enabled(self.grad and torch.is_grad_enabled()):
+            return self._forward(obs, action, rows, draws)
+
+    def draw(self, num_rows: int, generator: torch.Generator | None = None, obs_dim: int | None = None
+             ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The random part of ``num_rows`` sampled transitions: ``(member [B], noise [B, obs + 1])``, the
+        member a uniformly drawn elite (an index into the ensemble's members), the noise standard normal.
+        Drawn from ``generator`` (default :attr:`generator`), in the order ``forward`` draws them."""
+        elites = self.ensemble.elites
+        gen = self.generator if generator is None else generator
+        device = elites.device
+        obs_dim = self.ensemble.obs_dim if obs_dim is None else obs_dim
+        pick = elites[torch.randint(elites.numel(), (num_rows,), device=device, generator=gen)]
+        noise = torch.randn(num_rows, obs_dim + 1, device=device, generator=gen)
+        return pick, noise
+
+    def _forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None,
+                 draws: tuple[torch.Tensor, torch.Tensor] | None = None):
         batch_shape = obs.shape[:-1]
         s_all = obs.reshape(-1, obs.shape[-1])
         a_all = action.reshape(-1, action.shape[-1])
         elites = self.ensemble.elites
-        K, B_all = elites.numel(), s_all.shape[0]
-        if self.next_state == "sample":  # the elite and the Gaussian noise of every row
-            pick_all = elites[torch.randint(K, (B_all,), device=s_all.device, generator=self.generator)]
-            noise_all = torch.randn(B_all, s_all.shape[-1] + 1, device=s_all.device, generator=self.generator)
+        B_all = s_all.shape[0]
+        sampled = self.next_state == "sample" or draws is not None  # given draws: their members' Gaussians
+        if sampled:  # the elite and the Gaussian noise of every row
+            pick_all, noise_all = self.draw(B_all, obs_dim=s_all.shape[-1]) if draws is None else draws
+            if pick_all.shape != (B_all,) or noise_all.shape != (B_all, s_all.shape[-1] + 1):
+                raise ValueError(f"draws must be ([{B_all}], [{B_all}, {s_all.shape[-1] + 1}]), got "
+                                 f"({list(pick_all.shape)}, {list(noise_all.shape)})")
         s, a = (s_all, a_all) if rows is None else (s_all[rows], a_all[rows])
         B = s.shape[0]
         if B > self.chunk_rows:  # cache-sized blocks: large batches run ~1.5x faster on CPU
@@ -124,7 +146,7 @@ class SMDPWorldModel(nn.Module):
         # direct differences (not |a|²+|b|²−2ab, which loses the small disagreements to float32 rounding)
         q = -torch.cdist(mu, mu, compute_mode="donot_use_mm_for_euclid_dist").flatten(1).amax(-1).square()
         # the next state comes from the elites; only the picked member's row is read (no [K, B, D] copies)
-        if self.next_state == "sample":
+        if sampled:
             pick, noise = (pick_all, noise_all) if rows is None else (pick_all[rows], noise_all[rows])
             idx = torch.arange(B, device=s.device)
             delta = mean_all[pick, idx] + torch.exp(0.5 * logvar_all[pick, idx]) * noise

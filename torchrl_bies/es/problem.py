@@ -31,6 +31,24 @@ they never shift the transition noise; but the fused path's early stop leaves
 the transition generator at another state afterwards, so later iterations of
 the two paths differ in ``next_state="sample"`` mode.
 
+Common random numbers (``crn``, fused path): with ``"pairs"`` the two candidates of an
+antithetic pair also share the transition draws (the elite picked and the Gaussian noise of
+every step), so ``J_{k,+} − J_{k,−}`` holds no model-sampling noise: identical candidates get
+identical objectives. ``"population"`` gives every candidate the same start states and draws.
+``"none"`` (default) draws per row, as before.
+
+Member-wise returns: :meth:`member_returns` rolls each candidate out in each elite member's own
+MDP (that member's Gaussian drives every step, with the same noise for every member), the
+spread that shows a policy exploiting one member. With ``lcb_k`` set, :meth:`evaluate` scores
+every candidate that way and adds ``J_r_lcb = mean_i J^r_i − k · std_i J^r_i`` (a pessimistic
+model return) and ``J_r`` becomes the mean over members.
+
+θ's diagnostics (:meth:`evaluate_theta`, read every iteration by the loop): with
+``diag_starts`` set, θ is scored from that many start states with draws that are the same at
+every call (a fixed generator), so the iteration-to-iteration change of θ's model score and
+disagreement is θ's, not the sampling's; member-wise returns of θ come with it. Without it, θ
+gets the population's estimator (one antithetic pair of θ), as before.
+
 Example:
     >>> problem = SMDPProblem(env, PolicyPopulation(policy), horizon=100, num_starts=4)  # doctest: +SKIP
     >>> out = problem.evaluate(es.ask())  # doctest: +SKIP
@@ -46,10 +64,25 @@ from tensordict.nn import TensorDictModule
 from torchrl_bies.envs.smdp import SMDPEnv
 from torchrl_bies.policies.mlp import PolicyPopulation
 
-__all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES"]
+__all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES", "CRN_MODES", "lower_confidence_bound"]
 
 ROLLOUT_MODES = ("fused", "env")
 Q_AVERAGES = ("horizon", "alive")
+CRN_MODES = ("none", "pairs", "population")
+
+
+def lower_confidence_bound(j_members: torch.Tensor, k: float) -> torch.Tensor:
+    """``mean − k · std`` over the last dimension (members; population std, ``unbiased=False``); a
+    ``−inf`` member return (a diverged rollout) makes the bound ``−inf``.
+
+    Example:
+        >>> lower_confidence_bound(torch.tensor([[1.0, 2.0, 3.0]]), 1.0)  # mean 2, std √(2/3)
+        tensor([1.1835])
+    """
+    bad = torch.isneginf(j_members).any(-1)
+    finite = torch.where(torch.isneginf(j_members), torch.zeros_like(j_members), j_members)
+    lcb = finite.mean(-1) - k * finite.std(-1, unbiased=False)
+    return torch.where(bad, torch.full_like(lcb, -float("inf")), lcb)
 
 
 class _PopulationActor(torch.nn.Module):
@@ -82,15 +115,30 @@ class SMDPProblem:
             refreshed every 16 steps, at the loop's one host sync). Terminated rows cost nothing
             after that; every row's random draws are unchanged, so the objectives are those of the
             full computation (up to float rounding). Off with ``compile``.
+        crn: common random numbers: ``none``, ``pairs`` or ``population`` (fused path only).
+        lcb_k: ``None``, or k of ``J_r_lcb`` (every candidate scored member-wise; k ≥ 0).
+        diag_starts: ``None``, or the start states of θ's fixed-draw diagnostics.
+        diag_seed: seed of those diagnostics' draws.
     """
 
     def __init__(self, env: SMDPEnv, population: PolicyPopulation, horizon: int = 1000, num_starts: int = 4,
                  q_average: str = "horizon", penalty_lambda: float = 1.0, rollout: str = "fused",
-                 compile: bool = False, compact: bool = True):
+                 compile: bool = False, compact: bool = True, crn: str = "none", lcb_k: float | None = None,
+                 diag_starts: int | None = None, diag_seed: int = 0):
         if q_average not in Q_AVERAGES:
             raise ValueError(f"unknown q_average {q_average!r}; valid choices: {', '.join(Q_AVERAGES)}")
         if rollout not in ROLLOUT_MODES:
             raise ValueError(f"unknown rollout {rollout!r}; valid choices: {', '.join(ROLLOUT_MODES)}")
+        if crn not in CRN_MODES:
+            raise ValueError(f"unknown crn {crn!r}; valid choices: {', '.join(CRN_MODES)}")
+        needs_draws = crn != "none" or lcb_k is not None or diag_starts is not None
+        if needs_draws and rollout != "fused":
+            raise ValueError("crn, lcb_k and diag_starts need rollout='fused' (they pass the transition draws)")
+        if lcb_k is not None and not lcb_k >= 0:
+            raise ValueError(f"lcb_k must be >= 0 or None, got {lcb_k}")
+        if diag_starts is not None and not diag_starts >= 1:
+            raise ValueError(f"diag_starts must be a positive integer or None, got {diag_starts}")
+        self.crn, self.lcb_k, self.diag_starts, self.diag_seed = crn, lcb_k, diag_starts, diag_seed
         self.env, self.population = env, population
         self.horizon, self.num_starts = horizon, num_starts
         self.q_average, self.penalty_lambda, self.rollout = q_average, penalty_lambda, rollout
@@ -98,32 +146,67 @@ class SMDPProblem:
         self.compact = compact and not compile  # row subsets would recompile the graph at every size
         self._step = torch.compile(self._step_eager) if compile else self._step_eager
 
-    def _step_eager(self, theta: torch.Tensor, s: torch.Tensor, rows: torch.Tensor | None = None):
+    def _step_eager(self, theta: torch.Tensor, s: torch.Tensor, rows: torch.Tensor | None = None,
+                    draws: tuple[torch.Tensor, torch.Tensor] | None = None):
         """One fused step for ``[P, M, obs]`` states: population actions (every row: they cost ~1 % of
-        the ensemble), then the S-MDP transition of ``rows`` (all rows if ``None``)."""
+        the ensemble), then the S-MDP transition of ``rows`` (all rows if ``None``) with the given
+        transition ``draws`` (fresh ones if ``None``)."""
         P, M, obs_dim = s.shape
         a = self.population(theta, s).reshape(P * M, -1)
         s = s.reshape(P * M, obs_dim)
+        if draws is not None:
+            return self.env.world(s, a, rows, draws)
         # a world model that never terminates is never asked for a subset (``rows``)
         return self.env.world(s, a) if rows is None else self.env.world(s, a, rows)
 
     def start_states(self, num_pairs: int) -> torch.Tensor:
-        """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates."""
+        """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates (with
+        ``crn="population"``, the same M states for every candidate)."""
+        if self.crn == "population":
+            return self.env.sample_start_states(1, self.num_starts).expand(2 * num_pairs, -1, -1).clone()
         starts = self.env.sample_start_states(num_pairs, self.num_starts)
         return torch.cat([starts, starts])
 
-    @torch.inference_mode()
-    def evaluate(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """Objectives of ``candidates [P, d]`` (P even: antithetic pairs ``k`` and ``k + P/2``)."""
-        P = candidates.shape[0]
-        candidates = candidates.to(self.env.device)
-        if starts is None:
-            starts = self.start_states(P // 2)
-        if self.rollout == "fused":
-            r, q, u, alive = self._fused(candidates, starts)
-        else:
-            r, q, u, alive = self._env_rollout(candidates, starts)
-        M, H = self.num_starts, self.horizon
+    def _population_draws(self, P: int, M: int):
+        """``draws(t)`` for the population's ``P·M`` rows under :attr:`crn` (``None``: the world draws)."""
+        world = self.env.world
+        if self.crn == "none" or world.next_state != "sample":
+            return None
+        if self.crn == "pairs":  # rows of candidate k and k + P/2 see the same draw
+            def draws(t):
+                pick, noise = world.draw(P // 2 * M)
+                return torch.cat([pick, pick]), torch.cat([noise, noise])
+        else:  # one draw per start, the same for every candidate (row = p·M + m)
+            def draws(t):
+                pick, noise = world.draw(M)
+                return pick.repeat(P), noise.repeat(P, 1)
+        return draws
+
+    def _member_draws(self, P: int, M: int, generator: torch.Generator | None = None):
+        """``draws(t)`` for ``P·M·K`` rows laid out ``(p, m, k)``: row ``(p, m, k)`` steps with elite k's
+        Gaussian and the noise of ``(p, m)``, the same for every k (each member its own MDP, one noise).
+        The noise follows :attr:`crn` across candidates (``pairs``: candidate k's and k + P/2's are equal);
+        with ``next_state="mean"`` it is 0 (each member's mean)."""
+        world = self.env.world
+        elites = world.ensemble.elites
+        K = elites.numel()
+        crn = self.crn if P % 2 == 0 else "none"
+
+        def draws(t):
+            n = {"none": P * M, "pairs": P // 2 * M, "population": M}[crn]
+            _, noise = world.draw(n, generator)
+            if world.next_state == "mean":
+                noise = torch.zeros_like(noise)
+            if crn == "pairs":
+                noise = torch.cat([noise, noise])
+            elif crn == "population":
+                noise = noise.repeat(P, 1)
+            return elites.repeat(P * M), noise.repeat_interleave(K, 0)
+        return draws
+
+    def _objectives(self, r, q, u, alive, P: int, M: int) -> dict[str, torch.Tensor]:
+        """``J_r, J_q, J_pen, length, diverged`` of ``[P·M, H]`` rollouts (means over each candidate's M)."""
+        H = self.horizon
         live = alive.bool()
         length = alive.sum(-1)
 
@@ -145,14 +228,88 @@ class SMDPProblem:
                 "J_pen": torch.where(bad, worst, per_candidate(j_pen)), "length": per_candidate(length.float()),
                 "diverged": diverged}
 
-    def _fused(self, theta, starts):
+    def _member_objectives(self, candidates: torch.Tensor, starts: torch.Tensor,
+                           generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """The objectives of ``candidates`` from ``starts [P, M, obs]`` in each elite's MDP: every entry of
+        :meth:`_objectives` over all ``M·K`` rows of a candidate, plus ``J_r_members [P, K]`` (mean over
+        starts; ``−inf`` for a member whose rollout from some start diverged)."""
+        P, M, obs_dim = starts.shape
+        K = self.env.world.ensemble.elites.numel()
+        rows = starts.unsqueeze(2).expand(P, M, K, obs_dim).reshape(P, M * K, obs_dim)
+        r, q, u, alive = self._fused(candidates, rows, self._member_draws(P, M, generator))
+        out = self._objectives(r, q, u, alive, P, M * K)
+        live = alive.bool()
+        j = torch.where(live, r, torch.zeros_like(r)).sum(-1).reshape(P, M, K)
+        bad = (live & torch.isneginf(q)).any(-1).reshape(P, M, K).any(1)
+        out["J_r_members"] = torch.where(bad, torch.full_like(bad, -float("inf"), dtype=j.dtype), j.mean(1))
+        return out
+
+    @torch.inference_mode()
+    def member_returns(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> torch.Tensor:
+        """``[P, K]``: each candidate's model return (mean over its starts) in each elite member's own MDP,
+        every member with the same noise (``starts`` default: :meth:`start_states`)."""
+        candidates = candidates.to(self.env.device)
+        if starts is None:
+            starts = self.start_states(candidates.shape[0] // 2) if candidates.shape[0] % 2 == 0 else \
+                self.env.sample_start_states(candidates.shape[0], self.num_starts)
+        return self._member_objectives(candidates, starts)["J_r_members"]
+
+    @torch.inference_mode()
+    def evaluate_theta(self, theta: torch.Tensor) -> dict[str, float]:
+        """θ's own model return ``J_r``, ``J_q`` and ``length`` (and, with ``diag_starts``, its member-wise
+        returns: ``J_r_member_min/max/std`` and ``J_r_lcb`` at k = ``lcb_k`` or 1), as floats.
+
+        Without ``diag_starts``: one antithetic pair of θ through :meth:`evaluate` (it draws from the
+        env's generators). With it: ``diag_starts`` starts and draws from a generator seeded with
+        ``diag_seed`` at every call (the env's generators untouched), so two calls on the same θ agree
+        exactly and successive iterates are compared under the same draws."""
+        if self.diag_starts is None:
+            out = self.evaluate(theta.unsqueeze(0).expand(2, -1))
+            return {k: float(v[0]) for k, v in out.items()}
+        theta = theta.to(self.env.device).unsqueeze(0)
+        gen = torch.Generator(device=self.env.device).manual_seed(self.diag_seed)
+        init = self.env.init_states
+        starts = init[torch.randint(init.shape[0], (1, self.diag_starts), device=self.env.device, generator=gen)]
+        world = self.env.world
+        draws = (lambda t: world.draw(self.diag_starts, gen)) if world.next_state == "sample" else None
+        r, q, u, alive = self._fused(theta, starts, draws)
+        out = {k: float(v[0]) for k, v in self._objectives(r, q, u, alive, 1, self.diag_starts).items()}
+        j = self._member_objectives(theta, starts, gen)["J_r_members"][0]
+        k = 1.0 if self.lcb_k is None else self.lcb_k
+        out.update(J_r_member_min=float(j.min()), J_r_member_max=float(j.max()),
+                   J_r_member_std=float(j.std(unbiased=False)),
+                   J_r_lcb=float(lower_confidence_bound(j.unsqueeze(0), k)[0]))
+        return out
+
+    @torch.inference_mode()
+    def evaluate(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Objectives of ``candidates [P, d]`` (P even: antithetic pairs ``k`` and ``k + P/2``)."""
+        P = candidates.shape[0]
+        candidates = candidates.to(self.env.device)
+        if starts is None:
+            starts = self.start_states(P // 2)
+        M = starts.shape[1]
+        if self.lcb_k is not None:  # every candidate in every elite's MDP: J_r the members' mean, and its LCB
+            out = self._member_objectives(candidates, starts)
+            out["J_r"] = torch.where(torch.isneginf(out["J_r"]), out["J_r"], out["J_r_members"].mean(-1))
+            out["J_r_lcb"] = torch.where(torch.isneginf(out["J_r"]), out["J_r"],
+                                         lower_confidence_bound(out["J_r_members"], self.lcb_k))
+            return out
+        if self.rollout == "fused":
+            r, q, u, alive = self._fused(candidates, starts, self._population_draws(P, M))
+        else:
+            r, q, u, alive = self._env_rollout(candidates, starts)
+        return self._objectives(r, q, u, alive, P, M)
+
+    def _fused(self, theta, starts, draws=None):
         P, M, _ = starts.shape
         s = starts.reshape(P * M, -1)
         alive = torch.ones(P * M, dtype=torch.bool, device=s.device)
         rows = None
         rs, qs, us, alives = [], [], [], []
         for t in range(self.horizon):
-            out = self._step(theta, s.reshape(P, M, -1), rows)
+            out = self._step(theta, s.reshape(P, M, -1), rows) if draws is None else \
+                self._step(theta, s.reshape(P, M, -1), rows, draws(t))
             nxt, r, q, term, u = out
             rs.append(r.squeeze(-1)); qs.append(q.squeeze(-1)); us.append(u.squeeze(-1))
             alives.append(alive)

@@ -37,7 +37,9 @@ __all__ = ["ESLoop", "CSV_FIELDS", "mean_length"]
 CSV_FIELDS = ["iteration", "alpha", "J_r_mean", "J_r_max", "J_q_mean", "J_q_max", "J_pen_mean", "J_pen_max",
               "grad_r_norm", "grad_q_norm", "grad_cos", "g_r_norm", "g_q_norm", "step_norm",
               "sigma_R_r", "sigma_R_q", "kappa_r", "kappa_q", "diverged",
-              "model_return", "model_score", "model_J_q", "model_length", "eval_return", "eval_score",
+              "lr", "sigma", "scale_r", "scale_q", "multiplier", "J_q_bound", "J_r_lcb_mean",
+              "model_return", "model_score", "model_J_q", "model_length", "model_return_member_min",
+              "model_return_member_max", "model_return_member_std", "model_return_lcb", "eval_return", "eval_score",
               "eval_score_std", "eval_length", "front_size", "hypervolume", "wall_time_s"]
 
 
@@ -132,8 +134,7 @@ class ESLoop:
         return self.evaluate_real(self.policy)
 
     def _model_eval(self, theta: torch.Tensor) -> dict:
-        out = self.problem.evaluate(theta.unsqueeze(0).expand(2, -1))
-        return {k: float(v[0]) for k, v in out.items()}
+        return self.problem.evaluate_theta(theta)
 
     def populations(self, iterations: int):
         """Yields ``(candidates, objectives)`` per remaining iteration (ask + evaluate); resumes first.
@@ -170,6 +171,11 @@ class ESLoop:
         row.update(iteration=it + 1, model_return=model["J_r"], model_score=float(self.score(model["J_r"])),
                    model_J_q=model["J_q"], model_length=model["length"], eval_return=None, eval_score=None,
                    eval_score_std=None, eval_length=None)
+        if "J_r_lcb" in out:
+            row["J_r_lcb_mean"] = float(out["J_r_lcb"][torch.isfinite(out["J_r_lcb"])].mean())
+        if "J_r_lcb" in model:  # θ's member-wise returns (problem.diag_starts)
+            row.update(model_return_member_min=model["J_r_member_min"], model_return_member_max=model[
+                "J_r_member_max"], model_return_member_std=model["J_r_member_std"], model_return_lcb=model["J_r_lcb"])
         if (it + 1) % self.eval_every == 0 or it + 1 == iterations:
             ev = self._real_eval(theta)
             row.update(eval_return=float(sum(ev["returns"]) / len(ev["returns"])), eval_score=ev["score_mean"],
