@@ -1,0 +1,140 @@
+"""The trade-off study's reading of its runs: weight trends, exploitation and the declared selection rule.
+
+The protocol and the rule are in ``docs/results_preamble.md`` ("Study: a trade-off that carries
+information"), written before the runs. This module applies them to archived runs
+(:func:`torchrl_bies.evaluation.results.collect_runs`), so the choice is computed, never typed.
+
+- :func:`weight_trend`: the medians of α (and of the constrained rule's multiplier λ) over the
+  first and the last ``window`` iterations, and whether they trend (|Δα| ≥ 0.1 or λ changes by a
+  factor ≥ 2);
+- :func:`exploitation`: a run's final model score minus its final real score (M − E);
+- :func:`select`: eligibility, wins against the same-family ES w/p, and the ranking of rule 2.
+
+Example:
+    >>> rows = [{"iteration": i, "alpha": 0.5 if i <= 50 else 0.8, "multiplier": ""} for i in range(1, 101)]
+    >>> t = weight_trend(rows)
+    >>> round(t["alpha_first"], 2), round(t["alpha_last"], 2), t["trends"]
+    (0.5, 0.8, True)
+"""
+from __future__ import annotations
+
+import math
+import statistics
+
+__all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "ALPHA_TREND", "MULTIPLIER_TREND",
+           "BC_MARGIN", "EXPLOITATION_LIMIT", "WIN_MARGIN", "SGD_BASELINE", "ADAM_BASELINE"]
+
+#: a weight trends when the median α of the last window differs from the first by this much ...
+ALPHA_TREND = 0.1
+#: ... or the median multiplier changes by this factor
+MULTIPLIER_TREND = 2.0
+#: eligibility: the final score may be below BC's by at most this much on a task
+BC_MARGIN = 2.0
+#: eligibility: no run may end with final model score − final real score above this
+EXPLOITATION_LIMIT = 40.0
+#: a win over ES w/p is a final score above it by more than this
+WIN_MARGIN = 1.0
+SGD_BASELINE, ADAM_BASELINE = "es_wp_sgd_decay", "es_wp_adam_crn"
+
+
+def _num(value) -> float | None:
+    if value is None or value == "":
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def weight_trend(rows: list[dict], window: int = 20) -> dict:
+    """Medians of ``alpha`` and ``multiplier`` over the first and last ``window`` metrics rows.
+
+    ``trends``: ``|α_last − α_first| ≥ ALPHA_TREND`` or the multiplier's ratio (larger over smaller,
+    a zero median counted as 10⁻³) ≥ ``MULTIPLIER_TREND``; ``None`` without an α column.
+
+    >>> rows = [{"alpha": "0.5", "multiplier": str(1.0 if i < 20 else 0.2)} for i in range(40)]
+    >>> t = weight_trend(rows); t["multiplier_factor"], t["trends"]
+    (5.0, True)
+    """
+    def medians(key):
+        vals = [_num(r.get(key)) for r in rows]
+        vals = [v for v in vals if v is not None]
+        if len(vals) < 2:
+            return None, None
+        w = min(window, len(vals) // 2)
+        return statistics.median(vals[:w]), statistics.median(vals[-w:])
+
+    a0, a1 = medians("alpha")
+    m0, m1 = medians("multiplier")
+    factor = None
+    if m0 is not None:
+        lo, hi = sorted((max(m0, 1e-3), max(m1, 1e-3)))
+        factor = hi / lo
+    trends = None
+    if a0 is not None:
+        trends = abs(a1 - a0) >= ALPHA_TREND or (factor is not None and factor >= MULTIPLIER_TREND)
+    return {"alpha_first": a0, "alpha_last": a1, "multiplier_first": m0, "multiplier_last": m1,
+            "multiplier_factor": factor, "trends": trends}
+
+
+def exploitation(run: dict) -> float | None:
+    """Final model score minus final real score (normalised points); ``None`` if either is missing.
+
+    >>> exploitation({"model_score": 90.0, "final_score": 40.0})
+    50.0
+    """
+    m, e = _num(run.get("model_score")), _num(run.get("final_score"))
+    return None if m is None or e is None else m - e
+
+
+def same_family_baseline(config: dict | None, algo: str) -> str:
+    """The ES w/p a variant faces: ``es_wp_sgd_decay`` for SGD variants, ``es_wp_adam_crn`` otherwise; read from
+    the run's config when it has one, else from the name.
+
+    >>> same_family_baseline(None, "bies_con_sgd_nocrn"), same_family_baseline({"optimizer": "adam"}, "x")
+    ('es_wp_sgd_decay', 'es_wp_adam_crn')
+    """
+    optimizer = (config or {}).get("optimizer") or ("sgd" if "_sgd" in algo else "adam")
+    return SGD_BASELINE if optimizer == "sgd" else ADAM_BASELINE
+
+
+def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: dict[str, dict[str, float]],
+           trend: dict[str, dict[str, bool | None]], tasks: list[str], variants: list[str]) -> dict:
+    """Rule 1 and 2 of the declared selection on seed 0.
+
+    Args:
+        finals: ``{config: {task: final score}}``, baselines included.
+        bc: ``{task: BC score}``.
+        exploit: ``{config: {task: M − E}}``.
+        trend: ``{config: {task: trends}}``.
+        tasks: the screening tasks; a variant missing one of them is not ranked (partial).
+        variants: the BiES variants to rank.
+
+    Returns ``{"complete", "rows", "ranking"}``: per variant its eligibility (and why not), wins, mean final
+    score and trend count; ``ranking`` is the eligible variants best first (empty for a partial screening).
+
+    >>> f = {"v_sgd": {"t": 50.0}, "es_wp_sgd_decay": {"t": 40.0}}
+    >>> select(f, {"t": 30.0}, {"v_sgd": {"t": 5.0}}, {"v_sgd": {"t": True}}, ["t"], ["v_sgd"])["ranking"]
+    ['v_sgd']
+    """
+    rows, complete = [], True
+    for v in variants:
+        have = finals.get(v, {})
+        missing = [t for t in tasks if t not in have or t not in bc]
+        base = same_family_baseline(None, v)
+        wins = sum(1 for t in tasks if t in have and t in finals.get(base, {}) and
+                   have[t] > finals[base][t] + WIN_MARGIN)
+        why = []
+        for t in tasks:
+            if t in have and t in bc and have[t] < bc[t] - BC_MARGIN:
+                why.append(f"{t}: {have[t]:.1f} < BC {bc[t]:.1f} − {BC_MARGIN:g}")
+            x = exploit.get(v, {}).get(t)
+            if x is not None and x > EXPLOITATION_LIMIT:
+                why.append(f"{t}: M − E = {x:+.1f}")
+        scores = [have[t] for t in tasks if t in have]
+        rows.append({"variant": v, "baseline": base, "missing": missing, "eligible": not why and not missing,
+                     "why_not": why, "wins": wins, "mean": sum(scores) / len(scores) if scores else None,
+                     "trending": sum(1 for t in tasks if trend.get(v, {}).get(t)),
+                     "crn": not v.endswith("_nocrn"), "sgd": base == SGD_BASELINE})
+        complete &= not missing
+    eligible = [r for r in rows if r["eligible"]]
+    eligible.sort(key=lambda r: (-r["wins"], -round(r["mean"], 6), -r["trending"], not r["crn"], not r["sgd"]))
+    return {"complete": complete, "rows": rows, "ranking": [r["variant"] for r in eligible] if complete else []}
