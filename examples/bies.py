@@ -32,6 +32,7 @@ from torchrl_bies.checkpoint import write_json
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
 from torchrl_bies.validation import ConfigError, validate_run_config
 from torchrl_bies.deploy import uncertainty_stop
+from torchrl_bies.evaluation.tradeoff import weight_trend
 from torchrl_bies.seeding import run_seeds
 from torchrl_bies.trainers.loop import ESLoop, mean_length
 
@@ -134,6 +135,8 @@ def main(cfg: DictConfig) -> dict:
         "es_wall_time_s": last["wall_time_s"], "threads": threads,
         # a model-only deployment rule, reported beside the final θ (never used to choose anything)
         "deployed_uncertainty_stop": uncertainty_stop(history, start["score_mean"]),
+        # the weight's medians over the first and last 20 iterations (α; and λ for weighting=constrained)
+        "weight_trend": weight_trend(history),
     }
     write_json(summary, run_dir / "summary.json")
     if not math.isfinite(summary["final_score"]):  # a run that produced garbage must not look like a result
@@ -152,11 +155,21 @@ def main(cfg: DictConfig) -> dict:
             ("alpha mean [min, max] (IQR)", "–" if not math.isfinite(summary["alpha_mean"]) else
              f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, {summary['alpha_max']:.2f}] "
              f"({summary['alpha_iqr']:.2f})"),
+            *([("weight, first → last 20 iterations", _trend_text(summary["weight_trend"]))]
+              if summary["weight_trend"]["alpha_first"] is not None else []),
             ("wall time", ", ".join(f"{k[:-2]} {v:.0f}s" for k, v in times.items()))]
     width = max(len(k) for k, _ in rows)
     print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
     print(f"run directory: {run_dir}")
     return summary
+
+
+def _trend_text(trend: dict) -> str:
+    """``α 0.47 → 0.81`` (and ``, λ 1.00 → 0.00`` for the constrained weight): medians of the first and last 20."""
+    text = f"α {trend['alpha_first']:.2f} → {trend['alpha_last']:.2f}"
+    if trend["multiplier_first"] is not None:
+        text += f", λ {trend['multiplier_first']:.2f} → {trend['multiplier_last']:.2f}"
+    return text
 
 
 if __name__ == "__main__":
