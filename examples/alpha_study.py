@@ -5,7 +5,7 @@
     python examples/alpha_study.py --select                     # apply the declared selection rule to the archive
     python examples/alpha_study.py --acceptance                 # the default over seeds 0-2 (issue #8's acceptance)
     python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \\
-        --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
+        --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v1 \\
         model.train.holdout_unit=rows model.train.max_epochs=40 --archive docs/results_runs_linear
 
 Runs ``examples/bies.py`` once per (variant, seed) in turn, one torch thread each

@@ -8,10 +8,11 @@ improved by a small random search of our own in the real environment (antithetic
 top-b, step divided by the return spread, as ARS) until its deterministic score reaches
 ``--target-score``; the dataset is ``--num-steps`` transitions of it with Gaussian action noise
 ``--noise``, written as a local Minari dataset
-``torchrl_bies/<env>/linear-noise<100σ>pct-n<steps>-v0`` under the data root. Use it with
+``torchrl_bies/<env>/linear-noise<100σ>pct-n<steps>-v1`` under the data root (``-v0``: the first
+edition, cut episodes and CPU-dependent bits, as the generated datasets'). Use it with
 
     python examples/bies.py env=hopper data=medium data.source=minari \\
-        data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v0 \\
+        data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v1 \\
         model.train.holdout_unit=rows model.train.max_epochs=40
 
 (``data=medium`` only names the level in the run directory; the rows are the linear policy's.
@@ -42,7 +43,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.num_steps <= 0 or not args.noise >= 0:
         raise SystemExit("error: --num-steps must be positive and --noise non-negative")
-    dataset_id = f"torchrl_bies/{args.env}/linear-noise{round(100 * args.noise)}pct-n{args.num_steps}-v0"
+    dataset_id = f"torchrl_bies/{args.env}/linear-noise{round(100 * args.noise)}pct-n{args.num_steps}-v1"
     root = data_root(args.root) / "minari"
     if minari_dataset_path(dataset_id, root).is_dir():
         print(f"{dataset_id} exists under {root}")
@@ -58,8 +59,9 @@ def main() -> None:
                          description=f"noisy linear policy (ridge fit of the medium actions, then random search to "
                                      f"{searched:.1f}), noise {args.noise}, "
                                      f"mean episode score {score:.1f}")
-    print(f"{dataset_id}: {args.num_steps} transitions, {len(episodes)} episodes, mean normalised episode score "
-          f"{score:.1f} (full-length episodes only would read higher)")
+    steps = sum(len(ep["actions"]) for ep in episodes)
+    print(f"{dataset_id}: {steps} transitions (whole episodes), {len(episodes)} episodes, mean normalised episode "
+          f"score {score:.1f}")
 
 
 if __name__ == "__main__":

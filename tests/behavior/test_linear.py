@@ -20,8 +20,8 @@ def test_linear_behavior_stays_in_bounds_and_is_seeded():
     space = gym.spaces.Box(-1.0, 1.0, (3,))
     beh = LinearBehavior(np.full((3, 2), 10.0), np.zeros(3), noise_std=0.5)
     obs = np.ones((5, 2))
-    a1 = beh(obs, space, np.random.default_rng(1))
-    a2 = beh(obs, space, np.random.default_rng(1))
+    a1 = beh(obs, space, [np.random.default_rng(k) for k in range(5)])
+    a2 = beh(obs, space, [np.random.default_rng(k) for k in range(5)])
     assert np.array_equal(a1, a2) and a1.max() <= 1.0 and a1.min() >= -1.0 and a1.dtype == np.float32
 
 

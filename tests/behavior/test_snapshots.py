@@ -81,7 +81,15 @@ def test_missing_package_snapshots_error(tmp_path):
 def test_levels_generate_from_snapshots(level, fake_run, root):
     data = load_offline_data("hopper", level, num_steps=400, root=root, snapshot_dir=fake_run, progress=False)
     expected = {"medium": 400, "expert": 400, "medium-replay": 200, "medium-expert": 800, "mixed": 1200}[level]
-    assert len(data) == expected
+    assert expected <= len(data) < expected + 6 * 1000  # whole episodes: a part runs over by < 1 episode per shard
+    # every episode ends where the env ends it: terminated, or truncated at its 1000th step
+    ep, done = data.data["episode"], data.data["next", "done"].squeeze(-1)
+    trunc = data.data["next", "truncated"].squeeze(-1)
+    last = torch.cat([ep[1:] != ep[:-1], torch.tensor([True])])
+    assert torch.equal(done, last)
+    starts = torch.cat([torch.tensor([0]), torch.nonzero(ep[1:] != ep[:-1]).squeeze(-1) + 1])
+    step = torch.arange(len(ep)) - starts[torch.searchsorted(starts, torch.arange(len(ep)), right=True) - 1]
+    assert (step[trunc] == 999).all()
     assert torch.isfinite(data.data["observation"]).all()
 
 

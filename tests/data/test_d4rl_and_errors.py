@@ -154,7 +154,8 @@ def test_minari_source_reads_the_projects_local_minari_root_offline(root, monkey
     data = load_offline_data("hopper", "medium", source="minari", dataset_id="mine/hopper/tiny-v0", root=root,
                              progress=False)
     assert data.dataset_id == "mine/hopper/tiny-v0" and data.stats.ref_scores == (0.0, 100.0)
-    assert len(data) == 300  # Minari keeps the last next-observation of every episode: every row is real
+    # Minari keeps the last next-observation of every episode: every row is real
+    assert len(data) == sum(len(e["actions"]) for e in episodes)
 
 
 def test_d4rl_experience_replay_zeroed_rows_dropped(root):

@@ -1,6 +1,5 @@
 """Generated datasets: exact round trip episodes -> Minari -> replay buffer, determinism, atomicity."""
-import shutil
-
+import h5py
 import minari
 import numpy as np
 import pytest
@@ -8,7 +7,7 @@ import torch
 from tensordict import MemoryMappedTensor
 
 from torchrl_bies.data import load_offline_data
-from torchrl_bies.behavior.collect import RandomBehavior, collect_episodes
+from torchrl_bies.behavior.collect import EPISODE_SEED_STRIDE, RandomBehavior, collect_episodes
 from torchrl_bies.data.generate import generate_dataset, generated_dataset_path
 from torchrl_bies.data.minari_io import read_minari_dataset, write_minari_dataset
 
@@ -19,21 +18,46 @@ def _flat(episodes, key, sl=slice(None)):
     return np.concatenate([np.asarray(e[key])[sl] for e in episodes])
 
 
-def test_collect_exact_length_and_layout():
-    eps = collect_episodes("hopper", RandomBehavior(), 777, seed=3, num_envs=8, progress=False)
-    assert sum(len(e["actions"]) for e in eps) == 777
-    for e in eps:
+def _assert_whole(episodes):
+    """Every episode ends as the env ends it: terminated, or truncated at the 1000-step limit only."""
+    for e in episodes:
         assert e["observations"].shape[0] == len(e["actions"]) + 1
-        # exactly one end flag, at the last step
         ends = e["terminations"] | e["truncations"]
-        assert ends[-1] and not ends[:-1].any()
+        assert ends[-1] and not ends[:-1].any()  # exactly one end flag, at the last step
+        assert e["terminations"][-1] or len(e["actions"]) == 1000
+        assert not e["truncations"].any() or (len(e["actions"]) == 1000 and e["truncations"].nonzero()[0] == [999])
+
+
+def test_collect_whole_episodes_shortest_prefix():
+    eps = collect_episodes("hopper", RandomBehavior(), 777, seed=3, num_envs=8, progress=False)
+    lengths = [len(e["actions"]) for e in eps]
+    assert sum(lengths) >= 777 > sum(lengths[:-1])  # the shortest prefix holding 777: it runs over
+    _assert_whole(eps)
+    assert [e["seed"] for e in eps] == [3 * EPISODE_SEED_STRIDE + k for k in range(len(eps))]
+
+
+def test_collect_runs_to_the_time_limit():
+    """halfcheetah never terminates: a budget of 1,500 steps is two whole 1000-step episodes, never 1,500."""
+    eps = collect_episodes("halfcheetah", RandomBehavior(), 1500, seed=0, num_envs=4, progress=False)
+    assert [len(e["actions"]) for e in eps] == [1000, 1000]
+    _assert_whole(eps)
+    assert all(e["truncations"][-1] and not e["terminations"].any() for e in eps)
+
+
+def test_collected_episodes_do_not_depend_on_simulators():
+    a = collect_episodes("hopper", RandomBehavior(), 900, seed=4, num_envs=1, progress=False)
+    b = collect_episodes("hopper", RandomBehavior(), 900, seed=4, num_envs=16, progress=False)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x["observations"], y["observations"])
+        np.testing.assert_array_equal(x["actions"], y["actions"])
 
 
 def test_roundtrip_episodes_minari_tensordict_exact(root):
     eps = collect_episodes("hopper", RandomBehavior(), N, seed=1, num_envs=8, progress=False)
     path = write_minari_dataset("test/hopper/rt-v0", eps, root, "hopper", (-20.0, 3000.0))
     td = read_minari_dataset(path)
-    assert td.shape[0] == N
+    assert td.shape[0] == sum(len(e["actions"]) for e in eps) >= N
     np.testing.assert_array_equal(td["observation"].numpy(), _flat(eps, "observations", slice(None, -1)))
     np.testing.assert_array_equal(td["next", "observation"].numpy(), _flat(eps, "observations", slice(1, None)))
     np.testing.assert_array_equal(td["action"].numpy(), _flat(eps, "actions"))
@@ -51,7 +75,7 @@ def test_load_generated_matches_minari_source_values(root):
     rew = np.concatenate([e.rewards for e in ds.iterate_episodes()])
     act = np.concatenate([e.actions for e in ds.iterate_episodes()])
     stored = data.data
-    assert len(data) == N == ds.total_steps
+    assert N <= len(data) == ds.total_steps < N + 1000
     np.testing.assert_array_equal(stored["observation"].numpy(), obs.astype(np.float32))
     np.testing.assert_array_equal(stored["next", "reward"].squeeze(-1).numpy(), rew.astype(np.float32))
     np.testing.assert_array_equal(stored["action"].numpy(), act.astype(np.float32))
@@ -84,7 +108,7 @@ def test_generation_deterministic(tmp_path):
     assert not torch.equal(a["observation"], c["observation"])
 
 
-def test_cache_reused_and_invalidated(root, tmp_path):
+def test_cache_reused_and_invalidated(root):
     first = load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
     folder = next(p for p in (root / "buffers" / "generated").iterdir() if p.is_dir())
     stamp = (folder / "fingerprint.txt").stat().st_mtime_ns
@@ -97,8 +121,8 @@ def test_cache_reused_and_invalidated(root, tmp_path):
     assert (folder / "fingerprint.txt").stat().st_mtime_ns == stamp
     assert again.fingerprint == first.fingerprint
     # other content under the same name: rebuilt, with another fingerprint
-    other = generate_dataset("hopper", "random", seed=1, num_steps=1000, root=tmp_path, progress=False)
-    shutil.copy2(other / "data" / "main_data.hdf5", source / "data" / "main_data.hdf5")  # keeps its id
+    with h5py.File(source / "data" / "main_data.hdf5", "r+") as f:  # keeps its id and its episodes' lengths
+        f["episode_0"]["observations"][...] = f["episode_0"]["observations"][()] + 1.0
     changed = load_offline_data("hopper", "random", num_steps=1000, root=root, progress=False)
     assert (folder / "fingerprint.txt").stat().st_mtime_ns != stamp
     assert changed.fingerprint != first.fingerprint
@@ -125,7 +149,8 @@ def test_sharded_collection_independent_of_workers():
 
     a = collect_sharded("hopper", RandomBehavior(), 20_002, seed=5, num_envs=8, shards=2, workers=1, progress=False)
     b = collect_sharded("hopper", RandomBehavior(), 20_002, seed=5, num_envs=8, shards=2, workers=2, progress=False)
-    assert sum(len(e["actions"]) for e in a) == 20_002
+    assert 20_002 <= sum(len(e["actions"]) for e in a) < 20_002 + 2 * 1000  # whole episodes, per shard
+    _assert_whole(a)
     assert len(a) == len(b)
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x["observations"], y["observations"])

@@ -82,9 +82,10 @@ def reevaluate(env: str, path: str | Path, episodes: int = 20, seed: int = 777) 
     from torchrl_bies.behavior.collect import PolicyBehavior, collect_episodes
 
     actor, _ = load_snapshot(path)
+    # whole episodes holding at least episodes * 1000 steps: at least `episodes` of them; the first are kept
     eps = collect_episodes(env, PolicyBehavior(actor), episodes * 1000, seed=seed, num_envs=episodes,
-                           progress=False)
-    full = [float(e["rewards"].sum()) for e in eps if e["terminations"][-1] or len(e["rewards"]) == 1000]
+                           progress=False)[:episodes]
+    full = [float(e["rewards"].sum()) for e in eps]
     return {"return_mean": float(np.mean(full)), "return_std": float(np.std(full)), "episodes": len(full)}
 
 
