@@ -2,6 +2,7 @@
 
     python examples/dataset_card.py                       # every env with shipped snapshots, six levels
     python examples/dataset_card.py --env hopper --out docs/datasets.md
+    python examples/dataset_card.py --levels medium-replay       # some levels only (the card says which)
 """
 from __future__ import annotations
 
@@ -14,20 +15,53 @@ from pathlib import Path
 from torchrl_bies.behavior.snapshots import package_snapshot_dir
 from torchrl_bies.data import ENVS, LEVELS
 from torchrl_bies.data.card import card_row, render_card
-from torchrl_bies.data.generate import DEFAULT_STEPS
+from torchrl_bies.data.generate import DATASET_VERSION, DEFAULT_STEPS
+
+PROTOCOL = [
+    "## Protocol: D4RL's, and where ours differs",
+    "",
+    "- **D4RL v2** (MuJoCo v3 envs) trained SAC per env; `medium` is 1M steps of a policy stopped at about a "
+    "third of the expert's return, `expert` 1M steps of the trained policy, `random` 1M steps of a randomly "
+    "initialised policy, `medium-replay` the training run's replay buffer until medium (hopper / halfcheetah / "
+    "walker2d: 402k / 202k / 302k transitions), `medium-expert` medium + expert (2M). Episodes end by "
+    "termination or at the 1000-step time limit, marked as a timeout.",
+    "- **Ours**: Gymnasium MuJoCo v5, the project's TorchRL SAC snapshots; `random` samples uniform actions "
+    "(as Minari); `mixed` = random + medium + expert (3M, the paper's definition).",
+    "- **Whole episodes, every level**: an episode ends only by termination or at step 1000 (`truncations` "
+    "is set there and nowhere else). `random`, `medium` and `expert` collect, in 2 parts, the shortest run "
+    "of whole episodes holding the part's half of the steps: a level holds a little more than 1,000,000 "
+    "transitions (less than one episode more per part). The first edition (`-v0`) stopped at exactly 1M "
+    "and cut each part's last episode per simulator (64 per level).",
+    "- **medium-replay** is the learner's history replayed from its snapshots (saved every 10,000 frames): "
+    "one simulator, episodes one after the other in the learner's order, each played to its end by the "
+    "snapshot of the segment its first frame falls in (uniform actions in the 5,000-frame warm-up), until the "
+    "recorded frames are reached; the last episode runs over them. D4RL's buffer holds the actions of a "
+    "policy that improves as it trains, within episodes too; ours changes policy every 10,000 frames, "
+    "between episodes only. Our "
+    "learners reached medium sooner (see below), so our medium-replay is smaller than D4RL's. The first "
+    "edition replayed each segment over 2 x 32 simulators and cut every episode at about 156 steps.",
+    "- **The same bits on every CPU**: the behaviour's actions are computed with certified float32 "
+    "rounding (`torchrl_bies/behavior/exact.py`) and each episode draws its noise from its own generator, "
+    "so neither the CPU's instruction set, the thread count nor the worker count changes a dataset "
+    "(`tests/data/test_same_bits.py`, which forces other torch, MKL, OpenBLAS and numpy kernels and thread "
+    "counts). A dataset regenerated on another CPU model should show the digest above: compare it.",
+    "- The first edition's card (`-v0`): [datasets_v0.md](datasets_v0.md).",
+]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="all")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--levels", default="all", help="comma-separated levels (default: all six)")
     parser.add_argument("--num-steps", type=int, default=DEFAULT_STEPS)
     parser.add_argument("--root", default=None)
     parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "datasets.md"))
     args = parser.parse_args()
     envs = [e for e in ENVS if (package_snapshot_dir(e) / "index.json").is_file()] if args.env == "all" \
         else [args.env]
-    rows = [card_row(env, level, args.seed, args.num_steps, args.root) for env in envs for level in LEVELS]
+    levels = LEVELS if args.levels == "all" else [lv.strip() for lv in args.levels.split(",")]
+    rows = [card_row(env, level, args.seed, args.num_steps, args.root) for env in envs for level in levels]
     behaviour = []
     for env in envs:
         index = json.loads((package_snapshot_dir(env) / "index.json").read_text())
@@ -43,10 +77,15 @@ def main() -> None:
         "Produced by `python examples/dataset_card.py` (do not edit by hand). D4RL protocol on Gymnasium "
         "MuJoCo v5, behaviour policies from the project's TorchRL SAC runs "
         "(`torchrl_bies/behavior/snapshots/`), policies sampled stochastically, "
-        f"{args.num_steps:,} transitions per base level, generation seed {args.seed}. Normalised scores use "
-        "D4RL's reference returns (stored as the Minari datasets' `ref_min_score`/`ref_max_score`).",
+        f"at least {args.num_steps:,} transitions per base level in whole episodes, generation seed {args.seed}, "
+        f"edition `-v{DATASET_VERSION}`. Normalised scores use D4RL's reference returns (stored as the Minari "
+        "datasets' `ref_min_score`/`ref_max_score`).",
         "",
         render_card(rows),
+        *([] if levels == LEVELS else ["", f"Levels on this card: {', '.join(levels)} only; the others are not "
+                                           f"generated in this edition yet (`python examples/dataset_card.py`)."]),
+        "",
+        *PROTOCOL,
         "",
         "Behaviour learners:",
         "",
