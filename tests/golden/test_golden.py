@@ -4,14 +4,15 @@ Written before the driver refactor of issue #12: a refactor must reproduce these
 (every metrics.csv column but the wall time, and the searcher's final state), or change them only
 where a bug fix says so in its commit. One torch thread, so float reductions are reproducible.
 
-Bit for bit holds on one CPU model only (float rounding differs between CPUs: on an AMD EPYC the quick
-preset's hopper-medium data already differs from the Intel Xeon's), so ``golden.json`` holds one record
-per CPU model (:func:`torchrl_bies.runtime.machine_name`) beside ``"reference"``, the Intel Xeon's that
-the driver refactor was checked on; a CPU without its own record is held to the reference and says how
-to record its own, which is only valid on a commit whose run matches the reference on a machine that has it.
+Bit for bit holds on one CPU model only (the S-MDP training and the ES run float32 kernels whose rounding
+differs between CPUs), so ``golden.json`` holds one record per CPU model
+(:func:`torchrl_bies.runtime.machine_name`). On a CPU with a record the runs must match it bit for bit; on
+a CPU without one the test skips, saying so and how to record one (only valid on a commit whose runs match
+the record of a machine that has one). ``TORCHRL_BIES_GOLDEN_MACHINE`` overrides the machine name (to
+check the skip).
 
 Regenerate this machine's record (after an intended change, stated in the commit message; regenerate
-every recorded machine's then):
+every recorded machine's then, or drop the records that can no longer be checked):
 
     TORCHRL_BIES_UPDATE_GOLDEN=1 python -m pytest tests/golden
 """
@@ -52,8 +53,26 @@ def _record(run_dir: Path) -> dict:
     return {"metrics": rows, "search": search, "final_score": summary["final_score"]}
 
 
+def _machine() -> str:
+    return os.environ.get("TORCHRL_BIES_GOLDEN_MACHINE") or machine_name()
+
+
+def _updating() -> bool:
+    return os.environ.get("TORCHRL_BIES_UPDATE_GOLDEN") == "1"
+
+
+def golden_record(machine: str) -> dict | None:
+    """The record of ``machine``, or ``None`` when golden.json has none for it."""
+    return json.loads(GOLDEN.read_text()).get(machine)
+
+
 @pytest.fixture(scope="module")
 def records(tmp_path_factory):
+    if golden_record(_machine()) is None and not _updating():
+        pytest.skip(f"no golden record for this CPU ({_machine()!r}; recorded: "
+                    f"{', '.join(json.loads(GOLDEN.read_text()))}): bit-for-bit runs hold per CPU model. Record one "
+                    "with TORCHRL_BIES_UPDATE_GOLDEN=1 python -m pytest tests/golden at a commit whose runs match a "
+                    "recorded machine's")
     tmp = tmp_path_factory.mktemp("golden")
     env = {**os.environ, "TORCHRL_BIES_DATA": str(tmp / "root"), "OMP_NUM_THREADS": "1"}
     out = {}
@@ -64,18 +83,11 @@ def records(tmp_path_factory):
                               timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
         out[algo] = _record(run_dir)
-    if os.environ.get("TORCHRL_BIES_UPDATE_GOLDEN") == "1":  # this machine's record only
+    if _updating():  # this machine's record only
         recorded = json.loads(GOLDEN.read_text())
-        recorded[machine_name()] = out
+        recorded[_machine()] = out
         GOLDEN.write_text(json.dumps(recorded, indent=1, sort_keys=True) + "\n")
     return out
-
-
-def _golden() -> tuple[str, dict]:
-    """This machine's record if it has one, else the reference's: ``(whose, record)``."""
-    recorded = json.loads(GOLDEN.read_text())
-    whose = machine_name() if machine_name() in recorded else "reference"
-    return whose, recorded[whose]
 
 
 #: metrics columns added after a machine's record was made (the trade-off study's): compared where a record has them
@@ -85,11 +97,9 @@ COLUMNS_ADDED = {"lr", "sigma", "scale_r", "scale_q", "multiplier", "J_q_bound",
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_quick_preset_reproduces_the_golden_run(records, algo):
-    whose, goldens = _golden()
-    golden = goldens[algo]
+    golden = golden_record(_machine())[algo]
     got = records[algo]
-    hint = ("" if whose != "reference" else f" (against the reference machine's record: this CPU, {machine_name()!r}, "
-            "has none; record it with TORCHRL_BIES_UPDATE_GOLDEN=1 at a commit that matches the reference on its CPU)")
+    hint = f" (the record of {_machine()!r})"
     assert got["search"] == golden["search"], f"{algo}: the final search state changed" + hint
     assert len(got["metrics"]) == len(golden["metrics"])
     for i, (a, b) in enumerate(zip(got["metrics"], golden["metrics"])):
@@ -99,3 +109,12 @@ def test_quick_preset_reproduces_the_golden_run(records, algo):
         a = {k: v for k, v in a.items() if k in b}
         assert a == b, f"{algo}: metrics.csv row {i + 1} changed: {set(k for k in b if a.get(k) != b.get(k))}" + hint
     assert got["final_score"] == golden["final_score"]
+
+
+def test_a_cpu_without_a_record_skips_with_the_command():
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", str(Path(__file__)), "-k", "reproduces"],
+                          env={**os.environ, "TORCHRL_BIES_GOLDEN_MACHINE": "A CPU no one recorded"},
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert proc.returncode == 0 and "4 skipped" in proc.stdout, proc.stdout[-2000:]
+    assert "no golden record for this CPU ('A CPU no one recorded'" in proc.stdout
+    assert "TORCHRL_BIES_UPDATE_GOLDEN=1" in proc.stdout
