@@ -5,7 +5,7 @@
     python examples/mopo.py env=hopper data=medium +mopo_preset=paper
 
 ``SMDPEnv`` is used as any TorchRL env: start states are the dataset's states
-(branched rollouts), ``PenalizedReward`` gives r̂ − λu, ``StepCounter`` cuts
+(branched rollouts), ``PenalizedReward`` gives r̂ − λu, the env's ``max_steps`` cuts
 rollouts at h, a TorchRL ``Collector`` runs the SAC actor in it, and SAC trains
 on a mix of real and model transitions drawn from two replay buffers. Writes
 ``metrics.csv`` and ``summary.json`` in the run directory, and logs every epoch to ``logger``
@@ -26,13 +26,13 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from torchrl.collectors import Collector
-from torchrl.envs import StepCounter, TransformedEnv
+from torchrl.envs import TransformedEnv
 
 from torchrl_bies.agents import SACAgent
 from torchrl_bies.policies.actor import ActorSpec
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.builders import (logger_callback, make_logger, make_offline_data, make_smdp_model, replay_history,
-                                   run_config_key, run_hparams)
+                                   run_config_key, run_hparams, wandb_run_id)
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.seeding import run_seeds
@@ -66,9 +66,9 @@ def main(cfg: DictConfig) -> dict:
     data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress, batch_size=loop_cfg.n_real)
     model, _ = make_smdp_model(cfg.model, data, seeds.model, cfg.device, progress=cfg.progress)
     smdp = make_smdp_env(model, data, batch_size=[m.rollout_batch], device=cfg.device, seed=seeds.smdp,
-                         init_states=data.data["observation"][:], uncertainty_members=cfg.model.uncertainty_members)
+                         init_states=data.data["observation"][:], uncertainty_members=cfg.model.uncertainty_members,
+                         max_steps=horizon)  # MOPO's rollout length k: truncated after k steps
     env = TransformedEnv(smdp, PenalizedReward(penalty))
-    env.append_transform(StepCounter(max_steps=horizon))
 
     # Create the agent, the collector (branched rollouts) and the trainer
     obs_dim, act_dim = smdp.observation_spec["observation"].shape[-1], smdp.action_spec.shape[-1]
@@ -83,7 +83,8 @@ def main(cfg: DictConfig) -> dict:
                                ref_scores=data.stats.ref_scores, progress=cfg.progress)
 
     algo = "mopo" if penalty else "mbpo"
-    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{algo}-s{cfg.seed}")
+    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{algo}-s{cfg.seed}",
+                         run_id=wandb_run_id(run_dir, run_config_key(cfg)))
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     trainer = MOPOTrainer(agent, collector, data.buffer, smdp, loop_cfg, evaluate, run_dir,
                           config_key=run_config_key(cfg), device=cfg.device, progress=cfg.progress,

@@ -15,6 +15,7 @@ import warnings
 
 __all__ = [
     "ENVS",
+    "EPISODE_STEPS",
     "LEVELS",
     "COMPOSITE_LEVELS",
     "D4RL_REF_SCORES",
@@ -45,6 +46,8 @@ DIMS: dict[str, tuple[int, int]] = {
     "walker2d": (17, 6),
 }
 
+#: the episode length of every task (Gymnasium's ``TimeLimit`` for the MuJoCo v5 tasks, D4RL's episodes)
+EPISODE_STEPS = 1000
 #: levels collected directly from one behaviour (D4RL protocol)
 BASE_LEVELS = ("random", "medium", "medium-replay", "expert")
 #: levels made by concatenating base levels (D4RL's medium-expert; the paper's mixed)

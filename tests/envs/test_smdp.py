@@ -240,3 +240,77 @@ def test_penalized_reward_on_an_env_without_penalty_says_what_to_pass():
     env = TransformedEnv(_env((2,), penalty=False), PenalizedReward(1.0))
     with pytest.raises(KeyError, match="build the S-MDP with penalty=True"):
         env.rollout(2)
+
+
+def test_reset_seed_is_honoured_and_unknown_arguments_refused():
+    a, b = _env((4,)), _env((4,))
+    b.set_seed(123)
+    ra = a.reset(seed=5)
+    rb = b.reset(seed=5)
+    assert torch.equal(ra["observation"], rb["observation"])
+    policy = TensorDictModule(lambda obs: torch.zeros(*obs.shape[:-1], ACT), in_keys=["observation"],
+                              out_keys=["action"])
+    sa, sb = a.rollout(4, policy, break_when_any_done=False, tensordict=ra, auto_reset=False), \
+        b.rollout(4, policy, break_when_any_done=False, tensordict=rb, auto_reset=False)
+    assert torch.equal(sa["next", "observation"], sb["next", "observation"])  # the transition noise too
+    with pytest.raises(TypeError, match="unexpected arguments"):
+        a.reset(sed=5)
+
+
+def test_the_state_is_an_observation_because_step_mdp_carries_state_spec_entries_from_the_root():
+    """Why ``smdp_state`` sits in observation_spec: moved to state_spec, TorchRL's step_mdp would carry it over
+    from the current tensordict and the S-MDP's state would never advance."""
+    from torchrl.data import Composite
+
+    from torchrl_bies.envs.smdp import STATE_KEY
+
+    env = _env((2,))
+    assert STATE_KEY in env.observation_keys
+    td = env.rollout(3, break_when_any_done=False)
+    assert torch.equal(td[:, 1:][STATE_KEY], td[:, :-1]["next", STATE_KEY])  # the state advances
+    moved = _env((2,))
+    obs = moved.observation_spec.clone()
+    state = obs[STATE_KEY].clone()
+    del obs[STATE_KEY]
+    moved.observation_spec = obs
+    moved.state_spec = Composite(**{STATE_KEY: state}, shape=moved.batch_size)
+    td = moved.rollout(3, break_when_any_done=False)
+    assert torch.equal(td[:, 1][STATE_KEY], td[:, 0][STATE_KEY])  # stuck at the start state
+    assert not torch.equal(td[:, 1][STATE_KEY], td[:, 0]["next", STATE_KEY])
+
+
+def test_make_smdp_env_has_the_tasks_time_limit(tmp_path):
+    from torchrl_bies.envs import make_smdp_env
+    from torchrl_bies.tasks import EPISODE_STEPS
+
+    class _Data:  # the two things make_smdp_env reads of an OfflineData
+        env = "halfcheetah"
+
+        class stats:
+            init_states = torch.zeros(5, 17)
+
+    model = GaussianEnsemble(17, 6, num_members=2, num_elites=2, hidden=(8,), weight_decay=(0.0, 0.0))
+    env = make_smdp_env(model, _Data(), batch_size=[2], seed=0)
+    assert env.max_steps == EPISODE_STEPS == 1000
+    assert make_smdp_env(model, _Data(), batch_size=[2], seed=0, max_steps=None).max_steps is None
+
+
+def test_penalized_reward_refuses_a_penalty_that_would_reward_uncertainty():
+    from torchrl.envs import TransformedEnv
+
+    from torchrl_bies.envs import PenalizedReward
+
+    policy = TensorDictModule(lambda obs: torch.zeros(*obs.shape[:-1], ACT), in_keys=["observation"],
+                              out_keys=["action"])
+    with torch.no_grad():
+        base = _env((4,), next_state="mean")
+        for p in base.world.ensemble.parameters():  # members that disagree: q < 0
+            p.add_(0.1 * torch.randn_like(p))
+    with pytest.raises(ValueError, match="would raise the reward"):
+        TransformedEnv(base, PenalizedReward(1.0, u_key="q")).rollout(2, policy, break_when_any_done=False)
+    base.set_seed(0)
+    td = TransformedEnv(base, PenalizedReward(-1.0, u_key="q")).rollout(2, policy, break_when_any_done=False)
+    base.set_seed(0)
+    ref = base.rollout(2, policy, break_when_any_done=False)
+    assert (ref["next", "q"] < 0).all()
+    torch.testing.assert_close(td["next", "reward"], ref["next", "reward"] + ref["next", "q"])

@@ -20,7 +20,14 @@ disagree without bound, so it is the worst disagreement there is, never the best
 The env's state lives under its own key, ``"smdp_state"``; ``"observation"`` is a
 copy of it for the policy. Observation transforms (``ObservationNorm``,
 ``VecNormV2``, ...) applied in place on ``"observation"`` therefore compose as on
-any TorchRL env: the dynamics never read the transformed values back.
+any TorchRL env: the dynamics never read the transformed values back. The state is
+an entry of ``observation_spec``, not of ``state_spec``: TorchRL's ``step_mdp`` carries
+``state_spec`` entries over from the *current* tensordict (they are inputs that a step
+does not produce, like a physics parameter), so a state there would never advance
+(``tests/envs/test_smdp.py`` shows it). A replay buffer therefore stores it beside
+``"observation"``; exclude it from what you store, not from the env's spec.
+``q`` and ``u`` at reset are 0: placeholders (no transition has happened), not a
+measurement; for ``q`` that is the best value, so never read a reset row's ``q``.
 
 ``reset`` resets: every row (or the rows of ``"_reset"``) gets a start state from
 ρ₀ (``init_states``, e.g. the dataset's episode starts). To start from states of
@@ -317,9 +324,15 @@ class SMDPEnv(ModelBasedEnvBase):
         td["done"] = terminated | truncated
         return TensorDict(td, batch_size=tensordict.batch_size, device=self.device)
 
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+    def _reset(self, tensordict: TensorDictBase | None = None, seed: int | None = None, **kwargs) -> TensorDictBase:
         """Start states for every row, or for the rows of ``"_reset"`` (the others keep their state):
-        ``"start_state"`` of ``tensordict`` if given, else draws from ρ₀."""
+        ``"start_state"`` of ``tensordict`` if given, else draws from ρ₀. ``reset(seed=k)`` reseeds both
+        generators first (as :meth:`set_seed`), so the draws that follow are those of ``SMDPEnv(seed=k)``."""
+        if kwargs:
+            raise TypeError(f"SMDPEnv.reset got unexpected arguments {sorted(kwargs)}; it takes a tensordict "
+                            f"(with '_reset' and/or '{START_KEY}') and seed")
+        if seed is not None:
+            self._set_seed(int(seed))
         batch = tensordict.batch_size if tensordict is not None and tensordict.batch_size else self.batch_size
         n = int(torch.Size(batch).numel())
         keys = tensordict.keys() if tensordict is not None else ()
