@@ -13,6 +13,7 @@ checkpoint (``resume=false`` starts over).
 """
 from __future__ import annotations
 
+import json
 import math
 import logging
 import time
@@ -25,7 +26,7 @@ from omegaconf import DictConfig
 
 from torchrl_bies.builders import (logger_callback, make_evaluator, make_initial_policy, make_logger,
                                    make_offline_data, make_problem, make_searcher, make_smdp_model, method_name,
-                                   replay_history, run_config_key, run_hparams, search_iterations)
+                                   replay_history, run_config_key, run_hparams, search_iterations, wandb_run_id)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.checkpoint import write_json
@@ -83,7 +84,8 @@ def main(cfg: DictConfig) -> dict:
     # Create the searcher, the problem and the loop
     searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
     problem = make_problem(cfg.algo, env, policy, seed=cfg.seed)
-    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}")
+    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}",
+                         run_id=wandb_run_id(run_dir, run_config_key(cfg)))
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     ref = data.stats.ref_scores
 
@@ -101,11 +103,23 @@ def main(cfg: DictConfig) -> dict:
     if replayed := replay_history(loop.history, loop.log, "iteration", loop.extra, cfg.logger.backend):
         log.info("replayed %d logged iterations into the %s logger", replayed, cfg.logger.backend)
 
+    # A rerun of a finished run (the README's advice after a kill) changes nothing: its summary's facts stay
+    finished = loop.searcher.iteration >= search_iterations(cfg.algo) and (run_dir / "summary.json").is_file()
+    # stage times add up over the processes a run took (kept in its checkpoint); the first S-MDP answer stays
+    times = accumulate_times(loop.extra, times)
+    loop.extra.setdefault("smdp_cache_hit", smdp_info["cache_hit"])
+
     # Search: ask -> S-MDP rollouts -> tell, with real-env evaluations and a checkpoint every iteration
-    t0 = time.perf_counter()
     loop.run(search_iterations(cfg.algo))  # algo=bc: 0 iterations, θ₀ evaluated only
     history = loop.history
-    times["es_s"] = time.perf_counter() - t0
+    times["es_s"] = loop.elapsed  # the search's own time, over every process of the run (checkpointed)
+    loop.extra["times"] = dict(times)
+    loop.save()
+    if finished:
+        summary = json.loads((run_dir / "summary.json").read_text())
+        log.info("%s: already finished, its summary kept (%s)", method, run_dir / "summary.json")
+        print(f"already finished: final score {summary['final_score']:.1f}; {run_dir / 'summary.json'}")
+        return summary
 
     # Report
     title = f"{cfg.env.name}-{cfg.data.level} {method} seed {cfg.seed}"
@@ -131,7 +145,7 @@ def main(cfg: DictConfig) -> dict:
         "model_return": last["model_return"], "model_score": last["model_score"],
         "alpha_mean": float(alphas.mean()), "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()),
         "alpha_q25": alpha_q[0], "alpha_q75": alpha_q[1], "alpha_iqr": alpha_q[1] - alpha_q[0],
-        "iterations": len(history), "smdp_cache_hit": smdp_info["cache_hit"], "bc": loop.extra.get("bc"), "times": times,
+        "iterations": len(history), "smdp_cache_hit": loop.extra["smdp_cache_hit"], "bc": loop.extra.get("bc"), "times": times,
         "es_wall_time_s": last["wall_time_s"], "threads": threads,
         # a model-only deployment rule, reported beside the final θ (never used to choose anything)
         "deployed_uncertainty_stop": uncertainty_stop(history, start["score_mean"]),
@@ -162,6 +176,20 @@ def main(cfg: DictConfig) -> dict:
     print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
     print(f"run directory: {run_dir}")
     return summary
+
+
+def accumulate_times(extra: dict, times: dict) -> dict:
+    """This process's stage times added to those a run's earlier processes recorded in ``extra["times"]``
+    (``es_s`` excepted: the loop keeps the search's own total); records the sum in ``extra``.
+
+    >>> extra = {"times": {"data_s": 100.0, "smdp_s": 3000.0, "bc_s": 20.0, "es_s": 50.0}}
+    >>> accumulate_times(extra, {"data_s": 1.0, "smdp_s": 0.5, "bc_s": 0.0})
+    {'data_s': 101.0, 'smdp_s': 3000.5, 'bc_s': 20.0}
+    """
+    before = extra.get("times", {})
+    total = {k: before.get(k, 0.0) + v for k, v in times.items()}
+    extra["times"] = {**before, **total}
+    return total
 
 
 def _trend_text(trend: dict) -> str:

@@ -168,3 +168,31 @@ def test_composite_parts_labels_a_generated_composite_and_refuses_data_that_is_n
     assert len(other) == len(data)  # the same length, other rows: refused by the parts' first states
     with pytest.raises(OfflineDataError, match="is not the concatenation of its parts"):
         composite_parts("hopper", composite, other, progress=False)
+
+
+def test_a_resumed_run_logs_into_the_same_wandb_run_one_row_per_step(tmp_path, monkeypatch):
+    """Two processes of one run (a resume) get one W&B run id; a metrics row is one ``log_metrics`` call."""
+    from torchrl_bies.builders import logger_callback, wandb_run_id
+
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    cfg = OmegaConf.create({"backend": "wandb", "project": "t", "mode": "offline"})
+    run_id = wandb_run_id(tmp_path, "key")
+    for _ in range(2):
+        logger = make_logger(cfg, tmp_path, "exp", run_id=run_id)
+        calls = []
+        logger.log_metrics = lambda metrics, step, _f=logger.log_metrics: (calls.append(step), _f(metrics, step))
+        logger_callback(logger)({"alpha": 0.5, "J_r_mean": 3.0}, 1)
+        assert calls == [1]
+        logger.experiment.finish()
+    runs = [p.name for p in tmp_path.rglob("offline-run-*")]
+    assert len(runs) == 2 and all(r.endswith(run_id) for r in runs), runs
+
+
+def test_logger_callback_on_csv_writes_every_metric(tmp_path):
+    from torchrl_bies.builders import logger_callback
+
+    logger = make_logger(OmegaConf.create({"backend": "csv"}), tmp_path, "exp")
+    logger_callback(logger)({"alpha": 0.5, "J_r_mean": 3.0}, 2)
+    files = {p.stem: p.read_text() for p in tmp_path.rglob("*.csv")}
+    assert "2,0.5" in files["alpha"] and "2,3.0" in files["J_r_mean"], files

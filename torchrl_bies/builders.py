@@ -21,7 +21,7 @@ from torchrl_bies.models.trainer import omit_original_values
 from torchrl_bies.tasks import COMPOSITE_LEVELS
 
 __all__ = ["make_offline_data", "composite_parts", "make_smdp_model", "ensemble_configs", "make_policy", "make_initial_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
-           "make_logger", "logger_callback", "replay_history", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
+           "make_logger", "logger_callback", "wandb_run_id", "replay_history", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
@@ -298,9 +298,23 @@ def make_problem(cfg: DictConfig, env, policy, seed: int = 0):
 
 
 def logger_callback(logger):
-    """``(metrics: dict, step: int) -> None`` writing each metric to a TorchRL ``logger`` as a scalar: the
-    ``log`` of :class:`~torchrl_bies.trainers.ESLoop` and :class:`~torchrl_bies.trainers.MOPOTrainer`."""
-    return lambda metrics, step: [logger.log_scalar(k, float(v), step=step) for k, v in metrics.items()]
+    """``(metrics: dict, step: int) -> None`` writing one row of metrics to a TorchRL ``logger`` in one call
+    (``log_metrics``: one W&B history row per iteration, not one per metric): the ``log`` of
+    :class:`~torchrl_bies.trainers.ESLoop` and :class:`~torchrl_bies.trainers.MOPOTrainer`."""
+    return lambda metrics, step: logger.log_metrics({k: float(v) for k, v in metrics.items()}, step=step)
+
+
+def wandb_run_id(run_dir, config_key: str) -> str:
+    """A W&B run id fixed by the run directory and the run's config key, so every process of one run (a
+    resume, a rerun, more iterations) logs into the same W&B run (``resume="allow"``).
+
+    >>> wandb_run_id("/runs/a", "k1") == wandb_run_id("/runs/a", "k1") != wandb_run_id("/runs/b", "k1")
+    True
+    """
+    import hashlib
+    from pathlib import Path
+
+    return hashlib.sha256(f"{Path(run_dir).resolve()}|{config_key}".encode()).hexdigest()[:16]
 
 
 def replay_history(history: list[dict], log, step_key: str, extra: dict, backend: str) -> int:
@@ -325,8 +339,9 @@ def replay_history(history: list[dict], log, step_key: str, extra: dict, backend
     return replayed
 
 
-def make_logger(cfg: DictConfig, run_dir, exp_name: str):
-    """A ``torchrl.record.loggers`` logger from ``cfg.logger`` (csv | wandb | tensorboard)."""
+def make_logger(cfg: DictConfig, run_dir, exp_name: str, run_id: str | None = None):
+    """A ``torchrl.record.loggers`` logger from ``cfg.logger`` (csv | wandb | tensorboard); ``run_id`` (W&B)
+    resumes that W&B run instead of starting another (:func:`wandb_run_id`)."""
     import os
 
     from torchrl.record.loggers import CSVLogger, TensorboardLogger, WandbLogger
@@ -337,5 +352,7 @@ def make_logger(cfg: DictConfig, run_dir, exp_name: str):
         return TensorboardLogger(exp_name=exp_name, log_dir=str(run_dir))
     if cfg.backend == "wandb":
         mode = os.environ.get("WANDB_MODE", cfg.mode)
-        return WandbLogger(exp_name=exp_name, save_dir=str(run_dir), project=cfg.project, offline=mode == "offline")
+        extra = {"id": run_id, "resume": "allow"} if run_id else {}
+        return WandbLogger(exp_name=exp_name, save_dir=str(run_dir), project=cfg.project, offline=mode == "offline",
+                           **extra)
     raise ValueError(f"unknown logger backend {cfg.backend!r}; valid choices: csv, wandb, tensorboard")

@@ -562,3 +562,16 @@ def test_probe_clone_labels_a_composite_by_part(root, tmp_path):
                           "probe.steps=[5000]", "progress=false", f"hydra.run.dir={tmp_path / 'far'}"], cwd=tmp_path,
                          env={**env, "TORCHRL_BIES_DATA": str(root)}, capture_output=True, text=True, timeout=300)
     assert far.returncode != 0 and "probe.steps=[5000]: no episode reaches any of them" in far.stderr
+
+
+def test_rerunning_a_finished_run_keeps_its_summary_and_times(root, tmp_path):
+    """The README's advice after a kill is to rerun the command: for a run that had finished, that must not
+    rewrite its summary's facts (its stage times dropped to 0 and smdp_cache_hit flipped before)."""
+    run_dir = tmp_path / "again"
+    args = [str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=2", f"hydra.run.dir={run_dir}"]
+    _run(args, root, tmp_path)
+    first = json.loads((run_dir / "summary.json").read_text())
+    assert first["times"]["es_s"] > 0 and first["times"]["smdp_s"] > 0
+    proc = _run(args, root, tmp_path)
+    assert "already finished" in proc.stdout
+    assert json.loads((run_dir / "summary.json").read_text()) == first
