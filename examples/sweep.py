@@ -47,6 +47,7 @@ sys.path.insert(0, str(REPO))
 from torchrl_bies.tasks import ENVS, LEVELS  # noqa: E402
 from torchrl_bies.checkpoint import atomic_copy  # noqa: E402
 from torchrl_bies.data.root import data_root  # noqa: E402
+from torchrl_bies.digests import add_to_manifest  # noqa: E402
 from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
 from torchrl_bies.evaluation.results import archive_run  # noqa: E402
 from torchrl_bies.models.cache import list_in_store, listed_in_store, stored_ensemble  # noqa: E402
@@ -202,11 +203,14 @@ def main() -> None:
                       flush=True)
             else:
                 print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}", flush=True)
+                add_to_manifest(args.smdp_store, stored)  # the store's loader accepts only what its manifest lists
         if stored is not None and stored.is_file():  # its row in the store's index (once; a kill in between: next run)
             report = copy if copy is not None and model_of(copy) == model_of(job.done) else job.done
             if report == job.done:  # no copy of its report to link to: one beside the stored ensemble, in the store
                 beside = stored.parent / "smdp_report.json"
-                report = beside if beside.is_file() else atomic_copy(job.done, beside)
+                if not beside.is_file():
+                    add_to_manifest(args.smdp_store, atomic_copy(job.done, beside))
+                report = beside
             checkout = next((p for p in args.smdp_store.parents if (p / ".git").exists()), None)  # the store's
             shown = report.relative_to(checkout) if checkout and report.is_relative_to(checkout) else report
             task, seed = job.done.parent.parent.name, int(job.done.parent.name.removeprefix("seed"))

@@ -7,7 +7,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_bies"
 
 #: bottom to top; a package may import its own layer's ground modules and anything below
 LAYERS = [
-    {"tasks", "runtime", "checkpoint", "seeding", "validation", "deploy", "sweep"},
+    {"tasks", "runtime", "checkpoint", "digests", "seeding", "validation", "deploy", "sweep"},
     {"policies"},  # the MLP policy, BC, the SAC actor
     {"agents"},  # SAC (TorchRL losses) on that actor
     {"behavior"},  # behaviour policies, their training and snapshots, the real-env collector

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import errno
 import fcntl
 import io
 import json
@@ -36,7 +37,8 @@ from pathlib import Path
 import torch
 
 __all__ = ["atomic_save", "atomic_write_text", "atomic_copy", "load_checkpoint", "CheckpointError", "write_csv",
-           "write_json", "json_safe", "file_lock", "remove_stale_temporaries"]
+           "write_json", "json_safe", "file_lock", "remove_stale_temporaries", "remove_abandoned_builds",
+           "lock_run_dir", "RunDirBusy", "write_error", "check_free_space"]
 
 
 class CheckpointError(RuntimeError):
@@ -52,8 +54,42 @@ def _atomic_write(path: str | os.PathLike, write) -> None:
     try:
         write(tmp)
         os.replace(tmp, path)
+    except (OSError, RuntimeError) as err:  # torch.save on a full disk: RuntimeError 'basic_ios::clear' or 'unexpected pos'
+        raise write_error(path, err) from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_error(path: str | os.PathLike, err: BaseException) -> OSError:
+    """An ``OSError`` with one line that names ``path`` and says why writing it failed and what to do: a
+    full disk (also when torch's writer only says ``basic_ios::clear``), a folder that is not writable."""
+    path = Path(path)
+    folder = next((p for p in (path.parent, *path.parents) if p.exists()), Path("/"))
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        free = None
+    code = getattr(err, "errno", None)
+    if code in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return OSError(code, f"cannot write {path}: {os.strerror(code)} (for the data root, point "
+                             f"TORCHRL_BIES_DATA at a writable folder)", str(path))
+    if code == errno.ENOSPC or (free is not None and free < 64 << 20):
+        return OSError(errno.ENOSPC, f"cannot write {path}: no space left on its disk "
+                                     f"({(free or 0) >> 20} MB free): free some, or write elsewhere", str(path))
+    first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+    return OSError(code or errno.EIO, f"cannot write {path} ({type(err).__name__}: {first})", str(path))
+
+
+def check_free_space(folder: str | os.PathLike, needed: int, what: str) -> None:
+    """Raises a one-line ``OSError`` (ENOSPC) when ``folder``'s disk has less than ``needed`` bytes free: a
+    memory-mapped file written on a full disk kills the process (SIGBUS) instead of raising."""
+    folder = Path(folder)
+    existing = next((p for p in (folder, *folder.parents) if p.exists()), Path("/"))
+    free = shutil.disk_usage(existing).free
+    if free < needed:
+        raise OSError(errno.ENOSPC, f"cannot write {what} under {folder}: it needs {needed >> 20} MB and its disk "
+                                    f"has {free >> 20} MB free: free some, or point TORCHRL_BIES_DATA elsewhere",
+                      str(folder))
 
 
 def atomic_save(obj, path: str | os.PathLike) -> None:
@@ -189,3 +225,88 @@ def remove_stale_temporaries(folder: str | os.PathLike, prefix: str = ".tmp-", m
             shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
             removed += 1
     return removed
+
+
+def _lock_free(lock: Path) -> bool:
+    """Whether nobody holds ``lock`` (probed with a non-blocking ``flock``, released at once)."""
+    try:
+        with open(lock, "a") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fh, fcntl.LOCK_UN)
+    except BlockingIOError:
+        return False
+    except OSError:  # cannot even open it (a read-only root): leave the entry alone
+        return False
+    return True
+
+
+def remove_abandoned_builds(folder: str | os.PathLike, held: bool = False, max_age_s: float = 86_400) -> int:
+    """Deletes ``<folder>/<target>.tmp-…`` entries (a buffer's ``<name>.tmp-<hex>`` folder of ≈117 MB per
+    1M rows, ``partial.pt.tmp-<pid>-<hex>``, ``checkpoint.pt.tmp-…``) whose writer is gone; returns how
+    many were removed.
+
+    A writer is known gone when ``held`` (the caller holds the lock every writer of ``folder`` holds), or
+    when ``<folder>/<target>.lock`` is free (its builder held it while writing; ``flock`` sees holders on
+    other hosts of a shared root too). An entry without such a lock is judged by the pid in its name
+    (``.tmp-<pid>-…``, this host's processes) or, without one, by its age.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return 0
+    removed = 0
+    for entry in folder.glob("*.tmp-*"):
+        target, _, tag = entry.name.partition(".tmp-")
+        lock = folder / f"{target}.lock"
+        pid = tag.split("-", 1)[0] if "-" in tag else ""
+        if held:
+            stale = True
+        elif lock.is_file():
+            stale = _lock_free(lock)
+        elif pid.isdigit():
+            stale = not _pid_alive(int(pid))
+        else:
+            stale = time.time() - entry.stat().st_mtime > max_age_s
+        if stale:
+            shutil.rmtree(entry, ignore_errors=True) if entry.is_dir() else entry.unlink(missing_ok=True)
+            removed += 1
+    return removed
+
+
+class RunDirBusy(RuntimeError):
+    """Another process runs in this run directory."""
+
+
+_HELD_RUN_DIR: dict[str, object] = {}  # run directory -> the open lock file this process holds
+
+
+def lock_run_dir(run_dir: str | os.PathLike) -> None:
+    """Takes ``<run_dir>/.run.lock`` (``flock``, non-blocking) for the rest of this process's run; a second
+    run on the same directory gets :class:`RunDirBusy` with one line instead of interleaving its checkpoint
+    and logger files with the first's. A process runs one run at a time (Hydra's jobs are sequential per
+    process), so taking a directory releases the one it held before; the lock also goes with the process.
+
+    >>> import tempfile, pathlib
+    >>> run = pathlib.Path(tempfile.mkdtemp())
+    >>> lock_run_dir(run); lock_run_dir(run)  # the same process may take it again
+    """
+    run_dir = Path(run_dir).resolve()
+    if str(run_dir) in _HELD_RUN_DIR:
+        return
+    for fh in _HELD_RUN_DIR.values():
+        fh.close()  # closing the file releases its flock
+    _HELD_RUN_DIR.clear()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    fh = open(run_dir / ".run.lock", "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        owner = fh.read().strip() or "unknown"
+        fh.close()
+        raise RunDirBusy(f"{run_dir} is in use by another run (pid {owner}): wait for it to end, or give this run "
+                         f"another directory (hydra.run.dir=...)") from None
+    fh.seek(0)
+    fh.truncate()
+    fh.write(f"{os.getpid()}\n")
+    fh.flush()
+    _HELD_RUN_DIR[str(run_dir)] = fh

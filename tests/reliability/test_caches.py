@@ -116,7 +116,8 @@ def test_garbage_in_the_action_memmap_is_rebuilt(root, caplog):
     memmap = _buffer_folder(root) / "rows" / "action.memmap"
     memmap.write_bytes(b"\xff" * memmap.stat().st_size)  # NaN bit patterns, same size
     again = _load(root)
-    assert "holds NaN/inf rows" in caplog.text and torch.equal(again.data[:]["action"], reference)
+    assert "action.memmap differs from the SHA-256 it was built with" in caplog.text  # before its NaN check
+    assert torch.equal(again.data[:]["action"], reference)
 
 
 def test_garbage_stats_file_is_rebuilt(root, caplog):

@@ -11,19 +11,9 @@ from torchrl_bies.checkpoint import CheckpointError, atomic_save, load_checkpoin
 ROOT = Path(__file__).resolve().parents[2]
 
 
-class _Payload:
-    """Unpickling this touches ``marker``: the proof that a load executed code from the file."""
-
-    def __init__(self, marker):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (Path.touch, (Path(self.marker),))
-
-
-def _crafted(path, marker):
+def _crafted(path, marker, payload):
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"config_key": "k", "searcher": _Payload(marker)}, path)
+    torch.save({"config_key": "k", "searcher": payload(marker)}, path)
 
 
 def test_no_unsafe_load_anywhere_in_the_code():
@@ -32,23 +22,23 @@ def test_no_unsafe_load_anywhere_in_the_code():
     assert out.stdout == "", out.stdout
 
 
-def test_crafted_run_checkpoint_is_refused_unexecuted(tmp_path):
+def test_crafted_run_checkpoint_is_refused_unexecuted(tmp_path, payload):
     from torchrl_bies.trainers.loop import ESLoop
 
     marker = tmp_path / "executed"
-    _crafted(tmp_path / "run" / "checkpoint.pt", marker)
+    _crafted(tmp_path / "run" / "checkpoint.pt", marker, payload)
     loop = ESLoop(None, None, None, evaluate=None, run_dir=tmp_path / "run", score=None, config_key="k")
     with pytest.raises(CheckpointError, match="safe load refuses"):
         loop.resume()
     assert not marker.exists()
 
 
-def test_crafted_smdp_partial_checkpoint_is_refused_unexecuted(tmp_path):
+def test_crafted_smdp_partial_checkpoint_is_refused_unexecuted(tmp_path, payload):
     from torchrl_bies.models.ensemble import GaussianEnsemble
     from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
 
     marker = tmp_path / "executed"
-    _crafted(tmp_path / "partial.pt", marker)
+    _crafted(tmp_path / "partial.pt", marker, payload)
     rows = TensorDict({"observation": torch.randn(64, 3), "action": torch.randn(64, 1),
                        "next": {"observation": torch.randn(64, 3), "reward": torch.randn(64, 1)}}, [64])
     model = GaussianEnsemble(3, 1, num_members=2, num_elites=1, hidden=(8,), weight_decay=(0.0, 0.0))

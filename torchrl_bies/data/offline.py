@@ -19,7 +19,10 @@ Sources:
 
 The memory map is cached under ``<data root>/buffers/`` and rebuilt when the
 source's content changes (a byte-identical regeneration or copy keeps the cache, and the S-MDPs
-keyed by it).
+keyed by it). Its ``manifest.json``, written when it is built, lists every file with its size and
+SHA-256 and every array with its dtype and shape: a load checks the files against it and maps the
+arrays itself (never through a pickle), so a damaged or edited array is rebuilt from the source and
+a file the build did not write (a planted pickle) is refused, unread.
 
 Example:
     >>> data = load_offline_data("hopper", "random", num_steps=2000, root="/tmp/tb_doc")  # doctest: +SKIP
@@ -40,7 +43,7 @@ import uuid
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
+from tensordict import MemoryMappedTensor, TensorDict
 from torchrl.data import TensorDictReplayBuffer, TensorStorage
 from torchrl.data.replay_buffers import RandomSampler
 
@@ -48,7 +51,8 @@ from torchrl_bies.data.d4rl import OfflineDataError, load_d4rl_replay, read_d4rl
 from torchrl_bies.data.generate import DEFAULT_STEPS, generate_dataset
 from torchrl_bies.data.minari_io import (_minari_root, episodes_to_tensordict, minari_dataset_path,
                                         read_minari_dataset)
-from torchrl_bies.checkpoint import atomic_write_text, file_lock
+from torchrl_bies.checkpoint import atomic_write_text, check_free_space, file_lock, remove_abandoned_builds
+from torchrl_bies.digests import bytes_sha256, file_sha256
 from torchrl_bies.tasks import (D4RL_REF_SCORES, ENVS, action_bounds, check_dims, check_env,
                                         check_level, gym_id, normalized_score)
 from torchrl_bies.data.root import data_root
@@ -104,11 +108,14 @@ class OfflineData:
     dataset_id: str
     dropped: dict[str, int]
     fingerprint: str = ""  # changes whenever the source data or its loading options change
+    content_sha256: str = ""  # SHA-256 of the buffer's files as built (checked on every load)
 
     @property
     def digest(self) -> str:
         """:attr:`fingerprint` in 16 hex digits: runs with different digests saw different data (or loading
-        options); equal digests mean the same source bytes where the source is a file or folder."""
+        options); equal digests mean the same source bytes where the source is a file or folder. The rows a
+        run reads are those bytes' rows: the buffer's files are checked against the SHA-256s written when
+        it was built (:attr:`content_sha256`) on every load."""
         return hashlib.sha1(self.fingerprint.encode()).hexdigest()[:16]
 
     @property
@@ -331,23 +338,30 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
     src = _resolve(env, level, source, dataset_id, path, seed, num_steps, root, generate, snapshot_dir,
                    progress)
     folder = data_root(root) / "buffers" / source / src.dataset_id.replace("/", "__")
+    remove_abandoned_builds(folder.parent)  # a killed build's <name>.tmp-<hex> (≈117 MB per 1M rows)
     memo = folder.with_name(folder.name + ".source-digest.json")
     fingerprint = json.dumps({"source": _fingerprint(src.path, memo) if src.path and src.path.exists()
                               else src.dataset_id,
                               "nonfinite": nonfinite})
-    cached = (folder / "fingerprint.txt").is_file() and \
-        (folder / "fingerprint.txt").read_text() == fingerprint
+    cached = _built_as(folder, fingerprint)
     loaded = _load_cached(folder, nonfinite) if cached else None
     if loaded is not None:
         mapped, extra = loaded
     else:
         with file_lock(folder):  # a second process needing the same buffer waits, then loads it
-            loaded = _load_cached(folder, nonfinite) if (folder / "fingerprint.txt").is_file() and \
-                (folder / "fingerprint.txt").read_text() == fingerprint else None
+            # checked again only if another process rebuilt it meanwhile (a damaged one is warned about once)
+            again = _built_as(folder, fingerprint)
+            loaded = _load_cached(folder, nonfinite) if again and again != cached else None
             mapped, extra = loaded if loaded is not None else _build(src, nonfinite, folder, fingerprint)
     # before anything is trained on it: a dataset of another env fails here, not in a torch expand error
-    check_dims(env, mapped["observation"].shape[-1], mapped["action"].shape[-1], f"dataset {src.dataset_id}")
+    try:
+        check_dims(env, mapped["observation"].shape[-1], mapped["action"].shape[-1], f"dataset {src.dataset_id}")
+    except ValueError as err:
+        raise OfflineDataError(str(err)) from None
     mapped = _check_action_bounds(mapped, env, actions, src.dataset_id)
+    if mapped.shape[0] < 2:  # the variance of one row is NaN, not an overflow
+        raise OfflineDataError(f"dataset {src.dataset_id} has {mapped.shape[0]} usable row: its state variance needs "
+                               f"at least 2 (a generated dataset: raise num_steps, data.num_steps= in a run)")
     for name in ("obs_mean", "obs_var"):
         if not torch.isfinite(extra[name]).all():
             raise OfflineDataError(f"dataset {src.dataset_id}: its observation {name.split('_')[1]} is not finite "
@@ -362,27 +376,100 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
     )
     dropped = {k: int(v) for k, v in extra["dropped"].items()}
     return OfflineData(buffer=buffer, stats=stats, env=env, level=level, source=source,
-                       dataset_id=src.dataset_id, dropped=dropped, fingerprint=fingerprint)
+                       dataset_id=src.dataset_id, dropped=dropped, fingerprint=fingerprint,
+                       content_sha256=_content_sha256(folder))
 
 
-def _manifest(rows: Path) -> dict[str, int]:
-    """Byte size of every file of a memory-mapped tensordict, by relative path."""
-    return {str(f.relative_to(rows)): f.stat().st_size for f in sorted(rows.rglob("*")) if f.is_file()}
+#: dtypes a buffer's arrays may have (anything else in a manifest is not ours)
+_DTYPES = {str(d): d for d in (torch.float32, torch.float64, torch.int64, torch.int32, torch.bool, torch.uint8)}
+_FORMAT = 2  # manifest.json with sizes, SHA-256s and the arrays' layout (1: sizes only)
+
+
+def _manifest(folder: Path, rows: TensorDict) -> dict:
+    """What a built buffer holds: every file under ``rows/`` and ``stats.pt`` with its size and SHA-256,
+    and every array with its dtype and shape (enough to map it without ``meta.json``)."""
+    files = [f for f in sorted((folder / "rows").rglob("*")) if f.is_file()] + [folder / "stats.pt"]
+    arrays = {"/".join(key if isinstance(key, tuple) else (key,)): {"dtype": str(val.dtype), "shape": list(val.shape)}
+              for key, val in rows.items(include_nested=True, leaves_only=True)}
+    return {"format": _FORMAT, "rows": list(rows.shape),
+            "files": {str(f.relative_to(folder)): {"size": f.stat().st_size, "sha256": file_sha256(f)} for f in files},
+            "arrays": arrays}
+
+
+def _content_sha256(folder: Path) -> str:
+    """One SHA-256 for the buffer's rows: over its manifest's digests of ``rows/`` (``stats.pt`` follows from
+    the rows, and ``torch.save`` writes a random id into every file)."""
+    try:
+        files = json.loads((folder / "manifest.json").read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    return bytes_sha256("".join(f"{name}:{files[name]['sha256']}\n" for name in sorted(files)
+                                if name.startswith("rows/")).encode())
+
+
+class _Damaged(ValueError):
+    """A cached buffer to rebuild from its source (the message says why)."""
+
+
+def _map_rows(folder: Path, manifest: dict) -> TensorDict:
+    """The buffer's rows, each array memory-mapped from its ``.memmap`` file with the manifest's dtype and
+    shape: nothing is unpickled (``TensorDict.load_memmap`` would unpickle what ``meta.json`` points at)."""
+    rows = TensorDict({}, batch_size=manifest["rows"])
+    for name, spec in manifest["arrays"].items():
+        parts = name.split("/")
+        dtype = _DTYPES.get(spec.get("dtype"))
+        shape = spec.get("shape")
+        if dtype is None or not all(p.isidentifier() for p in parts) or not isinstance(shape, list) \
+                or f"rows/{name}.memmap" not in manifest["files"]:
+            raise _Damaged(f"its manifest lists an array this project does not write ({name!r}, {spec})")
+        rows.set(tuple(parts), MemoryMappedTensor.from_filename(folder / "rows" / f"{name}.memmap", dtype,
+                                                                torch.Size(shape)))
+    return rows
+
+
+def _built_as(folder: Path, fingerprint: str):
+    """When the cache in ``folder`` was built from ``fingerprint``'s source: its manifest's stamp, or ``None``."""
+    try:
+        if (folder / "fingerprint.txt").read_text() == fingerprint:
+            return (folder / "manifest.json").stat().st_mtime_ns
+    except OSError:
+        pass
+    return None
 
 
 def _load_cached(folder: Path, nonfinite: str):
     """The cached buffer and its statistics, or ``None`` (with a warning) when the cache is damaged: files
-    of another size than when written (a truncated memmap would otherwise be zero-filled back to size on
-    load, for good), unreadable statistics, or non-finite rows where the build refused them."""
+    of another size or content than when written (a truncated memmap would otherwise be zero-filled back to
+    size on load, for good), unreadable statistics, or non-finite rows where the build refused them.
+
+    Raises:
+        OfflineDataError: ``rows/`` holds a file the build did not write (a planted pickle, say); nothing
+            of the folder is read.
+    """
     try:
         manifest = json.loads((folder / "manifest.json").read_text())
-        if _manifest(folder / "rows") != manifest:
-            raise ValueError("its files are not the size they were written with")
+        if not isinstance(manifest, dict) or manifest.get("format") != _FORMAT:
+            raise _Damaged("it was built before buffers carried content digests")
+        listed = manifest["files"]
+        present = {str(f.relative_to(folder)) for f in (folder / "rows").rglob("*") if f.is_file()}
+        planted = sorted(present - set(listed))
+        if planted:
+            raise OfflineDataError(f"the buffer cache {folder} holds files its build did not write "
+                                   f"({', '.join(planted[:3])}); none of it was loaded: delete {folder} to rebuild it")
+        for name, entry in listed.items():
+            f = folder / name
+            if not f.is_file() or f.stat().st_size != entry["size"]:
+                raise _Damaged("its files are not the size they were written with")
+        for name, entry in listed.items():
+            if file_sha256(folder / name) != entry["sha256"]:
+                raise _Damaged(f"{name} differs from the SHA-256 it was built with")
         extra = torch.load(folder / "stats.pt", weights_only=True)
-        mapped = TensorDict.load_memmap(folder / "rows")
+        mapped = _map_rows(folder, manifest)
         if nonfinite == "raise" and _nonfinite_rows(mapped).any():
-            raise ValueError("it holds NaN/inf rows")
-    except (OSError, ValueError, RuntimeError, KeyError, pickle.UnpicklingError) as err:
+            raise _Damaged("it holds NaN/inf rows")
+    except (OSError, ValueError, RuntimeError, KeyError, TypeError, pickle.UnpicklingError) as err:
+        if isinstance(err, OfflineDataError):
+            raise
         log.warning("the buffer cache %s is damaged (%s): rebuilding it from its source", folder,
                     str(err).splitlines()[0] if str(err) else type(err).__name__)
         return None
@@ -438,13 +525,17 @@ def _build(src: _Source, nonfinite: str, folder: Path, fingerprint: str):
     extra = {"obs_mean": obs.mean(0).float(), "obs_var": obs.var(0).float(), "init_states": init_states,
              "episode_returns": returns, "episode_lengths": lengths,
              "dropped": {k: torch.tensor(v) for k, v in dropped.items()}}
+    # a killed build leaves this folder; the next load removes it (remove_abandoned_builds: its lock is free)
     tmp = folder.with_name(folder.name + f".tmp-{uuid.uuid4().hex[:8]}")
+    td = td.contiguous()
+    check_free_space(folder.parent, int(1.1 * td.bytes()) + (1 << 20), f"the buffer of {ds_id}")
     tmp.mkdir(parents=True)
-    td.contiguous().memmap_(prefix=tmp / "rows")
-    (tmp / "manifest.json").write_text(json.dumps(_manifest(tmp / "rows")))
+    td.memmap_(prefix=tmp / "rows")
     torch.save(extra, tmp / "stats.pt")
+    manifest = _manifest(tmp, td)
+    (tmp / "manifest.json").write_text(json.dumps(manifest))
     (tmp / "fingerprint.txt").write_text(fingerprint)
     if folder.exists():
         shutil.rmtree(folder)
     os.replace(tmp, folder)
-    return TensorDict.load_memmap(folder / "rows"), extra
+    return _map_rows(folder, manifest), extra

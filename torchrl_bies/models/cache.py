@@ -17,21 +17,25 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import json
 import logging
+import math
 import os
 from pathlib import Path
 
 import torch
 
-from torchrl_bies.checkpoint import atomic_save, file_lock
+from torchrl_bies.checkpoint import atomic_save, file_lock, remove_abandoned_builds
+from torchrl_bies.digests import bytes_sha256, manifest_problem, tensors_sha256
 from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.data.root import data_root
 from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
 from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, omit_original_values
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
-           "model_stores", "list_in_store", "listed_in_store", "STORE_ENV_VAR", "SHIPPED_STORE"]
+           "model_stores", "list_in_store", "listed_in_store", "STORE_ENV_VAR", "SHIPPED_STORE", "EnsembleFileError",
+           "SMDPTrainingError", "smdp_problem"]
 
 #: read-only folders of trained ensembles (``os.pathsep``-separated), laid out like ``<data root>/models``
 #: (e.g. a checkout's ``artifacts/smdp``): searched after the cache, so a shipped S-MDP is never retrained
@@ -161,30 +165,107 @@ def _piece(piece: dict, trained: bool) -> str:
         (f" ({seconds:.0f} s)" if trained and seconds is not None else "")
 
 
+class EnsembleFileError(ValueError):
+    """A saved ensemble that cannot be used: unreadable, non-finite, or not the content it was written with.
+
+    Attributes:
+        path: the file.
+        reason: what is wrong with it, in a few words.
+    """
+
+    def __init__(self, path: Path, reason: str):
+        self.path, self.reason = Path(path), reason
+        super().__init__(f"corrupt saved ensemble {path}: {reason}; delete its folder to train the S-MDP again")
+
+
+class SMDPTrainingError(RuntimeError):
+    """A training that produced a broken S-MDP (non-finite weights or an absurd holdout MSE): never cached."""
+
+
+def _blob_digest(blob: dict) -> str:
+    """SHA-256 over what a saved ensemble holds (weights, dims, configs, training report)."""
+    return tensors_sha256(blob["state_dict"], {k: blob[k] for k in ("obs_dim", "act_dim", "config", "info")})
+
+
 def save_ensemble(path: str | Path, model: GaussianEnsemble, info: dict) -> None:
-    """Writes the ensemble and ``info`` (plain Python / tensors) atomically."""
+    """Writes the ensemble and ``info`` (plain Python / tensors) atomically, with the SHA-256 of its content
+    (``"sha256"``), which :func:`load_ensemble` checks."""
     blob = {"obs_dim": model.obs_dim, "act_dim": model.act_dim, "config": _config_dict(model.config),
             "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()}, "info": info}
+    blob["sha256"] = _blob_digest(blob)
     atomic_save(blob, path)
 
 
-def load_ensemble(path: str | Path, device=None) -> tuple[GaussianEnsemble, dict]:
-    """Loads a saved ensemble (``weights_only=True``); returns it with its ``info``."""
+_UNCHECKED: set[str] = set()  # files saved before digests, warned about once per process
+
+
+def load_ensemble(path: str | Path, device=None, store: str | Path | None = None) -> tuple[GaussianEnsemble, dict]:
+    """Loads a saved ensemble (``weights_only=True``) after checking its content; returns it with its ``info``.
+
+    Args:
+        path: the ``ensemble.pt``.
+        device: where the model goes.
+        store: the model store ``path`` lies in, if any: its ``MANIFEST.sha256`` must list the file's
+            SHA-256 (:mod:`torchrl_bies.digests`).
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        EnsembleFileError: unreadable, not the bytes its store lists, not the content its digest says (a
+            flipped byte, a zeroed or rescaled layer), or non-finite weights.
+    """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no saved ensemble at {path}")
+    raw = path.read_bytes()  # read once: the bytes checked are the bytes loaded
+    if store is not None and (problem := manifest_problem(store, path, bytes_sha256(raw))):
+        raise EnsembleFileError(path, problem)
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
+        blob = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+        stored = blob.get("sha256")
+        if stored is not None and stored != _blob_digest(blob):
+            raise EnsembleFileError(path, "its content differs from the SHA-256 it was saved with")
         cfg = dict(blob["config"])
         model = GaussianEnsemble(blob["obs_dim"], blob["act_dim"], **cfg)
         model.load_state_dict(blob["state_dict"])
+    except EnsembleFileError:
+        raise
     except Exception as err:  # noqa: BLE001 - any failure here means an unusable file
-        raise ValueError(f"corrupt saved ensemble {path}: {type(err).__name__}: {err}") from err
+        first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+        raise EnsembleFileError(path, f"{type(err).__name__}: {first}") from None
     bad = [k for k, v in blob["state_dict"].items() if v.is_floating_point() and not torch.isfinite(v).all()]
     if bad:  # a model of NaNs would give J = 0 everywhere and a run that looks fine
-        raise ValueError(f"corrupt saved ensemble {path}: non-finite weights in {', '.join(bad[:3])}; delete its "
-                         f"folder to train the S-MDP again")
+        raise EnsembleFileError(path, f"non-finite weights in {', '.join(bad[:3])}")
+    if stored is None and store is None and str(path) not in _UNCHECKED:
+        _UNCHECKED.add(str(path))
+        log.warning("%s was saved without a content digest (before torchrl_bies wrote them): loaded unchecked; "
+                    "delete its folder to train it again with one", path)
     return model.to(device or "cpu").eval(), blob["info"]
+
+
+#: a holdout MSE this many times that of predicting the mean target is a broken model, not a poor one
+ABSURD_MSE_RATIO = 100.0
+
+
+def smdp_problem(model: GaussianEnsemble, holdout_mse: list[float], baseline_mse: float) -> str | None:
+    """Why a freshly trained ensemble is broken, or ``None``: non-finite weights (a diverged training, e.g.
+    ``model.train.lr=1e6``: the variance bounds become NaN), a non-finite holdout MSE, or one above
+    :data:`ABSURD_MSE_RATIO` times ``baseline_mse`` (that of predicting every target's mean).
+
+    >>> m = GaussianEnsemble(3, 1, num_members=2, num_elites=1, hidden=(4,), weight_decay=(0.0, 0.0))
+    >>> smdp_problem(m, [0.1, 0.2], baseline_mse=0.5) is None
+    True
+    >>> smdp_problem(m, [0.1, 80.0], baseline_mse=0.5)
+    'holdout MSE up to 80 (160x that of predicting the mean)'
+    """
+    bad = [k for k, v in model.state_dict().items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:
+        return f"non-finite weights in {', '.join(bad[:3])}"
+    worst = max(holdout_mse)
+    if not math.isfinite(worst):
+        return f"holdout MSE {worst}"
+    if baseline_mse > 0 and worst > ABSURD_MSE_RATIO * baseline_mse:
+        return f"holdout MSE up to {worst:.3g} ({worst / baseline_mse:.0f}x that of predicting the mean)"
+    return None
 
 
 def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None,
@@ -200,16 +281,31 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
     model_cfg = model_cfg or EnsembleConfig()
     path = ensemble_cache_path(data, model_cfg, train_cfg, root)
     found = stored_ensemble(path) if cache else None
-    if found is None and cache:  # another process may be training this very model: wait for it
-        with file_lock(path):
-            found = stored_ensemble(path)
-            if found is None:
-                return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
-    if found is not None:
-        model, info = load_ensemble(found, device)
-        log.info("S-MDP cache hit: %s", found)
-        return model, {**info, "cache_hit": True, "path": str(found)}
-    return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
+    if found is not None and (loaded := _load_found(found, path, device)) is not None:
+        return loaded
+    if not cache:
+        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
+    with file_lock(path):  # another process may be training this very model: wait for it
+        if path.is_file():
+            return _load_found(path, path, device)
+        # the lock's holder is gone: what a killed training left (partial.pt.tmp-<pid>-…) is debris
+        remove_abandoned_builds(path.parent, held=True)
+        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
+
+
+def _load_found(found: Path, path: Path, device):
+    """``(model, info)`` of the file ``stored_ensemble`` found; a broken copy in a model store is warned
+    about and ``None`` returned (the caller trains instead), a broken cache file refused."""
+    store = None if found == path else found.parent.parent
+    try:
+        model, info = load_ensemble(found, device, store=store)
+    except EnsembleFileError as err:
+        if store is None:
+            raise
+        log.warning("the stored S-MDP %s is not usable (%s): training it instead", found, err.reason)
+        return None
+    log.info("S-MDP cache hit: %s", found)
+    return model, {**info, "cache_hit": True, "path": str(found)}
 
 
 def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path):
@@ -228,6 +324,10 @@ def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path):
                         "time_s": h["time_s"], "threads": h.get("threads")}  # threads: not in older checkpoints
                        for h in report.history]
     info.update(dataset_id=data.dataset_id, train_config=_config_dict(train_cfg))
+    _, targets = GaussianEnsemble.inputs_targets(data.data[:])
+    if problem := smdp_problem(model, info["holdout_mse"], float(targets.double().var(0).mean())):
+        raise SMDPTrainingError(f"the S-MDP trained on {data.dataset_id} is broken ({problem}): it was not cached; "
+                                f"a smaller learning rate (model.train.lr={train_cfg.lr:g}) or more epochs may help")
     if cache:
         save_ensemble(path, model, info)
     return model.eval(), {**info, "cache_hit": False, "path": str(path)}
