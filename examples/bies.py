@@ -25,7 +25,8 @@ from omegaconf import DictConfig
 
 from torchrl_bies.builders import (logger_callback, make_evaluator, make_initial_policy, make_logger,
                                    make_offline_data, make_problem, make_searcher, make_smdp_model, method_name,
-                                   replay_history, run_config_key, run_hparams, search_iterations)
+                                   replay_history, restart_logger_files, run_config_key, run_hparams,
+                                   search_iterations)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.checkpoint import write_json
@@ -33,6 +34,7 @@ from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jo
 from torchrl_bies.validation import ConfigError, validate_run_config
 from torchrl_bies.deploy import uncertainty_stop
 from torchrl_bies.evaluation.tradeoff import weight_trend
+from torchrl_bies.refusals import guarded_run
 from torchrl_bies.seeding import run_seeds
 from torchrl_bies.trainers.loop import ESLoop, mean_length
 
@@ -40,6 +42,7 @@ log = logging.getLogger(__name__)
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@guarded_run  # one run per run directory; a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:  # every value checked before any work: one line naming the key and its range
@@ -83,7 +86,9 @@ def main(cfg: DictConfig) -> dict:
     # Create the searcher, the problem and the loop
     searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
     problem = make_problem(cfg.algo, env, policy, seed=cfg.seed)
-    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}")
+    exp_name = f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}"
+    restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
+    logger = make_logger(cfg.logger, run_dir, exp_name=exp_name)
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     ref = data.stats.ref_scores
 
@@ -120,7 +125,7 @@ def main(cfg: DictConfig) -> dict:
     last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
     summary = {
         "env": cfg.env.name, "level": cfg.data.level, "algo": method, "seed": cfg.seed,
-        "dataset": data.dataset_id, "data_digest": data.digest, **provenance(),
+        "dataset": data.dataset_id, "data_digest": data.digest, "data_sha256": data.content_sha256, **provenance(),
         "ref_source": data.stats.ref_source,
         "dataset_score": float(data.stats.normalized_score(data.stats.episode_returns.mean())), "initial_score": start["score_mean"],
         "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,

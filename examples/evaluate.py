@@ -29,8 +29,9 @@ from omegaconf import OmegaConf  # noqa: E402
 
 import torch  # noqa: E402
 
-from torchrl_bies.builders import make_offline_data, make_policy  # noqa: E402
-from torchrl_bies.checkpoint import CheckpointError, load_checkpoint  # noqa: E402
+from torchrl_bies.builders import make_offline_data, make_policy, run_config_key  # noqa: E402
+from torchrl_bies.checkpoint import json_safe, load_checkpoint  # noqa: E402
+from torchrl_bies.refusals import one_line_errors  # noqa: E402
 from torchrl_bies.evaluation.real_env import evaluate_policy  # noqa: E402
 from torchrl_bies.runtime import configure_threads  # noqa: E402
 from torchrl_bies.seeding import run_seeds  # noqa: E402
@@ -61,14 +62,18 @@ def main() -> None:
     if str(device).startswith("cuda") and not torch.cuda.is_available():
         raise SystemExit(f"error: the run used device={device}, which this machine lacks: pass --device cpu "
                          "(the score may then differ from the run's in the last digits)")
-    try:
-        state = load_checkpoint(checkpoint, fix="rerun the run's command to remake it")
-    except CheckpointError as err:
-        raise SystemExit(f"error: {err}") from None
+    state = load_checkpoint(checkpoint, fix="rerun the run's command to remake it")
+    if state.get("config_key") != run_config_key(cfg):  # an edited config would score θ on another dataset
+        raise SystemExit(f"error: {checkpoint} was written by a run of another configuration than {config} (edited "
+                         "since?): restore the run's config, or rerun the run to evaluate this one")
     theta = state.get("theta", state.get("searcher", {}).get("theta"))  # BiES checkpoints from before "theta"
     if theta is None:
         raise SystemExit(f"error: {checkpoint} predates the deployed θ in checkpoints (algo={cfg.algo.name} keeps "
                          "only a replay of its search): rerun the run with resume=false to evaluate it")
+    if not torch.is_tensor(theta) or not torch.isfinite(theta).all():
+        bad = int((~torch.isfinite(theta)).sum()) if torch.is_tensor(theta) else "all"
+        raise SystemExit(f"error: θ in {checkpoint} is not finite ({bad} of its entries): there is no policy to "
+                         "evaluate; rerun the run (resume=false) with a smaller algo.lr")
     configure_threads(cfg.get("threads", "auto"))
 
     data = make_offline_data(cfg.env.name, cfg.data, progress=True)
@@ -78,13 +83,15 @@ def main() -> None:
     out = evaluate_policy(cfg.env.name, policy, episodes=args.episodes or cfg.algo.eval.episodes, seed=seed,
                           ref_scores=data.stats.ref_scores)
     lengths = out["length"]
-    print(json.dumps({"run": str(args.run_dir), "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name,
+    print(json.dumps(json_safe({"run": str(args.run_dir), "env": cfg.env.name, "level": cfg.data.level, "algo": cfg.algo.name,
                       "seed": cfg.seed, "iteration": state["searcher"].get("iteration"), "eval_seed": seed,
                       "score_mean": out["score_mean"], "score_std": out["score_std"],
                       "return_mean": sum(out["returns"]) / len(out["returns"]),
                       "length_mean": mean_length(out), "length_min": min(lengths),
-                      "length_max": max(lengths), "scores": out["scores"], "lengths": lengths}, indent=1))
+                      "length_max": max(lengths), "scores": out["scores"], "lengths": lengths}),
+                     indent=1, allow_nan=False))  # strict JSON: a non-finite score is null
 
 
 if __name__ == "__main__":
-    main()
+    with one_line_errors():
+        main()

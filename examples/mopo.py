@@ -32,7 +32,8 @@ from torchrl_bies.agents import SACAgent
 from torchrl_bies.policies.actor import ActorSpec
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.builders import (logger_callback, make_logger, make_offline_data, make_smdp_model, replay_history,
-                                   run_config_key, run_hparams)
+                                   restart_logger_files, run_config_key, run_hparams)
+from torchrl_bies.refusals import guarded_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.seeding import run_seeds
@@ -48,6 +49,7 @@ def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]
 
 
 @hydra.main(config_path="../conf", config_name="mopo", version_base="1.3")
+@guarded_run  # one run per run directory; a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:  # every value checked before any work: one line naming the key and its range
@@ -83,7 +85,9 @@ def main(cfg: DictConfig) -> dict:
                                ref_scores=data.stats.ref_scores, progress=cfg.progress)
 
     algo = "mopo" if penalty else "mbpo"
-    logger = make_logger(cfg.logger, run_dir, exp_name=f"{cfg.env.name}-{cfg.data.level}-{algo}-s{cfg.seed}")
+    exp_name = f"{cfg.env.name}-{cfg.data.level}-{algo}-s{cfg.seed}"
+    restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
+    logger = make_logger(cfg.logger, run_dir, exp_name=exp_name)
     logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
     trainer = MOPOTrainer(agent, collector, data.buffer, smdp, loop_cfg, evaluate, run_dir,
                           config_key=run_config_key(cfg), device=cfg.device, progress=cfg.progress,

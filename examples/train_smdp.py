@@ -33,6 +33,7 @@ from torchrl_bies.checkpoint import write_json
 from torchrl_bies.seeding import run_seeds
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
 from torchrl_bies.validation import ConfigError, validate_run_config
+from torchrl_bies.refusals import guarded_run
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +54,7 @@ def heldout_rows(cfg: DictConfig, data, info: dict):
 
 
 @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@guarded_run  # a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> None:
     try:  # every value checked before any work: one line naming the key and its range
         validate_run_config(cfg)

@@ -17,7 +17,7 @@ LAYERS = [
     {"es"},  # searchers and the population problem on the env
     {"trainers"},  # the driver
     {"evaluation"},  # real-env scores, plots, tables (ground floor only)
-    {"builders", "__init__"},  # config -> objects
+    {"builders", "refusals", "__init__"},  # config -> objects; what the scripts refuse
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 

@@ -21,7 +21,7 @@ from torchrl_bies.models.trainer import omit_original_values
 from torchrl_bies.tasks import COMPOSITE_LEVELS
 
 __all__ = ["make_offline_data", "composite_parts", "make_smdp_model", "ensemble_configs", "make_policy", "make_initial_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
-           "make_logger", "logger_callback", "replay_history", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
+           "make_logger", "restart_logger_files", "RESTARTED_LOGGERS", "logger_callback", "replay_history", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
@@ -303,11 +303,36 @@ def logger_callback(logger):
     return lambda metrics, step: [logger.log_scalar(k, float(v), step=step) for k, v in metrics.items()]
 
 
+#: loggers whose files start afresh every time a run starts (:func:`restart_logger_files`); a resumed run
+#: replays its checkpoint's history into them
+RESTARTED_LOGGERS = ("csv", "tensorboard")
+
+
+def restart_logger_files(cfg: DictConfig, run_dir, exp_name: str) -> None:
+    """Removes the files of the csv / TensorBoard logger of a run (under ``<run_dir>/<exp_name>``, which the
+    two share: only this backend's) before its logger is made: ``resume=false`` starts them empty instead
+    of appending to the old run's, and a resumed run writes them again from its checkpoint
+    (:func:`replay_history`), so they hold each checkpointed iteration once, the last one too after a
+    ``kill -9``, and nothing after it."""
+    import shutil
+    from pathlib import Path
+
+    folder = Path(run_dir) / exp_name
+    if cfg.backend == "csv":
+        for name in ("scalars", "texts", "videos"):
+            shutil.rmtree(folder / name, ignore_errors=True)
+        for f in folder.glob("hparams*"):
+            f.unlink()
+    elif cfg.backend == "tensorboard":
+        for f in folder.rglob("events.out.tfevents*"):
+            f.unlink()
+
+
 def replay_history(history: list[dict], log, step_key: str, extra: dict, backend: str) -> int:
-    """A resumed run now logged to another backend (``logger=wandb`` after a csv run) replays its
-    ``history`` (metrics rows, ``row[step_key]`` the step) into ``log`` first, so the new logger's run holds
-    the whole curve, not only what is still to come; ``extra`` (kept in the run's checkpoint) records the
-    backend. Returns the number of rows replayed.
+    """A resumed run replays its ``history`` (metrics rows, ``row[step_key]`` the step) into ``log`` first,
+    when its logger's files were restarted (:data:`RESTARTED_LOGGERS`) or it is now logged to another
+    backend (``logger=wandb`` after a csv run), so the logger holds the whole curve, not only what is still
+    to come; ``extra`` (kept in the run's checkpoint) records the backend. Returns the number of rows replayed.
 
     >>> logged, extra = [], {"logger": "csv"}
     >>> replay_history([{"epoch": 1, "loss": 0.5, "score": None}], lambda m, s: logged.append((s, m)), "epoch",
@@ -317,7 +342,7 @@ def replay_history(history: list[dict], log, step_key: str, extra: dict, backend
     0
     """
     replayed = 0
-    if extra.get("logger") != backend:
+    if backend in RESTARTED_LOGGERS or extra.get("logger") != backend:
         for row in history:
             log({k: v for k, v in row.items() if v is not None}, row[step_key])
             replayed += 1

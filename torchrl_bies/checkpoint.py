@@ -72,12 +72,12 @@ def write_error(path: str | os.PathLike, err: BaseException) -> OSError:
     code = getattr(err, "errno", None)
     if code in (errno.EACCES, errno.EPERM, errno.EROFS):
         return OSError(code, f"cannot write {path}: {os.strerror(code)} (for the data root, point "
-                             f"TORCHRL_BIES_DATA at a writable folder)", str(path))
+                             f"TORCHRL_BIES_DATA at a writable folder)")
     if code == errno.ENOSPC or (free is not None and free < 64 << 20):
         return OSError(errno.ENOSPC, f"cannot write {path}: no space left on its disk "
-                                     f"({(free or 0) >> 20} MB free): free some, or write elsewhere", str(path))
+                                     f"({(free or 0) >> 20} MB free): free some, or write elsewhere")
     first = str(err).strip().splitlines()[0] if str(err).strip() else ""
-    return OSError(code or errno.EIO, f"cannot write {path} ({type(err).__name__}: {first})", str(path))
+    return OSError(code or errno.EIO, f"cannot write {path} ({type(err).__name__}: {first})")
 
 
 def check_free_space(folder: str | os.PathLike, needed: int, what: str) -> None:
@@ -88,8 +88,7 @@ def check_free_space(folder: str | os.PathLike, needed: int, what: str) -> None:
     free = shutil.disk_usage(existing).free
     if free < needed:
         raise OSError(errno.ENOSPC, f"cannot write {what} under {folder}: it needs {needed >> 20} MB and its disk "
-                                    f"has {free >> 20} MB free: free some, or point TORCHRL_BIES_DATA elsewhere",
-                      str(folder))
+                                    f"has {free >> 20} MB free: free some, or point TORCHRL_BIES_DATA elsewhere")
 
 
 def atomic_save(obj, path: str | os.PathLike) -> None:

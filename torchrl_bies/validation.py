@@ -1,14 +1,14 @@
 """Every config value checked when a run starts, before any data, model or search work.
 
 A bad value stops the run with one line that names the key, the value and the valid range
-(``algo.sigma=0.0: must be > 0``), instead of an error deep in torch, NumPy or comocma,
+(``algo.sigma=0.0: must be in [1e-06, 1000] …``), instead of an error deep in torch, NumPy or comocma,
 possibly after a 40-minute S-MDP training.
 
 Example:
     >>> from omegaconf import OmegaConf
     >>> validate_run_config(OmegaConf.create({"seed": 0, "algo": {"sigma": 0.0}}))  # doctest: +IGNORE_EXCEPTION_DETAIL
     Traceback (most recent call last):
-    ConfigError: algo.sigma=0.0: must be > 0
+    ConfigError: algo.sigma=0.0: must be in [1e-06, 1000] (θ is float32: a smaller σ leaves every candidate equal to θ)
 """
 from __future__ import annotations
 
@@ -48,6 +48,29 @@ def _nonneg(x) -> bool:
     return _num(x) and x >= 0
 
 
+def _within(lo: float, hi: float, open_lo: bool = False) -> Callable:
+    """A number in ``[lo, hi]`` (``(lo, hi]`` with ``open_lo``)."""
+    return lambda x: _num(x) and (x > lo if open_lo else x >= lo) and x <= hi
+
+
+def _one_of(*choices) -> tuple[Callable, str]:
+    return (lambda x: x in choices), "must be one of " + ", ".join(map(str, choices))
+
+
+def _bool(x) -> bool:
+    return isinstance(x, bool)
+
+
+def _sizes(x) -> bool:
+    return isinstance(x, list) and len(x) > 0 and all(_positive_int(v) for v in x)
+
+
+#: the largest step, perturbation and penalty a float32 θ and float32 returns carry without overflowing:
+#: ``algo.lr=1e300`` is inf in float32 (θ non-finite at iteration 1), ``sigma=1e-30`` leaves every candidate
+#: equal to θ (float32 resolves about 1e-7·|θ|), ``penalty_lambda=1e300`` makes every J_pen -inf
+MAX_STEP, MIN_SIGMA, MAX_PENALTY = 1e3, 1e-6, 1e6
+
+
 #: ``key -> (check, what a valid value is)``; a key absent from a config is not checked
 RULES: dict[str, tuple[Callable, str]] = {
     "seed": (_nonneg_int, "must be a non-negative integer"),
@@ -57,10 +80,12 @@ RULES: dict[str, tuple[Callable, str]] = {
     "algo.iterations": (_nonneg_int, "must be a non-negative integer"),
     "algo.num_pairs": (_positive_int, "must be a positive integer"),
     "algo.num_elites": (_positive_int, "must be a positive integer ≤ algo.num_pairs"),
-    "algo.sigma": (_positive, "must be > 0"),
-    "algo.lr": (_positive, "must be > 0"),
+    "algo.sigma": (_within(MIN_SIGMA, MAX_STEP), f"must be in [{MIN_SIGMA:g}, {MAX_STEP:g}] (θ is float32: a "
+                                                  f"smaller σ leaves every candidate equal to θ)"),
+    "algo.lr": (_within(0, MAX_STEP, open_lo=True), f"must be in (0, {MAX_STEP:g}]"),
     "algo.alpha": (lambda x: x is None or (_num(x) and 0 <= x <= 1), "must be null (MGDA) or in [0, 1]"),
-    "algo.penalty_lambda": (_nonneg, "must be ≥ 0"),
+    "algo.penalty_lambda": (_within(0, MAX_PENALTY), f"must be in [0, {MAX_PENALTY:g}] (larger overflows J_pen "
+                                                     f"in float32)"),
     "algo.optimizer": (lambda x: x in ("adam", "sgd"), "must be one of adam, sgd"),
     "algo.grad_normalization": (lambda x: x in ("none", "ars", "ars_initial", "ars_ema", "l2"),
                                 "must be one of none, ars, ars_initial, ars_ema, l2"),
@@ -84,12 +109,12 @@ RULES: dict[str, tuple[Callable, str]] = {
     "algo.eval.episodes": (_positive_int, "must be a positive integer"),
     "algo.bc.steps": (_nonneg_int, "must be a non-negative integer"),
     "algo.bc.batch_size": (_positive_int, "must be a positive integer"),
-    "algo.bc.lr": (_positive, "must be > 0"),
+    "algo.bc.lr": (_within(0, 1, open_lo=True), "must be in (0, 1]"),
     "algo.como.num_kernels": (_positive_int, "must be a positive integer"),
     "algo.como.sigma0": (_positive, "must be > 0"),
     "algo.como.popsize": (lambda x: x is None or (_int(x) and x >= 2), "must be null or an integer ≥ 2"),
     "algo.como.reference_margin": (_nonneg, "must be ≥ 0"),
-    "model.train.lr": (_positive, "must be > 0"),
+    "model.train.lr": (_within(0, 1, open_lo=True), "must be in (0, 1] (Adam diverges far below 1)"),
     "model.train.batch_size": (_positive_int, "must be a positive integer"),
     "model.train.holdout_ratio": (lambda x: _num(x) and 0 < x < 1, "must be in (0, 1)"),
     "model.train.holdout_unit": (lambda x: x in ("auto", "rows", "episodes"), "must be one of auto, rows, episodes"),
@@ -98,6 +123,59 @@ RULES: dict[str, tuple[Callable, str]] = {
     "model.train.max_time_s": (lambda x: x is None or _positive(x), "must be null or > 0"),
     "model.ensemble.num_members": (lambda x: _int(x) and x >= 2, "must be an integer ≥ 2 (q needs two members)"),
     "model.ensemble.num_elites": (_positive_int, "must be a positive integer ≤ model.ensemble.num_members"),
+    # choices: the same lists as the modules that read them (tests/reliability/test_bad_config.py keeps them equal)
+    "env.name": _one_of("hopper", "halfcheetah", "walker2d"),
+    "data.level": _one_of("random", "medium", "medium-replay", "expert", "medium-expert", "mixed"),
+    "data.source": _one_of("generated", "minari", "d4rl"),
+    "data.nonfinite": _one_of("raise", "drop"),
+    "data.actions_out_of_bounds": _one_of("warn", "clip", "raise"),
+    "model.next_state": _one_of("sample", "mean"),
+    "model.uncertainty_members": _one_of("all", "elites"),
+    "model.cache": (_bool, "must be true or false"),
+    "model.train.bootstrap": _one_of("bootstrap", "permutation"),
+    "model.train.lr_schedule": _one_of("constant", "cosine"),
+    "model.train.lr_min": (_nonneg, "must be ≥ 0"),
+    "model.train.fused_adam": (_bool, "must be true or false"),
+    "model.train.max_holdout": (_positive_int, "must be a positive integer"),
+    "model.train.patience": (_positive_int, "must be a positive integer"),
+    "model.train.improvement": (lambda x: _num(x) and 0 <= x < 1, "must be in [0, 1)"),
+    "model.ensemble.hidden": (_sizes, "must be a non-empty list of positive integers"),
+    "model.ensemble.weight_decay": (lambda x: isinstance(x, list) and all(_nonneg(v) for v in x),
+                                    "must be a list of numbers ≥ 0, one per layer"),
+    "model.ensemble.init_max_logvar": (_num, "must be a finite number"),
+    "model.ensemble.init_min_logvar": (_num, "must be a finite number"),
+    "model.ensemble.logvar_bound_coef": (_nonneg, "must be ≥ 0"),
+    "algo.searcher": _one_of("bies", "como_cma_es", "bc"),
+    "algo.rollout": _one_of("fused", "env"),
+    "algo.compile": (_bool, "must be true or false"),
+    "algo.policy.hidden": (_sizes, "must be a non-empty list of positive integers"),
+    "algo.policy.activation": _one_of("tanh", "relu", "silu"),
+    "algo.bc.enabled": (_bool, "must be true or false"),
+    "algo.bc.holdout": (_nonneg_int, "must be a non-negative integer"),
+    "algo.como.diagonal": (_bool, "must be true or false"),
+    "algo.como.select": _one_of("knee", "max_return", "max_certainty"),
+    "logger.backend": _one_of("csv", "wandb", "tensorboard"),
+    "logger.mode": _one_of("online", "offline", "disabled"),
+    "device": (lambda x: isinstance(x, str) and (x == "cpu" or x == "cuda" or (x.startswith("cuda:") and
+                                                                            x[5:].isdigit())),
+               "must be cpu, cuda or cuda:<index>"),
+    "progress": (_bool, "must be true or false"),
+    "resume": (_bool, "must be true or false"),
+    "mopo.horizon": (lambda x: x is None or _positive_int(x), "must be null or a positive integer"),
+    "mopo.penalty": (lambda x: x is None or _within(0, MAX_PENALTY)(x), f"must be null or in [0, {MAX_PENALTY:g}]"),
+    "mopo.epochs": (_positive_int, "must be a positive integer"),
+    "mopo.steps_per_epoch": (_positive_int, "must be a positive integer"),
+    "mopo.rollout_every": (_positive_int, "must be a positive integer"),
+    "mopo.rollout_batch": (_positive_int, "must be a positive integer"),
+    "mopo.model_buffer": (_positive_int, "must be a positive integer"),
+    "mopo.real_ratio": (lambda x: _num(x) and 0 <= x <= 1, "must be in [0, 1]"),
+    "mopo.batch_size": (_positive_int, "must be a positive integer"),
+    "mopo.lr": (_within(0, 1, open_lo=True), "must be in (0, 1]"),
+    "mopo.gamma": (lambda x: _num(x) and 0 <= x < 1, "must be in [0, 1)"),
+    "mopo.tau": (_within(0, 1, open_lo=True), "must be in (0, 1]"),
+    "mopo.hidden": (_sizes, "must be a non-empty list of positive integers"),
+    "mopo.eval_every": (_positive_int, "must be a positive integer"),
+    "mopo.eval_episodes": (_positive_int, "must be a positive integer"),
     "probe.k": (_positive_int, "must be a positive integer"),
     "probe.steps": (lambda x: isinstance(x, list) and len(x) > 0 and all(_nonneg_int(v) for v in x),
                     "must be a non-empty list of non-negative integers"),
@@ -135,6 +213,18 @@ def validate_run_config(cfg: DictConfig) -> None:
     members, elites = _get(cfg, "model.ensemble.num_members"), _get(cfg, "model.ensemble.num_elites")
     if members is not _MISSING and elites is not _MISSING and elites > members:
         raise ConfigError(f"model.ensemble.num_elites={elites!r}: must be ≤ model.ensemble.num_members={members}")
+    hidden, decay = _get(cfg, "model.ensemble.hidden"), _get(cfg, "model.ensemble.weight_decay")
+    if hidden is not _MISSING and decay is not _MISSING and len(decay) != len(hidden) + 1:
+        raise ConfigError(f"model.ensemble.weight_decay={decay!r}: needs one entry per layer ({len(hidden) + 1} for "
+                          f"model.ensemble.hidden={hidden!r})")
+    device = _get(cfg, "device")
+    if isinstance(device, str) and device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ConfigError(f"device={device}: torch sees no CUDA device on this machine: use device=cpu")
+        if ":" in device and int(device[5:]) >= torch.cuda.device_count():
+            raise ConfigError(f"device={device}: this machine has {torch.cuda.device_count()} CUDA device(s)")
     path, source = _get(cfg, "data.path"), _get(cfg, "data.source")
     if path not in (_MISSING, None) and source != "d4rl":
         raise ConfigError(f"data.path={path!r} is read only with data.source=d4rl (got data.source={source!r})")

@@ -105,7 +105,7 @@ def test_nonfinite_rows_refused_then_dropped(tmp_path, root):
     rew = np.ones(10, np.float32)
     rew[5] = np.inf
     _write(f, next_obs=True, observations=obs, rewards=rew)
-    with pytest.raises(OfflineDataError, match="2 of 10 rows contain NaN/inf; pass nonfinite='drop'"):
+    with pytest.raises(OfflineDataError, match="2 of 10 rows contain NaN/inf; drop them with data.nonfinite=drop"):
         load_offline_data("hopper", "medium", source="d4rl", path=f, root=root)
     data = load_offline_data("hopper", "medium", source="d4rl", path=f, root=root, nonfinite="drop")
     assert len(data) == 8 and data.dropped["nonfinite"] == 2
@@ -123,8 +123,10 @@ def test_corrupt_generated_dataset(root):
     load_offline_data("hopper", "random", num_steps=300, root=root, progress=False)
     main = next((generated_dataset_path("hopper", "random", num_steps=300, root=root) / "data").glob("*.hdf5"))
     main.write_bytes(b"garbage")
-    with pytest.raises(ValueError, match="corrupt Minari dataset"):
-        load_offline_data("hopper", "random", num_steps=300, root=root, progress=False)
+    with pytest.raises(ValueError, match="corrupt Minari dataset .*: restore it, or delete it"):
+        load_offline_data("hopper", "random", num_steps=300, root=root, progress=False, generate=False)
+    again = load_offline_data("hopper", "random", num_steps=300, root=root, progress=False)  # regenerated
+    assert len(again) > 0
 
 
 def test_minari_source_without_dataset_names_the_id(root, monkeypatch, tmp_path):

@@ -326,6 +326,22 @@ def load_offline_data(env: str, level: str = "medium", source: str = "generated"
         FileNotFoundError: a missing file.
         OfflineDataError: a corrupt, inconsistent, non-finite or empty dataset.
     """
+    args = dict(dataset_id=dataset_id, path=path, seed=seed, num_steps=num_steps, root=root, batch_size=batch_size,
+                nonfinite=nonfinite, actions=actions, generate=generate, snapshot_dir=snapshot_dir, progress=progress)
+    try:
+        return _load_offline_data(env, level, source, **args)
+    except _SourceDamaged as err:
+        if source != "generated" or not generate:
+            raise
+        # generation is deterministic: the same rows again (and the same fingerprint, so S-MDPs stay cached)
+        log.warning("%s: regenerating it", str(err).split(": restore it")[0])
+        generate_dataset(env, level, seed, num_steps, root, snapshot_dir=snapshot_dir, progress=progress,
+                         overwrite=True)
+        return _load_offline_data(env, level, source, **args)
+
+
+def _load_offline_data(env, level, source, *, dataset_id, path, seed, num_steps, root, batch_size, nonfinite, actions,
+                       generate, snapshot_dir, progress) -> OfflineData:
     check_env(env)
     check_level(level)
     if source not in SOURCES:
@@ -503,9 +519,20 @@ def _check_action_bounds(rows: TensorDict, env: str, mode: str, dataset_id: str)
     return rows
 
 
+class _SourceDamaged(OfflineDataError):
+    """A source file that cannot be read (a truncated HDF5, say)."""
+
+
 def _build(src: _Source, nonfinite: str, folder: Path, fingerprint: str):
     """Reads, validates and memory-maps a source; writes the cache atomically."""
-    td = src.read()
+    try:
+        td = src.read()
+    except (OSError, KeyError, OfflineDataError) as err:  # h5py: "truncated file: eof = …", a missing dataset
+        if isinstance(err, OfflineDataError) and not isinstance(err.__cause__, (OSError, KeyError)):
+            raise  # a readable file the reader refuses: its own message
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise _SourceDamaged(f"dataset {src.dataset_id} at {src.path} is damaged ({first}): restore it, or delete "
+                             f"it to download or generate it again") from None
     ds_id = src.dataset_id
     if td.shape[0] == 0:
         raise OfflineDataError(f"dataset {ds_id} is empty")
@@ -515,7 +542,8 @@ def _build(src: _Source, nonfinite: str, folder: Path, fingerprint: str):
     if bad.any():
         if nonfinite == "raise":
             raise OfflineDataError(f"dataset {ds_id}: {int(bad.sum())} of {td.shape[0]} rows contain "
-                                   f"NaN/inf; pass nonfinite='drop' to drop them")
+                                   f"NaN/inf; drop them with data.nonfinite=drop (nonfinite='drop' in "
+                                   f"load_offline_data)")
         dropped["nonfinite"] = int(bad.sum())
     td = td[td["real_next"] & ~bad].exclude("real_next")
     if td.shape[0] == 0:

@@ -1,0 +1,74 @@
+"""What a script refuses, in one line: its errors for the user, and one run per run directory.
+
+A refusal names what is wrong and what to do (``error: …``, non-zero exit) instead of a traceback:
+a config value out of range, a dataset that cannot be used, a damaged or edited cache file, a
+training that diverged, a run directory another run holds, a disk that is full or not writable.
+Anything else is a bug and keeps its traceback.
+
+Example (a Hydra script)::
+
+    @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+    @guarded_run  # below hydra.main: it needs the run directory Hydra made
+    def main(cfg): ...
+"""
+from __future__ import annotations
+
+import contextlib
+import functools
+import logging
+from pathlib import Path
+
+from torchrl_bies.checkpoint import CheckpointError, RunDirBusy, lock_run_dir, remove_abandoned_builds
+from torchrl_bies.data.errors import OfflineDataError
+from torchrl_bies.models.cache import EnsembleFileError, SMDPTrainingError
+from torchrl_bies.validation import ConfigError
+
+__all__ = ["USER_ERRORS", "one_line", "one_line_errors", "guarded_run"]
+
+log = logging.getLogger(__name__)
+
+#: errors whose message is for the user (it says what is wrong and what to do)
+USER_ERRORS = (ConfigError, OfflineDataError, CheckpointError, EnsembleFileError, SMDPTrainingError, RunDirBusy,
+               FloatingPointError, OSError)
+
+
+def one_line(err: BaseException) -> str:
+    """The first line of ``err``'s message; an ``OSError`` without one of ours gets its file and a remedy.
+
+    >>> one_line(PermissionError(13, "Permission denied", "/data/buffers"))
+    '/data/buffers is not writable (Permission denied): point TORCHRL_BIES_DATA at a writable folder'
+    """
+    if isinstance(err, OSError) and err.filename is not None and err.strerror and \
+            str(err.filename) not in err.strerror:
+        if isinstance(err, PermissionError) or err.errno == 30:  # EROFS
+            return f"{err.filename} is not writable ({err.strerror}): point TORCHRL_BIES_DATA at a writable folder"
+        if err.errno == 28:  # ENOSPC
+            return f"no space left for {err.filename}: free some, or point TORCHRL_BIES_DATA at another disk"
+        return f"{err.filename}: {err.strerror}"
+    text = (err.strerror if isinstance(err, OSError) and err.strerror else str(err)).strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+@contextlib.contextmanager
+def one_line_errors():
+    """Turns :data:`USER_ERRORS` raised inside into ``SystemExit("error: <one line>")``."""
+    try:
+        yield
+    except USER_ERRORS as err:
+        raise SystemExit(f"error: {one_line(err)}") from None
+
+
+def guarded_run(task):
+    """Wraps a Hydra task: it holds its run directory (a second run there refuses), removes what a killed
+    run left there (``checkpoint.pt.tmp-…``), and refuses with one line (:func:`one_line_errors`)."""
+    @functools.wraps(task)
+    def run(cfg):
+        from hydra.core.hydra_config import HydraConfig
+
+        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        with one_line_errors():
+            lock_run_dir(run_dir)
+            if removed := remove_abandoned_builds(run_dir, held=True):
+                log.info("removed %d temporary file(s) a killed run left in %s", removed, run_dir)
+            return task(cfg)
+    return run
