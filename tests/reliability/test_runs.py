@@ -127,7 +127,7 @@ def test_dataset_refusals_name_the_cause(tmp_path, case):
     from torchrl_bies.data import OfflineDataError, load_offline_data
 
     kwargs = {"wrong dims": dict(source="d4rl", path=_d4rl(tmp_path / "h.hdf5", 11, 3)),
-              "one row": dict(num_steps=1)}[case]
+              "one row": dict(source="d4rl", path=_d4rl(tmp_path / "two.hdf5", n=2))}[case]  # its last row has no next
     with pytest.raises(OfflineDataError) as err:
         load_offline_data("walker2d" if case == "wrong dims" else "hopper", "random", root=tmp_path / "root",
                           progress=False, **kwargs)
@@ -169,12 +169,12 @@ def test_a_buffer_is_not_built_on_a_disk_without_room_for_it(root, monkeypatch):
     from torchrl_bies.data import load_offline_data
     from torchrl_bies.refusals import one_line
 
-    load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)  # generated (room enough)
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)  # generated (room enough)
     shutil.rmtree(root / "buffers")
     monkeypatch.setattr(checkpoint.shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10 << 30, 10 << 30, 1000))
     with pytest.raises(OSError) as err:
         load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
-    assert "cannot write the buffer of torchrl_bies/hopper/random-n1500-v0 under" in one_line(err.value)
+    assert f"cannot write the buffer of {data.dataset_id} under" in one_line(err.value)
     assert not [p for p in (root / "buffers" / "generated").iterdir() if ".tmp-" in p.name]
 
 
@@ -183,9 +183,10 @@ def test_a_buffer_is_not_built_on_a_disk_without_room_for_it(root, monkeypatch):
 def test_a_killed_buffer_build_is_cleaned_up_unless_it_is_still_running(root):
     from torchrl_bies.data import load_offline_data
 
-    load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
     folder = root / "buffers" / "generated"
-    dead, running = folder / "torchrl_bies__hopper__random-n1500-v0.tmp-0123abcd", folder / "other-v0.tmp-4567ef01"
+    name = data.dataset_id.replace("/", "__")
+    dead, running = folder / f"{name}.tmp-0123abcd", folder / "other-v0.tmp-4567ef01"
     for d in (dead, running):
         (d / "rows").mkdir(parents=True)
         (d / "rows" / "observation.memmap").write_bytes(b"\0" * 4096)
