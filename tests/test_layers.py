@@ -7,7 +7,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_bies"
 
 #: bottom to top; a package may import its own layer's ground modules and anything below
 LAYERS = [
-    {"tasks", "runtime", "checkpoint", "seeding", "validation", "deploy", "sweep"},
+    {"tasks", "runtime", "checkpoint", "digests", "seeding", "validation", "deploy", "sweep"},
     {"policies"},  # the MLP policy, BC, the SAC actor
     {"agents"},  # SAC (TorchRL losses) on that actor
     {"behavior"},  # behaviour policies, their training and snapshots, the real-env collector
@@ -17,7 +17,7 @@ LAYERS = [
     {"es"},  # searchers and the population problem on the env
     {"trainers"},  # the driver
     {"evaluation"},  # real-env scores, plots, tables (ground floor only)
-    {"builders", "__init__"},  # config -> objects
+    {"builders", "refusals", "__init__"},  # config -> objects; what the scripts refuse
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 
