@@ -205,3 +205,27 @@ def test_bad_tradeoff_config():
         BiESConfig(weighting="pcgrad")
     with pytest.raises(ValueError, match="lr_decay must be in"):
         BiESConfig(lr_decay=0.0)
+
+
+@pytest.mark.parametrize("variant", ["bies_smf_sgd", "bies_con_sgd", "bies_smf_adam", "bies_con_adam", "bies_con_adam_lcb",
+                                     "bies_cagrad_adam", "bies_smf_sgd_nocrn", "bies_con_adam_nocrn"])
+def test_es_wp_faces_each_variant_in_its_own_optimiser_family(variant):
+    """Table 3's comparison is between objectives: the ES w/p a variant faces steps with the same optimiser,
+    step size and decay, the same perturbations, and (for the CRN variants) the same common random numbers."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_bies.evaluation.tradeoff import same_family_baseline
+
+    conf = Path(__file__).resolve().parents[2] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        v = compose("config", overrides=[f"algo={variant}"]).algo
+        base = same_family_baseline(dict(v), variant)
+        b = compose("config", overrides=[f"algo={base}"]).algo
+    assert b.objective == "penalized" and v.objective in ("bi", "lcb")
+    for key in ("optimizer", "lr", "lr_decay", "sigma", "sigma_decay", "num_pairs", "num_elites", "horizon",
+                "iterations", "diag_starts"):
+        assert v[key] == b[key], (key, v[key], b[key])
+    if v.crn != "none":
+        assert b.crn == v.crn
