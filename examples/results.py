@@ -18,8 +18,8 @@ import csv
 from pathlib import Path
 
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
-from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_TABLES, SAME_AS, claims_table, load_paper_numbers,
-                                           paper_table, verdicts_table)
+from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_REFERENCE, PAPER_TABLES, SAME_AS, claims_table,
+                                           load_paper_numbers, paper_table, verdicts_table)
 from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, plot_model_accuracy,
                                              plot_task_curves, results_table, safeguard_table)
 from torchrl_bies.evaluation.smdp_reports import load_smdp_reports, smdp_table
@@ -33,11 +33,14 @@ def paper_tables(runs: list[dict], paper: dict, source: str, reports: list[dict]
     file ``source``), the S-MDPs behind them (with ``reports``, :func:`load_smdp_reports`), the claims' verdicts,
     the diagnostics per task and, once it has runs, the optimiser ablation."""
     md = [f"The `paper: <method>` columns are the paper's published numbers from `{source}` ({len(paper)} "
-          "transcribed; `–`: not transcribed). They are for D4RL's datasets, not ours: they orient, the comparisons "
-          "between methods on the same data are the result.",
+          "transcribed from its Tables 2–4; `–`: not in the paper). They are on D4RL's datasets, ours on generated "
+          "data: they orient, the comparisons between methods on the same data are the result. Table 2 also shows "
+          "the paper's own baselines that we did not run (BiES at k = 1–500, MOPO at 500 steps, MBPO, BEAR, BRAC-v, "
+          "BCO) as its reference columns.",
           "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` "
           "runs, which have exactly its configuration."]
-    md += [f"### {title}\n\n{SCORE_CELLS}\n\n" + paper_table(runs, tasks, methods, paper)
+    md += [f"### {title}\n\n{SCORE_CELLS}\n\n" + paper_table(runs, tasks, methods, paper,
+                                                             PAPER_REFERENCE if title.startswith("Table 2") else ())
            for title, (tasks, methods) in PAPER_TABLES.items()]
     if reports is not None:
         tasks = list(dict.fromkeys(t for tasks, _ in PAPER_TABLES.values() for t in tasks))

@@ -63,3 +63,20 @@ def test_script_prints_the_screening_and_the_partial_verdict(tmp_path):
     assert "| `bies_smf_sgd` | 80.0 | 80.0 | 90.0 | +10.0 | 0.30 → 0.60 | – → – | yes |" in text
     assert "| `bies_smf_sgd` | `es_wp_sgd_decay` | 1/7 | not yet | 1 | 80.0 | 1 |" in text
     assert "Partial screening" in text and (tmp_path / "w.png").stat().st_size > 0
+
+
+def test_paper_numbers_reproduce_the_papers_table2_means_and_fill_its_columns():
+    """docs/paper_numbers.csv (transcribed from the paper's Tables 2-4): its 12-task means are the paper's totals,
+    which is how its flattened table's columns were told apart; Table 2 shows them beside ours."""
+    from torchrl_bies.evaluation.paper import PAPER_REFERENCE, PAPER_TABLES, load_paper_numbers, paper_table
+
+    paper = load_paper_numbers(REPO / "docs" / "paper_numbers.csv")
+    tasks, methods = PAPER_TABLES["Table 2: the 12 D4RL-style tasks"]
+    totals = {"bies": 42.8, "bies_k500": 40.8, "mopo": 36.6, "mopo_k500": 23.7, "como_cma_es": 40.1, "mbpo": 23.5,
+              "bear": 39.8, "brac_v": 31.4, "bco": 40.45}
+    for m, total in totals.items():
+        vals = [paper[(e, lv, m)][0] for e, lv in tasks]
+        assert abs(sum(vals) / len(vals) - total) <= 0.06, m  # the paper rounds its totals (CMA-ES: 40.05 → 40.1)
+    table = paper_table([], tasks, methods, paper, PAPER_REFERENCE)
+    header = table.splitlines()[0]
+    assert all(f"paper: {m}" in header for m in ("bies", "es_wp", "bies_no_bc", "mopo", "como_cma_es", *PAPER_REFERENCE))

@@ -22,7 +22,8 @@ from pathlib import Path
 from torchrl_bies.evaluation.results import mean_std, seeds_cell
 
 __all__ = ["PAPER_TABLES", "SAME_AS", "seed_runs", "seed_scores", "PAPER_METHODS", "load_paper_numbers",
-           "paper_table", "PAPER_CLAIMS", "claim_verdict", "PROJECT_METHODS", "claims_table", "verdicts_table",
+           "paper_table", "PAPER_REFERENCE", "PAPER_CLAIMS", "claim_verdict", "PROJECT_METHODS", "claims_table",
+           "verdicts_table",
            "OPTIMISER_ABLATION"]
 
 _ENVS3 = ("halfcheetah", "hopper", "walker2d")
@@ -62,7 +63,10 @@ def seed_scores(runs: list[dict], env: str, level: str, method: str) -> list[flo
 
 
 #: the methods whose published numbers a paper table shows next to ours (columns ``paper: <method>``)
-PAPER_METHODS = ("bies", "mopo", "como_cma_es")
+PAPER_METHODS = ("bies", "es_wp", "bies_no_bc", "mopo", "como_cma_es")
+#: the paper's own reference columns of Table 2, shown where no run of ours stands beside them: BiES with
+#: k = 1–500 and MOPO at 500 steps (their settings, not ours), MBPO, BEAR, BRAC-v and BCO
+PAPER_REFERENCE = ("bies_k500", "mopo_k500", "mbpo", "bear", "brac_v", "bco")
 
 
 def load_paper_numbers(path: str | Path) -> dict:
@@ -91,14 +95,15 @@ def load_paper_numbers(path: str | Path) -> dict:
     return numbers
 
 
-def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> str:
+def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None, reference: tuple = ()) -> str:
     """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
     dataset it used and its behaviour score (each value, where its runs saw more than one regeneration of
     the dataset: a dataset regenerates bit for bit only on the same CPU model and library versions), then
     one column per method, each cell ``mean ± std (n)``
     of the final normalised score; ``– (0)`` where a cell has no run yet, so no cell is dropped silently.
     With ``paper`` (:func:`load_paper_numbers`), a column ``paper: <m>`` per method of :data:`PAPER_METHODS`
-    that is in ``methods`` follows, ``–`` where the paper's number was not transcribed.
+    that is in ``methods`` follows, ``–`` where the paper's number was not transcribed; then one per method of
+    ``reference`` (the paper's own baselines, :data:`PAPER_REFERENCE`) that the paper reports on these tasks.
 
     >>> print(paper_table([{"env": "hopper", "level": "medium", "algo": "bies", "final_score": 50.0,
     ...                     "dataset": "d/hopper/medium-v0", "dataset_score": 45.1}],
@@ -110,6 +115,7 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None) -> 
     | hopper-random | – | – | – (0) | – |
     """
     published = [m for m in PAPER_METHODS if m in methods] if paper is not None else []
+    published += [m for m in reference if paper and any((e, lv, m) in paper for e, lv in tasks)]
     md = ["| task | dataset | behaviour score | " + " | ".join([*methods, *(f"paper: {m}" for m in published)]) + " |",
           "|---|---|---:|" + "---:|" * (len(methods) + len(published))]
     for env, level in tasks:
