@@ -75,7 +75,7 @@ def test_script_refuses_before_any_work(tmp_path):
     env = {**os.environ, "TORCHRL_BIES_DATA": str(tmp_path / "root"), "OMP_NUM_THREADS": "1"}
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "bies.py"), "model.next_state=mean2",
                            f"hydra.run.dir={tmp_path / 'run'}"], cwd=tmp_path, env=env, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=600)  # refused before any work; start-up alone takes minutes when loaded
     assert proc.returncode != 0
     assert proc.stderr.strip().splitlines()[-1] == "error: model.next_state='mean2': must be one of sample, mean"
     assert not (tmp_path / "root").exists()

@@ -53,7 +53,7 @@ def _alpha_steps(run_dir):
 def test_a_second_run_on_a_busy_directory_refuses_in_one_line(finished, tmp_path):
     run_dir, root = _copy(finished, tmp_path)
     holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from torchrl_bies.checkpoint import "
-                               "lock_run_dir; lock_run_dir(sys.argv[1]); print('held', flush=True); time.sleep(60)",
+                               "lock_run_dir; lock_run_dir(sys.argv[1]); print('held', flush=True); time.sleep(900)",
                                str(run_dir)], stdout=subprocess.PIPE, text=True, cwd=REPO)
     try:
         assert holder.stdout.readline().strip() == "held"
