@@ -1,0 +1,4 @@
+- env=walker2d
+- data=medium
+- algo=es_wp_sgd_decay
+- seed=0
