@@ -51,7 +51,7 @@ def main() -> None:
         raise SystemExit(f"error: {config} not found: give the directory of a run of examples/bies.py")
     if not checkpoint.is_file():
         raise SystemExit(f"error: {checkpoint} not found: a run writes it at its first iteration (an algo=bc run "
-                         "has none: its policy is the BC start, whose score is summary.json's initial_score)")
+                         "at its end)")
     if args.episodes is not None and args.episodes < 1:
         raise SystemExit(f"error: --episodes must be ≥ 1, got {args.episodes}")
     cfg = OmegaConf.load(config)

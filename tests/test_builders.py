@@ -1,8 +1,10 @@
 """Config factories: loggers of every backend log a scalar; unknown choices name the valid ones."""
 import os
+import re
 from pathlib import Path
 
 import pytest
+import torch
 from omegaconf import OmegaConf
 
 from torchrl_bies.builders import make_logger, make_searcher
@@ -164,8 +166,17 @@ def test_composite_parts_labels_a_generated_composite_and_refuses_data_that_is_n
     assert composite_parts("hopper", medium, medium_data, progress=False) == {"medium": len(medium_data)}
     with pytest.raises(OfflineDataError, match=r"is not the concatenation of its parts \{'medium': \d+, 'expert'"):
         composite_parts("hopper", composite, medium_data, progress=False)  # too few rows
-    other = make_offline_data("hopper", OmegaConf.merge(composite, {"seed": 1}), progress=False)
-    assert len(other) == len(data)  # the same length, other rows: refused by the parts' first states
+    rows, dataset_id = data.data[torch.arange(len(data)).roll(1)], data.dataset_id
+
+    class Shifted:  # the composite's rows shifted by one: the same length, other rows
+        def __init__(self):
+            self.data, self.dataset_id = rows, dataset_id
+
+        def __len__(self):
+            return rows.shape[0]
+
+    other = Shifted()
+    assert len(other) == len(data)  # refused by the parts' first states
     with pytest.raises(OfflineDataError, match="is not the concatenation of its parts"):
         composite_parts("hopper", composite, other, progress=False)
 
@@ -186,7 +197,8 @@ def test_a_resumed_run_logs_into_the_same_wandb_run_one_row_per_step(tmp_path, m
         assert calls == [1]
         logger.experiment.finish()
     runs = [p.name for p in tmp_path.rglob("offline-run-*")]
-    assert len(runs) == 2 and all(r.endswith(run_id) for r in runs), runs
+    # one folder per process, each of the same run id (W&B adds "-1" to the second when both start in one second)
+    assert len(runs) == 2 and all(re.fullmatch(rf"offline-run-\d{{8}}_\d{{6}}-{run_id}(-\d+)?", r) for r in runs), runs
 
 
 def test_logger_callback_on_csv_writes_every_metric(tmp_path):

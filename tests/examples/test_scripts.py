@@ -1,6 +1,7 @@
 """Each example script runs end to end as a subprocess with tiny budgets."""
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -22,7 +23,9 @@ def _run(args, root, cwd, threads="1"):
 def test_generate_datasets_script(root, tmp_path):
     proc = _run([str(REPO / "examples" / "generate_datasets.py"), "--env", "hopper", "--level", "random",
                  "--num-steps", "2000"], root, tmp_path)
-    assert "hopper-random: 2000 transitions" in proc.stdout
+    # whole episodes (v1): at least the budget, at most one episode (≤ 1000 steps) past it
+    found = re.search(r"hopper-random: (\d+) transitions, (\d+) episodes", proc.stdout)
+    assert found and 2000 <= int(found[1]) < 3000 and int(found[2]) >= 1, proc.stdout
 
 
 def test_generate_datasets_bad_level(root, tmp_path):
@@ -175,9 +178,9 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
         if algo == "bc":
             assert summary["iterations"] == 0 and summary["final_score"] == summary["bc_score"]
             assert 1 <= summary["final_length"] <= 1000  # the BC policy's own evaluation
-            proc = subprocess.run([sys.executable, str(REPO / "examples" / "evaluate.py"), str(run_dir)],
-                                  capture_output=True, text=True, timeout=120)
-            assert proc.returncode != 0 and "algo=bc run has none" in proc.stderr  # no θ saved: one line, not a trace
+            # its checkpoint holds θ₀ (the BC start): evaluate.py scores the BC policy, episode for episode
+            evaluated = json.loads(_run([str(REPO / "examples" / "evaluate.py"), str(run_dir)], root, tmp_path).stdout)
+            assert evaluated["iteration"] == 0 and evaluated["score_mean"] == summary["final_score"]
             # the clone probe rebuilds the same clone: its evaluation is the BC run's, score for score
             probe_dir = tmp_path / "probe"
             _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", "data=random", "data.num_steps=5000",
