@@ -28,7 +28,7 @@ def main() -> None:
     parser.add_argument("--penalty", type=float, default=5.0, help="λ")
     parser.add_argument("--num", type=int, default=4096, help="dataset transitions probed")
     args = parser.parse_args()
-    with initialize(config_path="../conf", version_base="1.3"):
+    with initialize(config_path="../torchrl_bies/conf", version_base="1.3"):
         cfg = compose("mopo", overrides=[f"env={args.env}", f"data={args.level}", f"seed={args.seed}"])
     data = make_offline_data(cfg.env.name, cfg.data, progress=True)
     model, _ = make_smdp_model(cfg.model, data, cfg.seed, "cpu", progress=True)

@@ -32,6 +32,7 @@ from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.models.termination import halfcheetah
 from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
 from torchrl_bies.runtime import flush_denormals
+from torchrl_bies.config import CONFIG_DIR
 
 OBS, ACT = 11, 3  # hopper
 
@@ -134,7 +135,7 @@ def compaction(device, repeats: int) -> dict:
     from torchrl_bies.envs import make_smdp_env
     from torchrl_bies.policies import BCConfig, behavior_cloning
 
-    with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["env=hopper", "data=medium", "seed=0"])
     data = make_offline_data(cfg.env.name, cfg.data, progress=False)
     model, info = make_smdp_model(cfg.model, data, 0, str(device), progress=False)

@@ -81,7 +81,7 @@ def main() -> None:
     write_result(result, args.out)
 
 
-#: training rows of a 1M-transition dataset: conf/model/default.yaml holds out max_holdout = 5000
+#: training rows of a 1M-transition dataset: torchrl_bies/conf/model/default.yaml holds out max_holdout = 5000
 TRAIN_ROWS_1M = 1_000_000 - 5000
 
 

@@ -22,7 +22,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-#: the screened grid: {ars, l2} × {horizon, alive} × {adam, sgd}; everything else is conf/algo/bies_paper.yaml.
+#: the screened grid: {ars, l2} × {horizon, alive} × {adam, sgd}; everything else is torchrl_bies/conf/algo/bies_paper.yaml.
 #: SGD step sizes give an initial per-coordinate RMS step ≈ 0.0035 (docs/results_preamble.md).
 VARIANTS = {
     "ars_alive_sgd": {"grad_normalization": "ars", "q_average": "alive", "optimizer": "sgd", "lr": 0.01},

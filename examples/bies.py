@@ -25,10 +25,9 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from torchrl_bies.builders import (logger_callback, make_evaluator, make_initial_policy, make_logger,
-                                   make_offline_data, make_problem, make_searcher, make_smdp_model, method_name,
+                                   make_experiment_env, make_offline_data, make_problem, make_searcher, method_name,
                                    replay_history, restart_logger_files, run_config_key, run_hparams,
                                    search_iterations, wandb_run_id)
-from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
@@ -42,7 +41,7 @@ from torchrl_bies.trainers.loop import ESLoop, mean_length
 log = logging.getLogger(__name__)
 
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@hydra.main(config_path="../torchrl_bies/conf", config_name="config", version_base="1.3")
 @guarded_run  # one run per run directory; a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
@@ -69,9 +68,7 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the S-MDP (trained once per dataset, seed and model config; cached)
     t0 = time.perf_counter()
-    model, smdp_info = make_smdp_model(cfg.model, data, seeds.model, cfg.device, progress=cfg.progress)
-    env = make_smdp_env(model, data, device=cfg.device, next_state=cfg.model.next_state, seed=seeds.smdp,
-                        uncertainty_members=cfg.model.uncertainty_members)
+    env, smdp_info = make_experiment_env(cfg, data, cfg.device, progress=cfg.progress)
     times["smdp_s"] = time.perf_counter() - t0
     log.info("S-MDP: %s, holdout MSE %.4f (mean over members) (%.0f s)",
              "cached" if smdp_info["cache_hit"] else f"trained {smdp_info['epochs']} epochs",

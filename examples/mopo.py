@@ -48,7 +48,7 @@ def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]
             cfg.mopo.penalty if cfg.mopo.penalty is not None else float(lam))
 
 
-@hydra.main(config_path="../conf", config_name="mopo", version_base="1.3")
+@hydra.main(config_path="../torchrl_bies/conf", config_name="mopo", version_base="1.3")
 @guarded_run  # one run per run directory; a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)

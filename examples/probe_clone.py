@@ -36,7 +36,7 @@ from torchrl_bies.validation import ConfigError, validate_run_config
 log = logging.getLogger(__name__)
 
 
-@hydra.main(config_path="../conf", config_name="probe_clone", version_base="1.3")
+@hydra.main(config_path="../torchrl_bies/conf", config_name="probe_clone", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     try:

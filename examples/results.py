@@ -37,7 +37,7 @@ def paper_tables(runs: list[dict], paper: dict, source: str, reports: list[dict]
           "data: they orient, the comparisons between methods on the same data are the result. Table 2 also shows "
           "the paper's own baselines that we did not run (BiES at k = 1–500, MOPO at 500 steps, MBPO, BEAR, BRAC-v, "
           "BCO) as its reference columns.",
-          "`bies` is the default (`conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` "
+          "`bies` is the default (`torchrl_bies/conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` "
           "runs, which have exactly its configuration."]
     md += [f"### {title}\n\n{SCORE_CELLS}\n\n" + paper_table(runs, tasks, methods, paper,
                                                              PAPER_REFERENCE if title.startswith("Table 2") else ())

@@ -53,7 +53,7 @@ def heldout_rows(cfg: DictConfig, data, info: dict):
     return rows, f"{len(episodes)} episodes of {data.dataset_id} held out of the S-MDP's training"
 
 
-@hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+@hydra.main(config_path="../torchrl_bies/conf", config_name="config", version_base="1.3")
 @guarded_run  # a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> None:
     try:  # every value checked before any work: one line naming the key and its range

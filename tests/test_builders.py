@@ -8,6 +8,7 @@ import torch
 from omegaconf import OmegaConf
 
 from torchrl_bies.builders import make_logger, make_searcher
+from torchrl_bies.config import CONFIG_DIR
 
 
 @pytest.mark.parametrize("backend", ["csv", "tensorboard", "wandb"])
@@ -30,18 +31,17 @@ def test_unknown_choices():
         make_searcher(OmegaConf.create({"searcher": "nes"}), torch.zeros(3), 0)
 
 
-CONF = Path(__file__).parents[1] / "conf"
-ALGOS = sorted(p.stem for p in (CONF / "algo").glob("*.yaml"))
+ALGOS = sorted(p.stem for p in (CONFIG_DIR / "algo").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("algo", ALGOS)
 def test_every_algo_config_composes_and_builds_its_searcher(algo):
-    """Each ``conf/algo/*.yaml`` composes under ``conf/config.yaml``, is named after its file, and its
+    """Each ``torchrl_bies/conf/algo/*.yaml`` composes under ``torchrl_bies/conf/config.yaml``, is named after its file, and its
     searcher is built and asked for one population."""
     import torch
     from hydra import compose, initialize_config_dir
 
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[f"algo={algo}"])
     assert cfg.algo.name == algo
     searcher = make_searcher(cfg.algo, torch.zeros(10), seed=0)
@@ -56,7 +56,7 @@ def test_the_parts_of_a_method_are_groups_a_user_swaps():
     from hydra import compose, initialize_config_dir
     from hydra.errors import MissingConfigException
 
-    conf = str(Path(__file__).resolve().parents[1] / "conf")
+    conf = str(CONFIG_DIR)
     with initialize_config_dir(config_dir=conf, version_base="1.3"):
         swapped = compose("config", overrides=["algo=bies", "algo/bc=none"])
         ablation = compose("config", overrides=["algo=bies_no_bc"])
@@ -82,7 +82,7 @@ def test_the_ablations_of_the_default_differ_from_it_in_their_one_part():
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    conf = str(Path(__file__).resolve().parents[1] / "conf")
+    conf = str(CONFIG_DIR)
     with initialize_config_dir(config_dir=conf, version_base="1.3"):
         default = OmegaConf.to_container(compose("config", overrides=["algo=bies"]).algo)
         for name, part in (("bies_no_bc", {"bc": {**default["bc"], "enabled": False}}),
@@ -99,7 +99,7 @@ def test_es_wp_sgd_is_es_wp_stepped_like_the_default():
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    with initialize_config_dir(config_dir=str(Path(__file__).resolve().parents[1] / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         algo = {n: OmegaConf.to_container(compose("config", overrides=[f"algo={n}"]).algo)
                 for n in ("bies", "es_wp", "es_wp_sgd")}
     stepping = {k: algo["bies"][k] for k in ("optimizer", "lr", "grad_normalization")}
@@ -140,7 +140,7 @@ def test_the_default_s_mdp_budget_is_gradient_steps_so_small_datasets_stop_by_ea
     (mixed) about the same gradient steps, and medium-replay's 60k rows are not cut by an epoch cap."""
     from torchrl_bies.builders import ensemble_configs
 
-    model = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf" / "model" / "default.yaml")
+    model = OmegaConf.load(CONFIG_DIR / "model" / "default.yaml")
     _, train = ensemble_configs(model, 0, "generated")
     epochs = {n: train.epoch_budget(n).max_epochs for n in (60_000, 1_000_000, 3_000_000)}
     assert epochs[1_000_000] == 40 and epochs[3_000_000] == 13
@@ -154,7 +154,7 @@ def test_composite_parts_labels_a_generated_composite_and_refuses_data_that_is_n
     from torchrl_bies.builders import composite_parts, make_offline_data
     from torchrl_bies.data import OfflineDataError
 
-    composite = OmegaConf.load(Path(__file__).parents[1] / "conf" / "data" / "medium-expert.yaml")
+    composite = OmegaConf.load(CONFIG_DIR / "data" / "medium-expert.yaml")
     composite.num_steps = 600
     data = make_offline_data("hopper", composite, progress=False)
     parts = composite_parts("hopper", composite, data, progress=False)

@@ -177,10 +177,31 @@ def run_hparams(cfg: DictConfig) -> dict:
 
 
 def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str = "cpu",
-                    progress: bool = True) -> tuple[GaussianEnsemble, dict]:
-    """The S-MDP ensemble of ``data`` (trained, or loaded from the cache) from ``cfg.model``."""
+                    progress: bool = True, train: str = "auto") -> tuple[GaussianEnsemble, dict]:
+    """The S-MDP ensemble of ``data`` from ``cfg`` (a ``model`` config): loaded from the cache or a model store,
+    else trained (``train="auto"``, announced by a warning) or refused (``train="never"``)."""
     model_cfg, train_cfg = ensemble_configs(cfg, seed, data.source)
-    return GaussianEnsemble.fit(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache)
+    return GaussianEnsemble.fit(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache,
+                                train=train)
+
+
+def make_experiment_env(cfg: DictConfig, data: OfflineData, device: str = "cpu", progress: bool = True,
+                        train: str = "auto", **env_kwargs):
+    """The S-MDP env a run of ``cfg`` (a whole run config: ``cfg.model``, ``cfg.seed``) searches in, on
+    ``data``: the model of run seed ``cfg.seed``'s model seed, the env's noise seeded with its S-MDP seed, and
+    ``cfg.model``'s next-state and disagreement options. ``env_kwargs`` go to
+    :func:`~torchrl_bies.envs.make_smdp_env` (``batch_size``, ``max_steps``, ``penalty``, ``init_states``).
+
+    Returns ``(env, info)``, ``info`` the S-MDP's training report (``cache_hit``, ``holdout_mse``, …).
+    """
+    from torchrl_bies.envs.factory import make_smdp_env
+    from torchrl_bies.seeding import run_seeds
+
+    seeds = run_seeds(cfg.seed)
+    model, info = make_smdp_model(cfg.model, data, seeds.model, device, progress=progress, train=train)
+    env = make_smdp_env(model, data, device=device, next_state=cfg.model.next_state, seed=seeds.smdp,
+                        uncertainty_members=cfg.model.uncertainty_members, **env_kwargs)
+    return env, info
 
 
 def method_name(cfg: DictConfig) -> str:

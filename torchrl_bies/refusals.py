@@ -7,7 +7,7 @@ Anything else is a bug and keeps its traceback.
 
 Example (a Hydra script)::
 
-    @hydra.main(config_path="../conf", config_name="config", version_base="1.3")
+    @hydra.main(config_path="../torchrl_bies/conf", config_name="config", version_base="1.3")
     @guarded_run  # below hydra.main: it needs the run directory Hydra made
     def main(cfg): ...
 """
@@ -20,7 +20,7 @@ from pathlib import Path
 
 from torchrl_bies.checkpoint import CheckpointError, RunDirBusy, lock_run_dir, remove_abandoned_builds
 from torchrl_bies.data.errors import OfflineDataError
-from torchrl_bies.models.cache import EnsembleFileError, SMDPTrainingError
+from torchrl_bies.models.cache import EnsembleFileError, SMDPNotTrainedError, SMDPTrainingError
 from torchrl_bies.validation import ConfigError
 
 __all__ = ["USER_ERRORS", "one_line", "one_line_errors", "guarded_run"]
@@ -28,8 +28,8 @@ __all__ = ["USER_ERRORS", "one_line", "one_line_errors", "guarded_run"]
 log = logging.getLogger(__name__)
 
 #: errors whose message is for the user (it says what is wrong and what to do)
-USER_ERRORS = (ConfigError, OfflineDataError, CheckpointError, EnsembleFileError, SMDPTrainingError, RunDirBusy,
-               FloatingPointError, OSError)
+USER_ERRORS = (ConfigError, OfflineDataError, CheckpointError, EnsembleFileError, SMDPTrainingError,
+               SMDPNotTrainedError, RunDirBusy, FloatingPointError, OSError)
 
 
 def one_line(err: BaseException) -> str:

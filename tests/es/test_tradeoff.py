@@ -9,6 +9,7 @@ from torchrl_bies.es.problem import SMDPProblem, lower_confidence_bound
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.models.termination import hopper
 from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
+from torchrl_bies.config import CONFIG_DIR
 
 OBS, ACT = 11, 3
 
@@ -218,8 +219,7 @@ def test_es_wp_faces_each_variant_in_its_own_optimiser_family(variant):
 
     from torchrl_bies.evaluation.tradeoff import same_family_baseline
 
-    conf = Path(__file__).resolve().parents[2] / "conf"
-    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         v = compose("config", overrides=[f"algo={variant}"]).algo
         base = same_family_baseline(dict(v), variant)
         b = compose("config", overrides=[f"algo={base}"]).algo

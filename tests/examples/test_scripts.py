@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from torchrl_bies.config import CONFIG_DIR
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -371,7 +372,6 @@ def test_readme_experiments_smdp_snippet_names_real_objects():
     not run; it must compile, its imports must resolve, and its calls must fit their signatures."""
     import inspect
 
-    from torchrl_bies.builders import make_smdp_model
     from torchrl_bies.envs import make_smdp_env
 
     text = (REPO / "README.md").read_text().split("## The library", 1)[1]
@@ -380,10 +380,22 @@ def test_readme_experiments_smdp_snippet_names_real_objects():
     for line in block.splitlines():
         if line.startswith(("from ", "import ")):
             exec(line, {})
-    assert "make_smdp_model(OmegaConf.load(\"conf/model/default.yaml\"), data, seed=0)" in block
-    assert (REPO / "conf" / "model" / "default.yaml").is_file()
-    inspect.signature(make_smdp_model).bind(None, None, seed=0)
-    inspect.signature(make_smdp_env).bind(None, None, batch_size=[64])
+    assert 'make_smdp_env("hopper", "medium", seed=0, batch_size=[64], train="never")' in block
+    inspect.signature(make_smdp_env).bind("hopper", "medium", seed=0, batch_size=[64], train="never")
+
+
+def test_the_one_call_env_is_the_main_jobs(root, tmp_path, monkeypatch):
+    """After a run of examples/bies.py, make_smdp_env(env, level, seed=k, overrides=the run's) finds the run's
+    S-MDP (train="never" would refuse anything else), from outside the repository's directory."""
+    run_dir = tmp_path / "run"
+    args = [a for a in TINY_BIES if not a.startswith(("env=", "data="))]
+    _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=1", f"hydra.run.dir={run_dir}"],
+         root, tmp_path)
+    code = ("from torchrl_bies.envs import make_smdp_env; "
+            f"env = make_smdp_env('hopper', 'random', seed=0, overrides={args!r}, train='never', progress=False); "
+            "print(type(env).__name__, tuple(env.batch_size), env.max_steps)")
+    proc = _run(["-c", code], root, tmp_path)  # cwd: the test's temporary folder, not the checkout
+    assert proc.stdout.split() == ["SMDPEnv", "()", "1000"]
 
 
 def test_a_finished_run_rerun_under_another_logger_gets_its_whole_history(root, tmp_path):

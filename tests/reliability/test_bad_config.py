@@ -8,6 +8,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from torchrl_bies.validation import ConfigError, validate_run_config
+from torchrl_bies.config import CONFIG_DIR
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -44,7 +45,7 @@ BAD = [
 
 
 def _cfg(*overrides, algo="bies"):
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         return compose("config", overrides=[f"algo={algo}", *overrides])
 
 
@@ -85,7 +86,7 @@ def test_script_refuses_before_any_work(tmp_path):
                                               ("probe.steps=[]", "probe.steps=[]: must be a non-empty list"),
                                               ("probe.steps=[0,-1]", "probe.steps=[0, -1]: must be a non-empty list")])
 def test_bad_probe_value(override, message):
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("probe_clone", overrides=[override])
     with pytest.raises(ConfigError) as err:
         validate_run_config(cfg)
@@ -93,7 +94,7 @@ def test_bad_probe_value(override, message):
 
 
 def test_shipped_probe_config_is_valid():
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         validate_run_config(compose("probe_clone"))
 
 
@@ -121,7 +122,7 @@ def test_every_config_entry_has_a_rule(name, overrides):
         for k, v in node.items():
             yield from leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}"]
 
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         cfg = OmegaConf.to_container(compose(name, overrides=overrides), resolve=True)
     missing = [k for k in leaves(cfg) if k not in RULES and k not in UNCHECKED and not k.startswith("per_task.")]
     assert not missing, missing

@@ -222,7 +222,7 @@ def worst_for_nonfinite(j: torch.Tensor, name: str = "J") -> tuple[torch.Tensor,
 
 @dataclasses.dataclass
 class BiESConfig:
-    """BiES hyperparameters (one set for all tasks; see conf/algo/bies.yaml)."""
+    """BiES hyperparameters (one set for all tasks; see torchrl_bies/conf/algo/bies.yaml)."""
 
     num_pairs: int = 32  # N antithetic pairs -> 2N candidates
     num_elites: int = 16  # b, per objective

@@ -22,6 +22,7 @@ import json
 import logging
 import math
 import os
+import warnings
 from pathlib import Path
 
 import torch
@@ -35,7 +36,7 @@ from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, omit_original
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
            "model_stores", "list_in_store", "listed_in_store", "STORE_ENV_VAR", "SHIPPED_STORE", "EnsembleFileError",
-           "SMDPTrainingError", "smdp_problem"]
+           "SMDPTrainingError", "SMDPNotTrainedError", "SMDPTrainingWarning", "TRAIN_CHOICES", "smdp_problem"]
 
 #: read-only folders of trained ensembles (``os.pathsep``-separated), laid out like ``<data root>/models``
 #: (e.g. a checkout's ``artifacts/smdp``): searched after the cache, so a shipped S-MDP is never retrained
@@ -182,6 +183,19 @@ class SMDPTrainingError(RuntimeError):
     """A training that produced a broken S-MDP (non-finite weights or an absurd holdout MSE): never cached."""
 
 
+class SMDPNotTrainedError(LookupError):
+    """``train="never"``: the S-MDP is in no cache and no model store."""
+
+
+class SMDPTrainingWarning(UserWarning):
+    """An S-MDP training starts (it takes 40–130 minutes on one CPU thread at the experiments' recipe)."""
+
+
+#: ``train=`` of :func:`fit_or_load_ensemble`: ``auto`` loads, else trains (with a warning); ``never`` loads,
+#: else raises :class:`SMDPNotTrainedError`
+TRAIN_CHOICES = ("auto", "never")
+
+
 def _blob_digest(blob: dict) -> str:
     """SHA-256 over what a saved ensemble holds (weights, dims, configs, training report)."""
     return tensors_sha256(blob["state_dict"], {k: blob[k] for k in ("obs_dim", "act_dim", "config", "info")})
@@ -268,15 +282,31 @@ def smdp_problem(model: GaussianEnsemble, holdout_mse: list[float], baseline_mse
     return None
 
 
+def check_train_choice(train: str) -> None:
+    """Refuses a ``train=`` outside :data:`TRAIN_CHOICES`, naming them.
+
+    >>> check_train_choice("sometimes")
+    Traceback (most recent call last):
+    ValueError: train='sometimes': valid choices: auto, never
+    """
+    if train not in TRAIN_CHOICES:
+        raise ValueError(f"train={train!r}: valid choices: {', '.join(TRAIN_CHOICES)}")
+
+
 def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None,
                          model_cfg: EnsembleConfig | None = None, device=None, root=None,
-                         progress: bool = True, cache: bool = True) -> tuple[GaussianEnsemble, dict]:
-    """The S-MDP ensemble of ``data``: loaded from the cache, or trained and saved.
+                         progress: bool = True, cache: bool = True, train: str = "auto"
+                         ) -> tuple[GaussianEnsemble, dict]:
+    """The S-MDP ensemble of ``data``: loaded from the cache or a model store, or trained and saved.
+
+    A training announces itself with an :class:`SMDPTrainingWarning` (and a log line) before it starts, with
+    or without a terminal; ``train="never"`` raises :class:`SMDPNotTrainedError` instead of training.
 
     Returns:
         ``(model, info)`` with ``info`` holding ``cache_hit``, ``path``, the training report
         (``holdout_mse``, ``elites``, ``epochs``, ``wall_time_s``, ...).
     """
+    check_train_choice(train)
     train_cfg = train_cfg or TrainConfig()
     model_cfg = model_cfg or EnsembleConfig()
     path = ensemble_cache_path(data, model_cfg, train_cfg, root)
@@ -284,13 +314,28 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
     if found is not None and (loaded := _load_found(found, path, device)) is not None:
         return loaded
     if not cache:
-        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
+        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train)
     with file_lock(path):  # another process may be training this very model: wait for it
         if path.is_file():
             return _load_found(path, path, device)
         # the lock's holder is gone: what a killed training left (partial.pt.tmp-<pid>-…) is debris
         remove_abandoned_builds(path.parent, held=True)
-        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path)
+        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train)
+
+
+def _announce_training(data: OfflineData, train_cfg: TrainConfig, path: Path, train: str) -> None:
+    """Refuses (``train="never"``) or warns that the S-MDP of ``path`` is about to be trained."""
+    where = "the cache" + "".join(f", {store}" for store in model_stores())
+    if train == "never":
+        raise SMDPNotTrainedError(f"no S-MDP {path.parent.name} of {data.dataset_id} in {where} (train='never'): "
+                                  "train it once with examples/train_smdp.py (the same env=, data=, seed= and "
+                                  "model options), or pass train='auto'")
+    resumed = " (resuming its checkpoint)" if path.with_name("partial.pt").is_file() else ""
+    message = (f"training the S-MDP of {data.dataset_id} (seed {train_cfg.seed}){resumed}: it is in no "
+               f"model store and not in {path.parent.parent}; at the experiments' recipe this takes 40-130 "
+               f"minutes on one CPU thread (pass train='never' to refuse instead)")
+    log.warning(message)
+    warnings.warn(message, SMDPTrainingWarning, stacklevel=4)
 
 
 def _load_found(found: Path, path: Path, device):
@@ -308,7 +353,8 @@ def _load_found(found: Path, path: Path, device):
     return model, {**info, "cache_hit": True, "path": str(found)}
 
 
-def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path):
+def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train):
+    _announce_training(data, train_cfg, path, train)
     obs_dim = data.data["observation"].shape[-1]
     act_dim = data.data["action"].shape[-1]
     with torch.random.fork_rng(devices=[]):  # training leaves the caller's global RNG as it found it
