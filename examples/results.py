@@ -1,13 +1,18 @@
 """Paper-style results from run / multirun directories: Markdown + CSV table and PNG learning curves.
 
-    python examples/results.py multirun/2026-12-12_10-00-00 outputs/ --out docs/results
+    python examples/results.py multirun/2026-12-12_10-00-00 outputs/ --out results/today
 
-    python examples/results.py outputs/ --out docs/results --preamble docs/results_preamble.md
+    python examples/results.py docs/results_runs --out docs/results.md --preamble docs/results_preamble.md
 
-Writes ``<out>.md`` (the score table, a per-method details table: start/final/best score, model
-return, α, stage wall times, and α's range and interquartile range per run), ``<out>.csv``,
-``<out>_curves/<env>-<level>.png`` and the paper's Figure 2 per task
-(``<out>_curves/figure2_<env>-<level>.png``: E, M and the model's accuracy A of ``--figure2`` methods).
+Writes into the folder ``--out``: ``results.md`` (the score table, a per-method details table: start/final/best
+score, model return, α, stage wall times, and α's range and interquartile range per run), ``results.csv``,
+``results_curves/<env>-<level>.png`` and the paper's Figure 2 per task
+(``results_curves/figure2_<env>-<level>.png``: E, M and the model's accuracy A of ``--figure2`` methods); an
+``--out`` ending in ``.md`` names the Markdown file itself, the others beside it (``<name>.csv``,
+``<name>_curves/``). Each row is a task and its dataset id, each column a method; a method run under more
+than one configuration (its ``.hydra/config.yaml`` without seed, task and run-only keys) has a column per
+configuration, ``<method>@<config key>``. A second run of one dataset, configuration and seed (a copied run
+folder) is dropped with a warning naming both; the first found is kept.
 With ``--smdp-reports`` (e.g. ``docs/smdp artifacts/smdp``) the paper's tables are followed by the S-MDPs behind
 them: each trained S-MDP's machine, budget used and model error, and the runs made on it.
 """
@@ -20,8 +25,8 @@ from pathlib import Path
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
 from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_REFERENCE, PAPER_TABLES, SAME_AS, claims_table,
                                            load_paper_numbers, paper_table, verdicts_table)
-from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, plot_model_accuracy,
-                                             plot_task_curves, results_table, safeguard_table)
+from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, method_labels, mixed_groups,
+                                             plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
 from torchrl_bies.evaluation.smdp_reports import load_smdp_reports, smdp_table
 
 
@@ -75,10 +80,26 @@ def paper_tables(runs: list[dict], paper: dict, source: str, reports: list[dict]
     return "\n\n".join(md)
 
 
+def output_paths(out: str | Path) -> tuple[Path, str]:
+    """``(folder, name)`` of what ``--out`` asks for: a folder, whose files are named ``results``; or, ending in
+    ``.md``, the Markdown file itself (``docs/results.md``: the folder ``docs``, the name ``results``).
+
+    >>> output_paths("sweeps/paper/results"), output_paths("docs/results.md")
+    ((PosixPath('sweeps/paper/results'), 'results'), (PosixPath('docs'), 'results'))
+    """
+    out = Path(out)
+    if out.suffix == ".md":
+        return out.parent, out.stem
+    if out.is_file():
+        raise ValueError(f"--out {out} is a file: give a folder, or a Markdown file ending in .md")
+    return out, "results"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dirs", nargs="+", help="run or multirun directories (searched recursively)")
-    parser.add_argument("--out", default="results", help="output prefix")
+    parser.add_argument("--out", default="results", help="output folder (results.md, results.csv, results_curves/ "
+                        "in it), or the Markdown file, ending in .md (its .csv and _curves/ beside it)")
     parser.add_argument("--preamble", default=None,
                         help="a Markdown file put before the tables (title, commands, budgets)")
     parser.add_argument("--paper-tables", action="store_true", help="also write the paper's Tables 2-4 layout "
@@ -94,27 +115,36 @@ def main() -> None:
     args = parser.parse_args()
     if args.smdp_reports and not args.paper_tables:
         parser.error("--smdp-reports lists the S-MDPs under the paper's tables: add --paper-tables")
+    folder, name = output_paths(args.out)
     runs = collect_runs(args.dirs)
+    if args.paper_tables and (mixed := mixed_groups(runs)):
+        raise ValueError(f"the paper's tables take one dataset and configuration per task and method, and "
+                         f"{mixed[0]}" + (f" (and {len(mixed) - 1} more)" if len(mixed) > 1 else "")
+                         + ": give the folders of one, or leave out --paper-tables")
     reports = load_smdp_reports(args.smdp_reports) if args.smdp_reports else None  # before any plotting
     md, rows = results_table(runs)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out_md, out_csv = folder / f"{name}.md", folder / f"{name}.csv"
+    folder.mkdir(parents=True, exist_ok=True)
     preamble = Path(args.preamble).read_text().rstrip() + "\n\n" if args.preamble else ""
-    curves = plot_task_curves(runs, out.parent / f"{out.name}_curves")
+    curves = plot_task_curves(runs, folder / f"{name}_curves")
     for env, level in sorted({(r["env"], r["level"]) for r in runs}):
         fig2 = plot_model_accuracy(runs, env, level, args.figure2.split(","),
-                                   out.parent / f"{out.name}_curves" / f"figure2_{env}-{level}.png")
+                                   folder / f"{name}_curves" / f"figure2_{env}-{level}.png")
         if fig2 is not None:
             curves.append(fig2)
-    images = "\n".join(f"![{p.stem}]({p.relative_to(out.parent).as_posix()})" for p in curves)
+    images = "\n".join(f"![{p.stem}]({p.relative_to(folder).as_posix()})" for p in curves)
     present = {r["algo"] for r in runs}
     aliases = "".join(f" `{method}` here lists only the runs made under that name; its runs under the name of "
                       f"the same configuration, {', '.join(f'`{o}`' for o in others if o in present)}, are in "
                       f"their own column, and the paper's tables below count both as `{method}`."
                       for method, others in SAME_AS.items() if present & set(others))
-    out.with_suffix(".md").write_text(preamble +
+    configs = (" A method run under more than one configuration has a column per configuration, "
+               "`<method>@<config key>`: the key hashes the run's `.hydra/config.yaml` without its seed, task and "
+               "run-only keys (`@unrecorded`: a run folder without one, e.g. an archived run)."
+               if any("@" in m for m in method_labels(runs).values()) else "")
+    out_md.write_text(preamble +
         "Normalised score of the final policy, mean ± std over seeds (number of seeds), every method under the "
-        "name its runs were made with." + aliases + "\n\n" + md + "\n\n"
+        "name its runs were made with." + aliases + configs + "\n\n" + md + "\n\n"
         "Per method, mean ± std over seeds: the score it starts from (BC for the BC-initialised methods), "
         "final and best evaluated scores, the S-MDP return of the final θ, α, and the wall time of each stage.\n\n"
         + details_table(runs) + "\n\n"
@@ -128,12 +158,12 @@ def main() -> None:
         "A = 1 − |M − E| / |E| on the returns, at each evaluation.\n\n" + images + "\n")
     if args.paper_tables:
         paper = load_paper_numbers(args.paper_numbers) if args.paper_numbers.is_file() else {}
-        out.with_suffix(".md").write_text(out.with_suffix(".md").read_text() + "\n## The paper's tables\n\n"
-                                          + paper_tables(runs, paper, args.paper_numbers.name, reports) + "\n")
-    with open(out.with_suffix(".csv"), "w", newline="") as f:
+        out_md.write_text(out_md.read_text() + "\n## The paper's tables\n\n"
+                          + paper_tables(runs, paper, args.paper_numbers.name, reports) + "\n")
+    with open(out_csv, "w", newline="") as f:
         csv.writer(f).writerows(rows)
     print(md)
-    print(f"{len(runs)} runs -> {out.with_suffix('.md')}, {out.with_suffix('.csv')}, {len(curves)} plots")
+    print(f"{len(runs)} runs -> {out_md}, {out_csv}, {len(curves)} plots")
 
 
 if __name__ == "__main__":

@@ -132,8 +132,9 @@ def register_resolvers() -> None:
 register_resolvers()
 
 
-def run_config_key(cfg: DictConfig) -> str:
-    """A hash of the resolved config without :data:`RESUMABLE_CHANGES`: a checkpoint only resumes its own run.
+def run_config_key(cfg: DictConfig, ignore: tuple[str, ...] = RESUMABLE_CHANGES) -> str:
+    """A hash of the resolved config without the entries ``ignore`` names (dotted keys; by default
+    :data:`RESUMABLE_CHANGES`: a checkpoint only resumes its own run).
 
     ``model.train.holdout_unit`` does not enter when it resolves to ``rows`` for the data source, nor do the
     other training options at the value they had before they existed (a constant learning rate, ...:
@@ -150,7 +151,7 @@ def run_config_key(cfg: DictConfig) -> str:
             train.pop("holdout_unit")
     if train:
         c["model"]["train"] = omit_original_values(train)
-    for key in RESUMABLE_CHANGES:
+    for key in ignore:
         *parents, leaf = key.split(".")
         node = c
         for p in parents:

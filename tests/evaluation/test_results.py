@@ -22,49 +22,54 @@ def _fake_run(folder, algo, seed, score, env="hopper", level="medium", metrics=T
 
 def test_table_from_known_runs(tmp_path):
     times = {"data_s": 1.0, "smdp_s": 10.0, "bc_s": 2.0, "es_s": 30.0}
-    _fake_run(tmp_path / "a" / "bies" / "s0", "bies", 0, 50.0, initial_score=20.0, best_score=70.0, times=times)
+    d = {"dataset": "torchrl_bies/hopper/medium-v0"}
+    _fake_run(tmp_path / "a" / "bies" / "s0", "bies", 0, 50.0, initial_score=20.0, best_score=70.0, times=times, **d)
     _fake_run(tmp_path / "a" / "bies" / "s1", "bies", 1, 60.0, initial_score=30.0, best_score=80.0,
-              times={**times, "es_s": 50.0})
-    _fake_run(tmp_path / "b" / "bc" / "s0", "bc", 0, 40.0, metrics=False, initial_score=40.0)  # no iterations: a level
-    _fake_run(tmp_path / "b" / "mopo" / "s0", "mopo", 0, 30.0, level="random")
+              times={**times, "es_s": 50.0}, **d)
+    _fake_run(tmp_path / "b" / "bc" / "s0", "bc", 0, 40.0, metrics=False, initial_score=40.0, **d)  # a level
+    _fake_run(tmp_path / "b" / "mopo" / "s0", "mopo", 0, 30.0, level="random")  # no dataset id recorded
     runs = collect_runs([tmp_path / "a", tmp_path / "b"])
     md, rows = results_table(runs)
-    assert "| dataset | env | bc | bies | mopo |" in md
-    assert "| medium | hopper | 40.0 (1) | 55.0 ± 5.0 (2) | – |" in md
-    assert "| random | hopper | – | – | 30.0 (1) |" in md
-    assert rows[0][:5] == ["dataset", "env", "bc_mean", "bc_std", "bc_n"]
+    assert "| dataset | env | dataset id | bc | bies | mopo |" in md
+    assert "| medium | hopper | torchrl_bies/hopper/medium-v0 | 40.0 (1) | 55.0 ± 5.0 (2) | – |" in md
+    assert "| random | hopper | – | – | – | 30.0 (1) |" in md
+    assert rows[0][:6] == ["dataset", "env", "dataset_id", "bc_mean", "bc_std", "bc_n"]
     assert [r["curve"] for r in runs if r["algo"] == "bc"] == [[(0.0, 40.0)]]
     assert [r["curve"] for r in runs if r["seed"] == 0 and r["algo"] == "bies"] == [[(0.0, 20.0), (1.0, 10.0),
                                                                                      (3.0, 50.0)]]
     details = details_table(runs)
     # start 25 ± 5, final 55 ± 5, best 75 ± 5, no model return / alpha, stages, total 43 and 63 -> 53 ± 10
-    assert ("| medium | hopper | bies | 2 | 25.0 ± 5.0 | 55.0 ± 5.0 | 75.0 ± 5.0 | – | – | 1.0 ± 0.0 | "
-            "10.0 ± 0.0 | 2.0 ± 0.0 | 40.0 ± 10.0 | 53.0 ± 10.0 |") in details
-    assert details.index("| medium | hopper | bc |") < details.index("| medium | hopper | bies |")
+    assert ("| medium | hopper | torchrl_bies/hopper/medium-v0 | bies | 2 | 25.0 ± 5.0 | 55.0 ± 5.0 | 75.0 ± 5.0 | "
+            "– | – | 1.0 ± 0.0 | 10.0 ± 0.0 | 2.0 ± 0.0 | 40.0 ± 10.0 | 53.0 ± 10.0 |") in details
+    assert details.index("| medium | hopper | torchrl_bies/hopper/medium-v0 | bc |") < details.index(
+        "| medium | hopper | torchrl_bies/hopper/medium-v0 | bies |")
     preamble = tmp_path / "pre.md"
     preamble.write_text("# Results\n\n    python examples/bies.py env=hopper data=medium\n")
-    out = tmp_path / "out" / "results"
+    out = tmp_path / "out" / "results"  # a folder
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path / "a"),
                            str(tmp_path / "b"), "--out", str(out), "--preamble", str(preamble), "--paper-tables"],
                           capture_output=True, text=True, timeout=300,
                           env={**os.environ, "MPLBACKEND": "Agg"})
     assert proc.returncode == 0, proc.stderr
-    text = (out.parent / "results.md").read_text()
-    assert text.startswith("# Results") and "| medium | hopper | bies | 2 |" in text
+    assert (out / "results.csv").is_file() and not out.with_suffix(".md").exists()  # inside the folder
+    text = (out / "results.md").read_text()
+    assert text.startswith("# Results") and "| medium | hopper | torchrl_bies/hopper/medium-v0 | bies | 2 |" in text
     assert "![hopper-medium](results_curves/hopper-medium.png)" in text
     diagnostics = text[text.index("### Diagnostics per task"):]  # gains 30, 30; drops 20, 20; no α, cos or model
     assert "| hopper-medium | bies | 2 | 55.0 | +30.0 | 20.0 [20.0, 20.0] | – | – | – | – | – |" in diagnostics
     assert "### Ablation" not in text  # no es_wp_sgd runs: no section
     assert "every method under the name its runs were made with.\n" in text  # no alias runs: no alias sentence
     _fake_run(tmp_path / "b" / "alias" / "s2", "bies_ars_alive_sgd", 2, 65.0)  # the default's config, α-study name
+    out = tmp_path / "docs" / "table.md"  # a Markdown file: the others beside it
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path / "a"),
                            str(tmp_path / "b"), "--out", str(out)], capture_output=True, text=True, timeout=300,
                           env={**os.environ, "MPLBACKEND": "Agg"})
     assert proc.returncode == 0, proc.stderr
     assert ("its runs under the name of the same configuration, `bies_ars_alive_sgd`, are in their own column, "
-            "and the paper's tables below count both as `bies`.") in (out.parent / "results.md").read_text()
-    assert (out.parent / "results.csv").is_file()
-    assert (out.parent / "results_curves" / "hopper-medium.png").read_bytes()[:4] == b"\x89PNG"
+            "and the paper's tables below count both as `bies`.") in out.read_text()
+    assert "![hopper-medium](table_curves/hopper-medium.png)" in out.read_text()
+    assert (out.parent / "table.csv").is_file()
+    assert (out.parent / "table_curves" / "hopper-medium.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_the_optimiser_ablation_has_its_own_table_verdicts_and_diagnostics(tmp_path):
@@ -83,14 +88,14 @@ def test_the_optimiser_ablation_has_its_own_table_verdicts_and_diagnostics(tmp_p
                            "--paper-tables", "--smdp-reports", str(smdp)], capture_output=True, text=True,
                           timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})
     assert proc.returncode == 0, proc.stderr
-    smdps = (out.parent / "results.md").read_text().split("### The S-MDPs behind the tables")[1]
+    smdps = (out / "results.md").read_text().split("### The S-MDPs behind the tables")[1]
     for args in (["--smdp-reports", str(smdp)], ["--paper-tables", "--smdp-reports", str(tmp_path / "nowhere")]):
         bad = subprocess.run([sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path / "bies"), "--out",
                               str(tmp_path / "bad" / "results"), *args], capture_output=True, text=True, timeout=300)
         assert bad.returncode != 0 and ("add --paper-tables" in bad.stderr or "no such S-MDP" in bad.stderr)
         assert not (tmp_path / "bad").exists()  # refused before any table or plot was written
     assert "| hopper-medium | 1 | – | – | 40 | max_epochs | 100 | 1 | 0.200 | – | 3: bies, es_wp, + 1 other |" in smdps
-    ablation = (out.parent / "results.md").read_text().split("### Ablation: ES w/p with the default's optimiser")[1]
+    ablation = (out / "results.md").read_text().split("### Ablation: ES w/p with the default's optimiser")[1]
     assert "| hopper-medium | – | – | 85.0 ± 5.0 (2) | 96.0 ± 1.0 (2) | 61.0 ± 1.0 (2) |" in ablation
     # 85 ± 5 against 61 ± 1: ahead by more than the larger std, on the one task of the protocol's 5 with runs
     assert "| BiES ≫ ES w/p with the default's optimiser (hopper and walker2d) | 1 | 0 | 0 | 0 | 4 | – |" in ablation
@@ -98,6 +103,65 @@ def test_the_optimiser_ablation_has_its_own_table_verdicts_and_diagnostics(tmp_p
     assert "| hopper-medium | es_wp_sgd | 2 | 61.0 | +21.0 | 0.0 [0.0, 0.0] | – | – | 0.250 | – | – |" in ablation
     assert "| hopper-random | – | – | – (0) | – (0) | – (0) |" in ablation  # the protocol's five tasks, no more
     assert "walker2d-mixed" not in ablation
+
+
+def _hydra_run(folder, overrides, score, seed=0, dataset="torchrl_bies/hopper/medium-v0"):
+    """A run folder as examples/bies.py leaves it: the composed config in .hydra/, its summary and metrics."""
+    from omegaconf import OmegaConf
+
+    from torchrl_bies.config import experiment_config
+
+    cfg = experiment_config("hopper", "medium", seed, overrides)
+    _fake_run(folder, cfg.algo.name, cfg.seed, score, dataset=dataset)
+    (folder / ".hydra").mkdir()
+    OmegaConf.save(cfg, folder / ".hydra" / "config.yaml")
+    return cfg
+
+
+def test_runs_group_by_dataset_and_config_and_a_copied_run_counts_once(tmp_path):
+    """A quick preset, a model=tiny run and the full runs of one task × method are separate groups; a copied run
+    folder is one run; the paper's tables refuse the mix in one line."""
+    import shutil
+
+    full = _hydra_run(tmp_path / "outputs" / "hopper-medium" / "bies" / "seed0", [], 90.0)
+    _hydra_run(tmp_path / "outputs" / "hopper-medium" / "bies" / "seed1", ["device=cuda", "progress=false"], 80.0,
+               seed=1)
+    quick = _hydra_run(tmp_path / "outputs" / "hopper-medium" / "bies" / "seed0-quick", ["+experiment=quick"], 10.0,
+                       dataset="torchrl_bies/hopper/medium-n20000-v0")
+    tiny = _hydra_run(tmp_path / "outputs" / "hopper-medium" / "bies" / "seed0-tiny", ["model=tiny"], 20.0)
+    shutil.copytree(tmp_path / "outputs" / "hopper-medium" / "bies" / "seed0", tmp_path / "multirun" / "bies" / "0")
+    with pytest.warns(UserWarning, match="duplicate run .*seed 0.*keeping .*outputs/hopper-medium/bies/seed0, "
+                                         "dropping .*multirun/bies/0"):
+        runs = collect_runs([tmp_path / "outputs", tmp_path / "multirun"])
+    assert len(runs) == 4
+    md, _ = results_table(runs)
+    from torchrl_bies.evaluation.results import group_config_key
+
+    k_full, k_quick, k_tiny = (group_config_key(c)[:8] for c in (full, quick, tiny))
+    columns = sorted([f"bies@{k_full}", f"bies@{k_quick}", f"bies@{k_tiny}"])
+    assert len(set(columns)) == 3
+    assert md.splitlines()[0] == "| dataset | env | dataset id | " + " | ".join(columns) + " |"
+    cells = {f"bies@{k_full}": "85.0 ± 5.0 (2)", f"bies@{k_quick}": "–", f"bies@{k_tiny}": "20.0 (1)"}
+    assert md.splitlines()[-1] == ("| medium | hopper | torchrl_bies/hopper/medium-v0 | "
+                                   + " | ".join(cells[c] for c in columns) + " |")
+    cells = {f"bies@{k_full}": "–", f"bies@{k_quick}": "10.0 (1)", f"bies@{k_tiny}": "–"}
+    assert md.splitlines()[-2] == ("| medium | hopper | torchrl_bies/hopper/medium-n20000-v0 | "
+                                   + " | ".join(cells[c] for c in columns) + " |")
+    # the command line: the same table, the warning on stderr, and the paper's tables refused in one line
+    script = [sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path / "outputs"),
+              str(tmp_path / "multirun")]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.run([*script, "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=300,
+                          env=env)
+    assert proc.returncode == 0, proc.stderr
+    text = (tmp_path / "out" / "results.md").read_text()
+    assert "duplicate run" in proc.stderr and "85.0 ± 5.0 (2)" in text and "has a column per configuration" in text
+    assert "4 runs ->" in proc.stdout
+    bad = subprocess.run([*script, "--out", str(tmp_path / "bad"), "--paper-tables"], capture_output=True, text=True,
+                         timeout=300, env=env)
+    assert bad.returncode != 0 and not (tmp_path / "bad").exists()
+    assert bad.stderr.strip().splitlines()[-1].startswith("error: the paper's tables take one dataset and "
+                                                          "configuration per task and method, and hopper-medium bies: ")
 
 
 def test_refuses_directory_without_runs(tmp_path):
@@ -253,8 +317,8 @@ def test_one_seed_cells_show_no_spread():
     row = paper_table(runs, [("hopper", "medium-replay")], ["bc", "bies", "es_wp"]).splitlines()[-1]
     assert row.endswith("| 8.3 ± 1.0 (2) | 36.3 (1) | – (0) |"), row
     md, csv_rows = results_table(runs)
-    assert md.splitlines()[-1] == "| medium-replay | hopper | 8.3 ± 1.0 (2) | 36.3 (1) |"
-    assert csv_rows[-1] == ["medium-replay", "hopper", "8.300", "1.000", "2", "36.300", "0.000", "1"]
+    assert md.splitlines()[-1] == "| medium-replay | hopper | – | 8.3 ± 1.0 (2) | 36.3 (1) |"
+    assert csv_rows[-1] == ["medium-replay", "hopper", "", "8.300", "1.000", "2", "36.300", "0.000", "1"]
 
 
 def test_the_paper_numbers_need_their_columns_and_a_source_and_show_next_to_ours(tmp_path):

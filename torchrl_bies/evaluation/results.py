@@ -3,9 +3,13 @@
 A run is a folder with ``summary.json`` (``env``, ``level``, ``algo``, ``seed``,
 ``final_score``) and ``metrics.csv`` (``eval_score`` per iteration or epoch),
 as written by ``examples/bies.py`` and ``examples/mopo.py``. Rows are
-dataset × environment, columns methods, cells mean ± std over seeds of the
-final (last-iteration) policy's normalised score. The paper's own tables and claims are
-:mod:`torchrl_bies.evaluation.paper`, the facts behind them :mod:`torchrl_bies.evaluation.diagnosis`.
+dataset × environment × dataset id, columns methods, cells mean ± std over seeds of the
+final (last-iteration) policy's normalised score. The seeds of a cell are the runs of one group
+(:func:`run_group`: the same dataset id and configuration, :func:`group_config_key`); a method run under
+several configurations gets a column per configuration (:func:`method_labels`), and a second run of one
+group and seed (a copied run folder) is dropped with a warning, never counted twice. The paper's own
+tables and claims are :mod:`torchrl_bies.evaluation.paper`, the facts behind them
+:mod:`torchrl_bies.evaluation.diagnosis`.
 
 Example:
     >>> runs = collect_runs(["multirun/2026-12-12_10-00-00"])  # doctest: +SKIP
@@ -16,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections import defaultdict
 from pathlib import Path
 
@@ -23,7 +28,8 @@ from torchrl_bies.checkpoint import atomic_copy
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR",
-           "archive_run", "ARCHIVED_FILES", "mean_std", "seeds_cell", "WITHOUT_ALPHA", "without_alpha"]
+           "archive_run", "ARCHIVED_FILES", "mean_std", "seeds_cell", "WITHOUT_ALPHA", "without_alpha",
+           "GROUP_IGNORED", "group_config_key", "run_group", "method_labels", "mixed_groups"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -33,9 +39,101 @@ METHOD_ORDER = ["bc", "bies", "bies_paper", "es_wp", "es_wp_sgd", "bies_no_bc", 
                 "bies_l2_alive", "como_cma_es", "mopo", "mbpo"]
 
 
+#: config entries a run's group ignores (dotted keys): its seed (what a group's runs differ by), its task
+#: (``env``, ``data.level``: the table's row, beside the dataset id) and the entries that change no result
+GROUP_IGNORED = ("seed", "env", "data.level", "progress", "resume", "device", "logger", "threads", "model.cache")
+
+
+def group_config_key(cfg) -> str:
+    """The configuration a run's seed is one of: :func:`~torchrl_bies.builders.run_config_key` of ``cfg``
+    without :data:`GROUP_IGNORED`, so the seeds of a method share it, on every task, and a quick preset or
+    ``model=tiny`` does not.
+
+    >>> from omegaconf import OmegaConf
+    >>> cfg = OmegaConf.create({"seed": 0, "env": {"name": "hopper"}, "data": {"level": "medium"},
+    ...                         "model": {"ensemble": {"hidden": [200, 200]}}, "device": "cpu"})
+    >>> other_seed_task = OmegaConf.merge(cfg, {"seed": 1, "env": {"name": "walker2d"}, "device": "cuda"})
+    >>> tiny = OmegaConf.merge(cfg, {"model": {"ensemble": {"hidden": [64, 64]}}})
+    >>> group_config_key(cfg) == group_config_key(other_seed_task) != group_config_key(tiny)
+    True
+    """
+    from torchrl_bies.builders import run_config_key
+
+    return run_config_key(cfg, ignore=GROUP_IGNORED)
+
+
+def _run_config_key(run_dir: Path) -> str | None:
+    """:func:`group_config_key` of the run's ``.hydra/config.yaml``; ``None`` without one (an archived run)."""
+    path = run_dir / ".hydra" / "config.yaml"
+    if not path.is_file():
+        return None
+    from omegaconf import OmegaConf
+
+    try:
+        return group_config_key(OmegaConf.load(path))
+    except Exception as err:  # noqa: BLE001 - a damaged YAML file: say which
+        raise ValueError(f"unreadable run config {path}: {err}") from err
+
+
+def run_group(run: dict) -> tuple:
+    """``(level, env, dataset id, algo, config key)``: the runs of one group differ by their seed only
+    (``None`` where the run does not record its dataset id or config).
+
+    >>> run_group({"env": "hopper", "level": "medium", "algo": "bies", "dataset": "d/hopper/medium-v0"})
+    ('medium', 'hopper', 'd/hopper/medium-v0', 'bies', None)
+    """
+    return run["level"], run["env"], run.get("dataset"), run["algo"], run.get("config_key")
+
+
+def _dataset(run: dict) -> str:
+    return run.get("dataset") or "–"
+
+
+def _config_tag(key: str | None) -> str:
+    """A config key as labels show it: its first 8 characters, ``unrecorded`` for a run without a config."""
+    return key[:8] if key else "unrecorded"
+
+
+def method_labels(runs: list[dict]) -> dict[tuple, str]:
+    """``{(algo, config key): label}``: the method's name, and where the runs of a method have more than one
+    configuration, ``@`` and the first 8 characters of each one's config key (``@unrecorded``: runs without
+    ``.hydra/config.yaml``, as archived), so no two configurations share a column.
+
+    >>> method_labels([{"algo": "bies", "config_key": "a1b2c3d4e5f6a7b8"}, {"algo": "bies"}, {"algo": "bc"}])
+    {('bies', None): 'bies@unrecorded', ('bies', 'a1b2c3d4e5f6a7b8'): 'bies@a1b2c3d4', ('bc', None): 'bc'}
+    """
+    keys = defaultdict(set)
+    for r in runs:
+        keys[r["algo"]].add(r.get("config_key"))
+    return {(algo, k): algo if len(ks) == 1 else f"{algo}@{_config_tag(k)}"
+            for algo, ks in keys.items() for k in sorted(ks, key=str)}
+
+
+def mixed_groups(runs: list[dict]) -> list[str]:
+    """Per task × method whose runs belong to more than one group (dataset id or configuration), a
+    description of its groups; empty when every task × method has one (what the paper's tables need).
+
+    >>> runs = [{"env": "hopper", "level": "medium", "algo": "bies", "dataset": d, "config_key": "a1b2c3d4e5"}
+    ...         for d in ("d/medium-v0", "d/medium-n20000-v0")]
+    >>> mixed_groups(runs)
+    ['hopper-medium bies: d/medium-n20000-v0 @a1b2c3d4, d/medium-v0 @a1b2c3d4']
+    """
+    groups = defaultdict(set)
+    for r in runs:
+        groups[(r["env"], r["level"], r["algo"])].add((_dataset(r), _config_tag(r.get("config_key"))))
+    return [f"{env}-{level} {algo}: " + ", ".join(f"{d} @{k}" for d, k in sorted(gs))
+            for (env, level, algo), gs in sorted(groups.items()) if len(gs) > 1]
+
+
 def collect_runs(dirs) -> list[dict]:
-    """Every run (``summary.json``) under the given folders, with its metrics rows attached."""
-    runs = []
+    """Every run (``summary.json``) under the given folders, with its metrics rows and its config key
+    (``config_key``, :func:`group_config_key` of its ``.hydra/config.yaml``; ``None`` without one) attached.
+
+    A second run of the same group (:func:`run_group`) and seed, e.g. a copy of a run folder, is dropped with
+    a warning naming both: the first found is kept (the folders in the order given, each searched in path
+    order), so no seed counts twice.
+    """
+    runs, seen = [], {}
     for d in dirs:
         d = Path(d)
         if not d.exists():
@@ -51,6 +149,13 @@ def collect_runs(dirs) -> list[dict]:
             if summary.get("initial_score") is not None:  # θ₀'s evaluation (BC) starts the curve
                 summary["curve"].insert(0, (0.0, float(summary["initial_score"])))
             summary["path"] = str(path.parent)
+            summary["config_key"] = _run_config_key(path.parent)
+            key = (*run_group(summary), summary.get("seed"))
+            if key in seen:
+                warnings.warn(f"duplicate run (same dataset, config and seed {summary.get('seed')}): keeping "
+                              f"{seen[key]}, dropping {path.parent}", stacklevel=2)
+                continue
+            seen[key] = summary["path"]
             runs.append(summary)
     if not runs:
         raise ValueError(f"no runs found under {', '.join(map(str, dirs))} (looked for */summary.json)")
@@ -108,23 +213,33 @@ def mean_std(values: list[float]) -> tuple[float, float]:
 
 
 def _methods(runs) -> list[str]:
-    present = {r["algo"] for r in runs}
-    return [m for m in METHOD_ORDER if m in present] + sorted(present - set(METHOD_ORDER))
+    """The method labels (:func:`method_labels`) in :data:`METHOD_ORDER`, the others after, alphabetically."""
+    rank = {m: i for i, m in enumerate(METHOD_ORDER)}
+    return sorted(set(method_labels(runs).values()),
+                  key=lambda label: (rank.get(label.split("@")[0], len(rank)), label))
+
+
+def _labeller(runs):
+    """``run -> its method label`` (:func:`method_labels` of ``runs``)."""
+    labels = method_labels(runs)
+    return lambda r: labels[(r["algo"], r.get("config_key"))]
 
 
 def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
-    """``(markdown, csv_rows)``: dataset × env rows, method columns, final score mean ± std (n seeds)."""
+    """``(markdown, csv_rows)``: dataset × env × dataset id rows, method columns (one per configuration,
+    :func:`method_labels`), final score mean ± std (n seeds)."""
+    label = _labeller(runs)
     cells = defaultdict(list)
     for r in runs:
-        cells[(r["level"], r["env"], r["algo"])].append(float(r["final_score"]))
+        cells[(r["level"], r["env"], _dataset(r), label(r))].append(float(r["final_score"]))
     methods = _methods(runs)
-    tasks = sorted({(r["level"], r["env"]) for r in runs})
-    md = ["| dataset | env | " + " | ".join(methods) + " |", "|---|---|" + "---:|" * len(methods)]
-    rows = [["dataset", "env"] + [f"{m}_{s}" for m in methods for s in ("mean", "std", "n")]]
-    for level, env in tasks:
-        line, row = [], [level, env]
+    tasks = sorted({(r["level"], r["env"], _dataset(r)) for r in runs})
+    md = ["| dataset | env | dataset id | " + " | ".join(methods) + " |", "|---|---|---|" + "---:|" * len(methods)]
+    rows = [["dataset", "env", "dataset_id"] + [f"{m}_{s}" for m in methods for s in ("mean", "std", "n")]]
+    for level, env, dataset in tasks:
+        line, row = [], [level, env, "" if dataset == "–" else dataset]
         for m in methods:
-            vals = cells.get((level, env, m))
+            vals = cells.get((level, env, dataset, m))
             if vals:
                 mean, std = mean_std(vals)
                 line.append(seeds_cell(vals))
@@ -132,7 +247,7 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
             else:
                 line.append("–")
                 row += ["", "", "0"]
-        md.append(f"| {level} | {env} | " + " | ".join(line) + " |")
+        md.append(f"| {level} | {env} | {dataset} | " + " | ".join(line) + " |")
         rows.append(row)
     return "\n".join(md), rows
 
@@ -179,20 +294,21 @@ def details_table(runs: list[dict]) -> str:
     """Markdown: one row per task × method, mean ± std over seeds of the starting score (BC for the
     BC-initialised methods), final and best scores, model return of the final θ, the MGDA weight α and
     the wall time of each stage (``data``, ``smdp``, ``bc``, ``es``; a MOPO run reports its total)."""
+    label = _labeller(runs)
     groups = defaultdict(list)
     for r in runs:
-        groups[(r["level"], r["env"], r["algo"])].append(r)
+        groups[(r["level"], r["env"], _dataset(r), label(r))].append(r)
     order = {m: i for i, m in enumerate(_methods(runs))}
-    md = ["| dataset | env | method | seeds | start score | final score | best score | model return | α mean | "
-          + " | ".join(f"{st[:-2]} [s]" for st in STAGES) + " | total [s] |",
-          "|---|---|---|---:|" + "---:|" * (6 + len(STAGES))]
-    for (level, env, algo), rs in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], order[kv[0][2]])):
+    md = ["| dataset | env | dataset id | method | seeds | start score | final score | best score | model return | "
+          "α mean | " + " | ".join(f"{st[:-2]} [s]" for st in STAGES) + " | total [s] |",
+          "|---|---|---|---|---:|" + "---:|" * (6 + len(STAGES))]
+    for (level, env, dataset, method), rs in sorted(groups.items(), key=lambda kv: (*kv[0][:3], order[kv[0][3]])):
         times = [r.get("times") or {} for r in rs]
         totals = [sum(t.values()) if t else r.get("wall_time_s") for t, r in zip(times, rs)]
-        line = [level, env, algo, str(len(rs)), _cell([r.get("initial_score") for r in rs]),
+        line = [level, env, dataset, method, str(len(rs)), _cell([r.get("initial_score") for r in rs]),
                 _cell([r["final_score"] for r in rs]), _cell([r.get("best_score") for r in rs]),
                 _cell([r.get("model_return") for r in rs]),
-                _cell([r.get("alpha_mean") for r in rs]) if not without_alpha(algo) else "–",
+                _cell([r.get("alpha_mean") for r in rs]) if not without_alpha(rs[0]["algo"]) else "–",
                 *(_cell([t.get(st) for t in times]) for st in STAGES), _cell(totals)]
         md.append("| " + " | ".join(line) + " |")
     return "\n".join(md)
@@ -204,21 +320,23 @@ def safeguard_table(runs: list[dict]) -> str:
     disagreement crossed the threshold); then the mean of both per task × method."""
     from torchrl_bies.deploy import SAFEGUARD_FACTOR, uncertainty_stop
 
+    label = _labeller(runs)
     order = {m: i for i, m in enumerate(_methods(runs))}
     md = [f"| dataset | env | method | seed | start score | final score | deployed score | deployed θ of iteration | "
           f"disagreement × {SAFEGUARD_FACTOR:g} at |", "|---|---|---|---:|---:|---:|---:|---:|---:|"]
     groups = defaultdict(list)
-    for r in sorted(runs, key=lambda r: (r["level"], r["env"], order[r["algo"]], r["seed"])):
+    for r in sorted(runs, key=lambda r: (r["level"], r["env"], _dataset(r), order[label(r)], r["seed"])):
         dep = uncertainty_stop(r.get("metrics") or [], r.get("initial_score"))
         if dep is None or dep["score"] is None:
             continue
-        groups[(r["level"], r["env"], r["algo"])].append((float(r["final_score"]), float(dep["score"])))
-        md.append(f"| {r['level']} | {r['env']} | {r['algo']} | {r['seed']} | {float(r['initial_score']):.1f} | "
+        groups[(r["level"], r["env"], _dataset(r), label(r))].append((float(r["final_score"]), float(dep["score"])))
+        md.append(f"| {r['level']} | {r['env']} | {label(r)} | {r['seed']} | {float(r['initial_score']):.1f} | "
                   f"{float(r['final_score']):.1f} | {float(dep['score']):.1f} | {dep['iteration']} | "
                   f"{'–' if dep['crossed_at'] is None else dep['crossed_at']} |")
-    md += ["", "| dataset | env | method | seeds | final score | deployed score |", "|---|---|---|---:|---:|---:|"]
-    for (level, env, algo), pairs in groups.items():
-        md.append(f"| {level} | {env} | {algo} | {len(pairs)} | {_cell([a for a, _ in pairs])} | "
+    md += ["", "| dataset | env | dataset id | method | seeds | final score | deployed score |",
+           "|---|---|---|---|---:|---:|---:|"]
+    for (level, env, dataset, method), pairs in groups.items():
+        md.append(f"| {level} | {env} | {dataset} | {method} | {len(pairs)} | {_cell([a for a, _ in pairs])} | "
                   f"{_cell([b for _, b in pairs])} |")
     return "\n".join(md)
 
@@ -265,7 +383,8 @@ def method_style(i: int) -> dict:
 
 def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
     """One PNG per task: evaluation score against training progress (0–1), one line per method
-    (mean over seeds, shaded ± std)."""
+    (:func:`method_labels`; and per dataset id, named after it, where the task's runs used several), mean over
+    seeds, shaded ± std."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -274,13 +393,18 @@ def plot_task_curves(runs: list[dict], out_dir: str | Path) -> list[Path]:
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    label, methods = _labeller(runs), _methods(runs)
     paths = []
     for level, env in sorted({(r["level"], r["env"]) for r in runs}):
         fig, ax = plt.subplots(figsize=(9, 4.5))
-        for i, m in enumerate(_methods(runs)):
-            curves = [r["curve"] for r in runs if (r["level"], r["env"], r["algo"]) == (level, env, m) and r["curve"]]
+        datasets = sorted({_dataset(r) for r in runs if (r["level"], r["env"]) == (level, env)})
+        # a method's style is the same on every task; a task's second dataset draws its lines in other styles
+        for i, (d, method) in enumerate((d, method) for d in datasets for method in methods):
+            curves = [r["curve"] for r in runs if r["curve"]
+                      and (r["level"], r["env"], _dataset(r), label(r)) == (level, env, d, method)]
             if not curves:
                 continue
+            m = method if len(datasets) == 1 else f"{method} {d}"
             grid = np.linspace(0, 1, 50)
             if all(max(c[0] for c in cv) == 0 for cv in curves):  # no iterations (bc): a reference level
                 level_ = np.array([cv[-1][1] for cv in curves])
@@ -328,14 +452,15 @@ def alpha_table(runs: list[dict]) -> str:
     whether it is adaptive (IQR ≥ :data:`ADAPTIVE_IQR`), next to the start and final scores."""
     md = ["| dataset | env | method | seed | α min | α max | α IQR | adaptive | start score | final score |",
           "|---|---|---|---:|---:|---:|---:|:---:|---:|---:|"]
+    label = _labeller(runs)
     order = {m: i for i, m in enumerate(_methods(runs))}
-    for r in sorted(runs, key=lambda r: (r["level"], r["env"], order[r["algo"]], r["seed"])):
+    for r in sorted(runs, key=lambda r: (r["level"], r["env"], _dataset(r), order[label(r)], r["seed"])):
         if without_alpha(r["algo"]):
             continue
         st = alpha_statistics(r.get("metrics", []))
         if st is None:
             continue
-        md.append(f"| {r['level']} | {r['env']} | {r['algo']} | {r['seed']} | {st['min']:.3g} | {st['max']:.3g} | "
+        md.append(f"| {r['level']} | {r['env']} | {label(r)} | {r['seed']} | {st['min']:.3g} | {st['max']:.3g} | "
                   f"{st['iqr']:.3g} | {'yes' if st['iqr'] >= ADAPTIVE_IQR else 'no'} | "
                   f"{float(r['initial_score']):.1f} | {float(r['final_score']):.1f} |")
     return "\n".join(md)
@@ -355,15 +480,21 @@ def model_accuracy(model_return: float, real_return: float) -> float:
 def plot_model_accuracy(runs: list[dict], env: str, level: str, methods, path: str | Path) -> Path | None:
     """The paper's Figure 2 for one task: per method (mean ± std over seeds), E (real normalised score),
     M (model return of θ, normalised) and A (:func:`model_accuracy` of the returns) against iterations.
-    Returns ``None`` when no run of ``methods`` has evaluations on the task."""
+    Returns ``None`` when no run of ``methods`` has evaluations on the task. A method run under several
+    configurations or datasets has a line per group (:func:`method_labels`, and the dataset id)."""
     import numpy as np
 
     from torchrl_bies.evaluation.plots import plt, save_figure
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     drawn = False
-    for m in methods:
-        rs = [r for r in runs if (r["env"], r["level"], r["algo"]) == (env, level, m) and r.get("metrics")]
+    label = _labeller(runs)
+    task = [r for r in runs if (r["env"], r["level"]) == (env, level) and r.get("metrics")]
+    several = len({_dataset(r) for r in task}) > 1
+    groups = [group for m in methods for group in sorted({(label(r), _dataset(r)) for r in task if r["algo"] == m})]
+    for method, d in groups:
+        rs = [r for r in task if (label(r), _dataset(r)) == (method, d)]
+        m = f"{method} {d}" if several else method
         series = []
         for r in rs:
             ev = [row for row in r["metrics"] if row.get("eval_return") not in (None, "")]
