@@ -24,9 +24,9 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchrl_bies.builders import (logger_callback, make_evaluator, make_initial_policy, make_logger,
-                                   make_offline_data, make_problem, make_searcher, make_smdp_model, method_name,
-                                   replay_history, restart_logger_files, run_config_key, run_hparams,
+from torchrl_bies.builders import (log_config, log_summary, logger_callback, make_evaluator, make_initial_policy,
+                                   make_logger, make_offline_data, make_problem, make_searcher, make_smdp_model,
+                                   method_name, replay_history, restart_logger_files, run_config_key, run_hparams,
                                    search_iterations, wandb_run_id)
 from torchrl_bies.envs import make_smdp_env
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
@@ -91,7 +91,8 @@ def main(cfg: DictConfig) -> dict:
     restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
     logger = make_logger(cfg.logger, run_dir, exp_name=exp_name,  # resume=false: a new W&B run too
                          run_id=wandb_run_id(run_dir, run_config_key(cfg)) if cfg.resume else None)
-    logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
+    hparams = run_hparams(cfg)
+    log_config(logger, hparams)  # the run's config, in its logger's files (TensorBoard: with the summary, at the end)
     ref = data.stats.ref_scores
 
     evaluate = make_evaluator(cfg.algo.eval, cfg.env.name, seeds.eval, ref, progress=cfg.progress)
@@ -123,6 +124,8 @@ def main(cfg: DictConfig) -> dict:
     if finished:
         summary = json.loads((run_dir / "summary.json").read_text())
         log.info("%s: already finished, its summary kept (%s)", method, run_dir / "summary.json")
+        if log_summary(logger, summary, loop.searcher.iteration, hparams, loop.extra, cfg.logger.backend):
+            loop.save()  # (a logger that had not had it yet: logged once, and recorded)
         print(f"already finished: final score {summary['final_score']:.1f}; {run_dir / 'summary.json'}")
         return summary
 
@@ -161,6 +164,9 @@ def main(cfg: DictConfig) -> dict:
     if not math.isfinite(summary["final_score"]):  # a run that produced garbage must not look like a result
         raise SystemExit(f"error: the final score is not finite ({summary['final_score']}) after "
                          f"{summary['iterations']} iterations; see {run_dir / 'metrics.csv'}")
+    # the summary's scalars at the last iteration's step, once per logger (a rerun adds nothing to a W&B run)
+    if log_summary(logger, summary, loop.searcher.iteration, hparams, loop.extra, cfg.logger.backend):
+        loop.save()
     log.info("%s: final score %.1f ± %.1f from %.1f (%s), best %.1f, model return %.1f, α mean %.2f, IQR %.2f; %s",
              method, summary["final_score"], summary["final_score_std"], summary["initial_score"],
              "BC" if cfg.algo.bc.enabled else "random θ₀", summary["best_score"], summary["model_return"],

@@ -8,8 +8,8 @@
 (branched rollouts), ``PenalizedReward`` gives r̂ − λu, the env's ``max_steps`` cuts
 rollouts at h, a TorchRL ``Collector`` runs the SAC actor in it, and SAC trains
 on a mix of real and model transitions drawn from two replay buffers. Writes
-``metrics.csv`` and ``summary.json`` in the run directory, and logs every epoch to ``logger``
-(csv | wandb | tensorboard, as ``examples/bies.py``).
+``metrics.csv`` and ``summary.json`` in the run directory, and logs every epoch, then the summary's
+scalars, to ``logger`` (csv | wandb | tensorboard, as ``examples/bies.py``).
 
 The loop, its checkpoint and resume are :class:`torchrl_bies.trainers.MOPOTrainer`:
 restarting the same command continues from the last finished epoch
@@ -31,8 +31,9 @@ from torchrl.envs import TransformedEnv
 from torchrl_bies.agents import SACAgent
 from torchrl_bies.policies.actor import ActorSpec
 from torchrl_bies.checkpoint import write_json
-from torchrl_bies.builders import (logger_callback, make_logger, make_offline_data, make_smdp_model, replay_history,
-                                   restart_logger_files, run_config_key, run_hparams, wandb_run_id)
+from torchrl_bies.builders import (log_config, log_summary, logger_callback, make_logger, make_offline_data,
+                                   make_smdp_model, replay_history, restart_logger_files, run_config_key, run_hparams,
+                                   wandb_run_id)
 from torchrl_bies.refusals import guarded_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
@@ -89,7 +90,8 @@ def main(cfg: DictConfig) -> dict:
     restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
     logger = make_logger(cfg.logger, run_dir, exp_name=exp_name,  # resume=false: a new W&B run too
                          run_id=wandb_run_id(run_dir, run_config_key(cfg)) if cfg.resume else None)
-    logger.log_hparams(run_hparams(cfg))  # the run's config, in its logger's files (W&B config, TB hparams)
+    hparams = run_hparams(cfg)
+    log_config(logger, hparams)  # the run's config, in its logger's files (TensorBoard: with the summary, at the end)
     trainer = MOPOTrainer(agent, collector, data.buffer, smdp, loop_cfg, evaluate, run_dir,
                           config_key=run_config_key(cfg), device=cfg.device, progress=cfg.progress,
                           log=logger_callback(logger))
@@ -110,6 +112,9 @@ def main(cfg: DictConfig) -> dict:
                "final_length": evals[-1].get("eval_length"),
                "best_score": max(h["eval_score"] for h in evals), "wall_time_s": history[-1]["wall_time_s"]}
     write_json(summary, run_dir / "summary.json")
+    # its scalars at the last epoch's step, once per logger (a rerun adds nothing to a W&B run)
+    if log_summary(logger, summary, len(history), hparams, trainer.extra, cfg.logger.backend):
+        trainer.save()
     print(json.dumps(summary, indent=1))
     return summary
 

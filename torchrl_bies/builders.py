@@ -21,7 +21,9 @@ from torchrl_bies.models.trainer import omit_original_values
 from torchrl_bies.tasks import COMPOSITE_LEVELS
 
 __all__ = ["make_offline_data", "composite_parts", "make_smdp_model", "ensemble_configs", "make_policy", "make_initial_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
-           "make_logger", "restart_logger_files", "RESTARTED_LOGGERS", "logger_callback", "wandb_run_id", "replay_history", "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
+           "make_logger", "restart_logger_files", "RESTARTED_LOGGERS", "logger_callback", "wandb_run_id",
+           "replay_history", "log_config", "summary_scalars", "SUMMARY_SKIPPED", "write_summary", "log_summary",
+           "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
@@ -362,6 +364,82 @@ def replay_history(history: list[dict], log, step_key: str, extra: dict, backend
             replayed += 1
     extra["logger"] = backend
     return replayed
+
+
+def log_config(logger, hparams: dict) -> None:
+    """The run's config (:func:`run_hparams`) into its ``logger`` as the run starts: W&B's config, the csv
+    logger's ``hparams`` text. TensorBoard's hparams wait for the run's result and are written once with it
+    (:func:`write_summary`), so its HParams tab shows each run's config beside its scores; a TensorBoard run
+    that never finished has none."""
+    from torchrl.record.loggers import TensorboardLogger
+
+    if not isinstance(logger, TensorboardLogger):
+        logger.log_hparams(hparams)
+
+
+#: ``summary.json`` entries that name a run rather than measure it (its config holds them)
+SUMMARY_SKIPPED = ("seed", "threads")
+
+
+def summary_scalars(summary: dict, prefix: str = "summary/") -> dict[str, float]:
+    """The numbers of a run's summary (``summary.json``) that a user charts, named for its logger: ``prefix``
+    and the key, a nested dict's entries as ``key.entry``; finite ints and floats only (no flags, strings,
+    ``None`` or NaN), :data:`SUMMARY_SKIPPED` left out.
+
+    >>> summary_scalars({"seed": 0, "algo": "bies", "final_score": 71.5, "bc_score": None, "smdp_cache_hit": True,
+    ...                  "alpha_mean": float("nan"), "deployed_uncertainty_stop": {"rule": "uncertainty_stop",
+    ...                  "iteration": 10}})
+    {'summary/final_score': 71.5, 'summary/deployed_uncertainty_stop.iteration': 10.0}
+    """
+    import math
+
+    def flat(node, name=""):
+        for k, v in node.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{name}{k}.")
+            elif isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+                yield f"{prefix}{name}{k}", float(v)
+
+    return dict(flat({k: v for k, v in summary.items() if k not in SUMMARY_SKIPPED}))
+
+
+def write_summary(logger, scalars: dict[str, float], step: int, hparams: dict) -> None:
+    """Writes a run's summary ``scalars`` (:func:`summary_scalars`) to its TorchRL ``logger`` at ``step``:
+    TensorBoard's as the metrics of its hparams (``add_hparams(hparams, scalars)`` into the run's own
+    directory, not a timestamped sub-run: the HParams tab shows them beside the config); the others' as one
+    ``log_metrics`` row, W&B's in its run summary too (the runs table's columns)."""
+    from torchrl.record.loggers import TensorboardLogger, WandbLogger
+
+    if isinstance(logger, TensorboardLogger):
+        logger.experiment.add_hparams(hparams, scalars, run_name=".", global_step=step)
+        return
+    logger.log_metrics(scalars, step=step)
+    if isinstance(logger, WandbLogger):
+        logger.experiment.summary.update(scalars)
+
+
+def log_summary(logger, summary: dict, step: int, hparams: dict, extra: dict, backend: str) -> bool:
+    """A finished run's summary into its ``logger`` (:func:`write_summary`) at ``step``, its last iteration or
+    epoch, once: a logger whose files every process restarts (:data:`RESTARTED_LOGGERS`) gets it whenever the
+    run ends, into fresh files; another (W&B, whose run a resume continues) only when ``extra``, kept in the
+    run's checkpoint, does not record it logged there at this step: a rerun of a finished run adds nothing, a
+    run extended with more iterations logs its new result. Returns whether ``extra`` changed (the caller
+    saves its checkpoint).
+
+    >>> logged, extra = [], {}
+    >>> class Logger:
+    ...     def log_metrics(self, metrics, step):
+    ...         logged.append((step, metrics))
+    >>> [log_summary(Logger(), {"final_score": 70.0}, 4, {}, extra, "wandb") for _ in range(2)], logged, extra
+    ([True, False], [(4, {'summary/final_score': 70.0})], {'summary_logged': {'wandb': 4}})
+    """
+    if backend not in RESTARTED_LOGGERS and extra.get("summary_logged", {}).get(backend) == step:
+        return False
+    write_summary(logger, summary_scalars(summary), step, hparams)
+    if backend in RESTARTED_LOGGERS:
+        return False
+    extra.setdefault("summary_logged", {})[backend] = step
+    return True
 
 
 def make_logger(cfg: DictConfig, run_dir, exp_name: str, run_id: str | None = None):

@@ -146,6 +146,8 @@ def test_mopo_script_tiny_and_resumed(root, tmp_path):
     assert "conflicting batch_sizes" not in proc.stderr  # each buffer samples its own share of the batch
     first = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(first) == 2 and (run_dir / "checkpoint.pt").is_file()
+    score = json.loads((run_dir / "summary.json").read_text())["final_score"]  # in the csv logger's files too
+    assert (run_dir / "hopper-random-mopo-s0" / "scalars" / "summary" / "final_score.csv").read_text() == f"1,{score}\n"
     _run([*args, "mopo.epochs=2", "logger=tensorboard"], root, tmp_path)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["algo"] == "mopo" and (summary["horizon"], summary["penalty"]) == (5, 1.0)  # MOPO: hopper-random
@@ -162,6 +164,10 @@ def test_mopo_script_tiny_and_resumed(root, tmp_path):
             steps |= {e.step for e in acc.Scalars("eval_score")}
     assert steps == {1, 2}
     assert list((run_dir / "hopper-random-mopo-s0").rglob("eval_score*"))  # the csv logger's run of epoch 1
+    hparams, scalars = _tensorboard_hparams(run_dir)  # hparams once, with the summary's scores as metrics
+    experiments = [data.experiment for data in hparams if data.HasField("experiment")]
+    assert len(experiments) == 1 and "summary/final_score" in {m.name.tag for m in experiments[0].metric_infos}
+    assert scalars["summary/final_score"] == {2: pytest.approx(summary["final_score"])}
 
 
 def test_bies_script_baselines_como_and_bc(root, tmp_path):
@@ -195,35 +201,97 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
             assert again["score_mean"] == summary["final_score"] and again["iteration"] == 2
 
 
-@pytest.mark.parametrize("logger", ["tensorboard", "wandb"])
-def test_logger_files_carry_the_run_config(root, tmp_path, logger):
-    """A TensorBoard run's hparams and a W&B offline run's config hold the resolved config."""
+def _tensorboard_hparams(run_dir):
+    """The hparams events of a run's TensorBoard files (``HParamsPluginData``), and its scalars
+    ``{tag: {step: value}}``, read with tensorboard's own event loader."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+    from tensorboard.plugins.hparams import plugin_data_pb2
+    from tensorboard.util import tensor_util
+
+    hparams, scalars = [], {}
+    for path in sorted(run_dir.rglob("events.out.tfevents*")):
+        for event in EventFileLoader(str(path)).Load():
+            for value in event.summary.value:
+                if value.metadata.plugin_data.plugin_name == "hparams":
+                    hparams.append(plugin_data_pb2.HParamsPluginData.FromString(value.metadata.plugin_data.content))
+                elif value.HasField("tensor"):
+                    scalars.setdefault(value.tag, {})[event.step] = float(tensor_util.make_ndarray(value.tensor))
+    return hparams, scalars
+
+
+def _wandb_history(run_dir):
+    """The history rows (``{key: value}``) of every W&B offline run file under ``run_dir``, read from the
+    files' record log (a LevelDB-style log of ``wandb_internal_pb2.Record``: 32 KiB blocks, each record
+    in chunks behind a 7-byte header ``crc32, length, type``), in order."""
+    import struct
+
+    from wandb.proto import wandb_internal_pb2
+
+    rows = []
+    for path in sorted(run_dir.rglob("run-*.wandb")):
+        data = path.read_bytes()
+        assert data[:4] == b":W&B", path
+        pos, record = 7, b""  # after the file's header: ":W&B", magic, version
+        while pos + 7 <= len(data):
+            if 32768 - pos % 32768 < 7:  # a block's tail too short for a header: padding
+                pos += 32768 - pos % 32768
+                continue
+            _, length, kind = struct.unpack("<IHB", data[pos:pos + 7])
+            if kind == 0:
+                break
+            record += data[pos + 7:pos + 7 + length]
+            pos += 7 + length
+            if kind in (1, 4):  # full, or the last chunk of one
+                parsed = wandb_internal_pb2.Record.FromString(record)
+                if parsed.WhichOneof("record_type") == "history":
+                    rows.append({i.key or "/".join(i.nested_key): json.loads(i.value_json)
+                                 for i in parsed.history.item})
+                record = b""
+    return rows
+
+
+@pytest.mark.parametrize("logger", ["csv", "tensorboard", "wandb"])
+def test_logger_files_carry_the_run_config_and_its_summary_once(root, tmp_path, logger, monkeypatch):
+    """A TensorBoard run's hparams and a W&B offline run's config hold the resolved config; the numbers of
+    its summary (BC, final and deployed scores, ...) are in its logger's files too, at the last iteration's
+    step, once, even after a rerun of the finished run: TensorBoard's as the metrics of its one hparams
+    event, csv's in its scalar files, W&B's in one history row of its (resumed) run."""
     run_dir = tmp_path / logger
-    env_extra = {"WANDB_MODE": "offline", "WANDB_SILENT": "true"}
-    os.environ.update(env_extra)
-    try:
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    # each process its own W&B service, as from a shell: not this one's (an earlier in-process test's), which
+    # would still hold the first process's run id when the rerun resumes it ("run ID ... is in use")
+    monkeypatch.delenv("WANDB_SERVICE", raising=False)
+    for _ in range(2):  # the run, then a rerun of the finished run (the README's advice after a kill)
         _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=1", f"logger={logger}",
               "algo.sigma=0.0123", f"hydra.run.dir={run_dir}"], root, tmp_path)
-    finally:
-        for k in env_extra:
-            os.environ.pop(k, None)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    deployed = summary["deployed_uncertainty_stop"]
+    expected = {"summary/final_score": summary["final_score"], "summary/bc_score": summary["bc_score"],
+                "summary/deployed_uncertainty_stop.score": deployed["score"],
+                "summary/deployed_uncertainty_stop.iteration": deployed["iteration"]}
+    if logger == "csv":
+        folder = run_dir / "hopper-random-bies-s0"
+        for key, value in expected.items():
+            assert (folder / "scalars" / f"{key}.csv").read_text() == f"1,{float(value)}\n", key
+        assert "algo.sigma: 0.0123" in (folder / "texts" / "hparams0.txt").read_text()
+        return
     if logger == "wandb":
         blobs = [p.read_bytes() for p in run_dir.rglob("run-*.wandb")]
         # keys that are not on the command line (which W&B records too): only the logged config has them
         assert blobs and any(b"algo.num_pairs" in b and b"model.ensemble.num_members" in b for b in blobs)
+        rows = [row for row in _wandb_history(run_dir) if "summary/final_score" in row]
+        assert len(blobs) == 2 and len(rows) == 1, rows  # two processes, one W&B run, the summary logged once
+        assert rows[0]["summary/step"] == 1 and {k: rows[0][k] for k in expected} == pytest.approx(expected)
         return
-    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
-    from tensorboard.plugins.hparams import plugin_data_pb2
-
-    hparams = {}
-    for path in run_dir.rglob("events.out.tfevents*"):
-        for event in EventFileLoader(str(path)).Load():
-            for value in event.summary.value:
-                if value.metadata.plugin_data.plugin_name == "hparams":
-                    data = plugin_data_pb2.HParamsPluginData.FromString(value.metadata.plugin_data.content)
-                    hparams.update({k: v.number_value or v.string_value
-                                    for k, v in data.session_start_info.hparams.items()})
-    assert hparams.get("algo.sigma") == pytest.approx(0.0123) and hparams.get("env.name") == "hopper"
+    hparams, scalars = _tensorboard_hparams(run_dir)
+    experiments = [data.experiment for data in hparams if data.HasField("experiment")]
+    assert len(experiments) == 1  # written once, with its metrics: the HParams tab shows the scores
+    assert set(expected) <= {m.name.tag for m in experiments[0].metric_infos}
+    starts = [data.session_start_info.hparams for data in hparams if data.HasField("session_start_info")]
+    assert len(starts) == 1 and starts[0]["algo.sigma"].number_value == pytest.approx(0.0123)
+    assert starts[0]["env.name"].string_value == "hopper"
+    assert {k: scalars[k] for k in expected} == {k: {1: pytest.approx(v)} for k, v in expected.items()}
 
 
 def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):

@@ -118,6 +118,10 @@ class MOPOTrainer:
         self.history, self._elapsed = state["history"], state["elapsed"]
         self.extra = state.get("extra", {})  # checkpoints from before it have none
 
+    def save(self) -> None:
+        """Writes ``checkpoint.pt`` (atomically): the state after the last finished epoch, and ``extra``."""
+        atomic_save(self.state_dict(), self.checkpoint_path)
+
     def resume(self) -> bool:
         """Loads ``checkpoint.pt`` if the run directory has one; ``True`` if it did."""
         if not self.checkpoint_path.is_file():
@@ -150,7 +154,7 @@ class MOPOTrainer:
         self._elapsed += time.perf_counter() - t0
         row["wall_time_s"] = self._elapsed
         self.history.append(row)
-        atomic_save(self.state_dict(), self.checkpoint_path)
+        self.save()
         if self.log is not None:
             self.log({k: v for k, v in row.items() if v is not None}, epoch)
         return row
