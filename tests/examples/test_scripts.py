@@ -658,3 +658,27 @@ def test_rerunning_a_finished_run_keeps_its_summary_and_times(root, tmp_path):
     proc = _run(args, root, tmp_path)
     assert "already finished" in proc.stdout
     assert json.loads((run_dir / "summary.json").read_text()) == first
+
+
+@pytest.mark.parametrize("agent", ["ppo", "sac"])
+def test_torchrl_agents_train_on_the_one_call_env_with_two_statements_of_glue(agent, root, tmp_path):
+    """PPO and SAC from TorchRL's own pieces run on the S-MDP (a tiny one here, from outside the checkout); the
+    project's part of the script is two statements, its import and the env (MOPO's penalty is an option)."""
+    import ast
+
+    tree = ast.parse((REPO / "examples" / "torchrl_agents.py").read_text())
+    imports = [n for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module.startswith("torchrl_bies")]
+    ours = {alias.asname or alias.name for node in imports for alias in node.names}
+    uses = [n for n in ast.walk(tree) if isinstance(n, (ast.Assign, ast.Expr, ast.Return)) and any(
+        isinstance(m, ast.Name) and m.id in ours for m in ast.walk(n))]
+    assert len(imports) == 1 and [ast.unparse(n).split("(")[0] for n in uses] == [
+        "env = make_smdp_env", "env = TransformedEnv"], [ast.unparse(n)[:80] for n in uses]
+    optional = next(n for n in ast.walk(tree) if isinstance(n, ast.If) and uses[1] in n.body)
+    assert ast.unparse(optional.test) == "args.penalty"  # the penalty's wrapper only when asked for
+    proc = _run([str(REPO / "examples" / "torchrl_agents.py"), agent, "--level", "random", "--frames", "1600",
+                 "--batch", "8", *(["--penalty", "1.0"] if agent == "sac" else []),
+                 "--overrides", "+experiment=quick", "model=tiny", "data.num_steps=2000", "progress=false"],
+                root, tmp_path)
+    batches = re.findall(r"^batch \d+: 800 frames, mean model reward (-?\d+\.\d+), \d+ episodes ended, loss_",
+                         proc.stdout, re.M)
+    assert len(batches) == 2, proc.stdout  # 1600 frames of 8 rollouts: two batches of 800, finite rewards
