@@ -314,3 +314,27 @@ def test_penalized_reward_refuses_a_penalty_that_would_reward_uncertainty():
     ref = base.rollout(2, policy, break_when_any_done=False)
     assert (ref["next", "q"] < 0).all()
     torch.testing.assert_close(td["next", "reward"], ref["next", "reward"] + ref["next", "q"])
+
+
+def _batched_env():
+    """A module-level factory: ``ParallelEnv`` pickles it into its workers."""
+    return _env((3,), max_steps=5)
+
+
+@pytest.mark.parametrize("kind", ["serial", pytest.param("parallel", marks=pytest.mark.slow)])
+def test_serial_and_parallel_envs_over_smdp_env_pass_specs_and_match_the_env_alone(kind):
+    """SerialEnv/ParallelEnv of a batched SMDPEnv: specs check, and each worker's rollout is the env's own
+    (every worker builds the same env, seed 0: the same start states and noise)."""
+    from torchrl.envs import ParallelEnv, SerialEnv
+
+    envs = (SerialEnv if kind == "serial" else ParallelEnv)(2, _batched_env)
+    try:
+        policy = TensorDictModule(lambda obs: torch.tanh(obs[..., :ACT]), in_keys=["observation"], out_keys=["action"])
+        td = envs.rollout(6, policy, break_when_any_done=False)
+        alone = _batched_env().rollout(6, policy, break_when_any_done=False)
+        assert td.shape == (2, 3, 6) and td["next", "truncated"][..., 4, :].all()  # step 5: the time limit
+        for worker in range(2):
+            torch.testing.assert_close(td[worker]["next", "observation"], alone["next", "observation"])
+        check_env_specs(envs)
+    finally:
+        envs.close()
