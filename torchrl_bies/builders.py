@@ -233,7 +233,7 @@ def make_initial_policy(cfg: DictConfig, data: OfflineData, seeds, device: str =
                         fit: bool = True):
     """θ₀ of a run from ``cfg.algo``: the policy of ``cfg.policy``, initialised from ``seeds.policy`` and
     behaviour-cloned (``cfg.bc``, ``seeds.bc``) unless ``cfg.bc.enabled`` is false or ``fit`` is (a resumed
-    run loads its θ). The same seeds give the run's clone, so ``examples/probe_clone.py`` rebuilds it exactly.
+    run loads its θ). The same seeds give the run's clone, so ``scripts/probe_clone.py`` rebuilds it exactly.
 
     Args:
         cfg: the ``algo`` config.

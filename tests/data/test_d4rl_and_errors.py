@@ -143,7 +143,7 @@ def test_minari_source_without_dataset_names_the_id(root, monkeypatch, tmp_path)
 
 
 def test_minari_source_reads_the_projects_local_minari_root_offline(root, monkeypatch):
-    """A Minari dataset under ``<data root>/minari`` (e.g. ``examples/linear_dataset.py``'s) loads without
+    """A Minari dataset under ``<data root>/minari`` (e.g. ``scripts/linear_dataset.py``'s) loads without
     the minari package's own root or network."""
     import minari
 

@@ -190,7 +190,7 @@ def test_bies_script_baselines_como_and_bc(root, tmp_path):
             assert evaluated["iteration"] == 0 and evaluated["score_mean"] == summary["final_score"]
             # the clone probe rebuilds the same clone: its evaluation is the BC run's, score for score
             probe_dir = tmp_path / "probe"
-            _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", "data=random", "data.num_steps=5000",
+            _run([str(REPO / "scripts" / "probe_clone.py"), "env=hopper", "data=random", "data.num_steps=5000",
                   "algo.bc.steps=200", "algo.eval.episodes=2", "probe.k=10", "progress=false",
                   f"hydra.run.dir={probe_dir}"], root, tmp_path)
             probe = json.loads((probe_dir / "clone_probe.json").read_text())
@@ -495,7 +495,7 @@ def test_bc_makes_no_search_iterations_even_under_a_preset(root, tmp_path):
 def test_alpha_study_acceptance_reports_the_default_over_seeds_and_what_is_missing(tmp_path):
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("alpha_study", Path(__file__).parents[2] / "examples" / "alpha_study.py")
+    spec = importlib.util.spec_from_file_location("alpha_study", Path(__file__).parents[2] / "scripts" / "alpha_study.py")
     study = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(study)
 
@@ -612,14 +612,14 @@ def test_probe_clone_labels_a_composite_by_part(root, tmp_path):
     split between the two parts, whose lengths are the parts' own; bad values are refused in one line, a
     config without BC before any work."""
     run_dir = tmp_path / "probe"
-    proc = _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", "data=medium-expert",
+    proc = _run([str(REPO / "scripts" / "probe_clone.py"), "env=hopper", "data=medium-expert",
                  "data.num_steps=1000", "algo.bc.steps=50", "algo.eval.episodes=2", "probe.k=10",
                  "probe.steps=[0,3,5000]", "progress=false", f"hydra.run.dir={run_dir}"], root, tmp_path)
     probe = json.loads((run_dir / "clone_probe.json").read_text())
     parts = {}
     for level in ("medium", "expert"):  # each part alone, as the sweep's generated datasets are
         part_dir = tmp_path / level
-        _run([str(REPO / "examples" / "probe_clone.py"), "env=hopper", f"data={level}", "data.num_steps=1000",
+        _run([str(REPO / "scripts" / "probe_clone.py"), "env=hopper", f"data={level}", "data.num_steps=1000",
               "algo.bc.steps=5", "algo.eval.episodes=1", "probe.k=1", "probe.steps=[0]", "progress=false",
               f"hydra.run.dir={part_dir}"], root, tmp_path)
         parts[level] = json.loads((part_dir / "clone_probe.json").read_text())["rows"]
@@ -635,12 +635,12 @@ def test_probe_clone_labels_a_composite_by_part(root, tmp_path):
     for override, message in [("algo=bies_no_bc", "error: algo.bc.enabled=false (method bies_no_bc): there is no "
                                                    "clone to probe"),
                               ("probe.k=0", "error: probe.k=0: must be a positive integer")]:
-        bad = subprocess.run([sys.executable, str(REPO / "examples" / "probe_clone.py"), override,
+        bad = subprocess.run([sys.executable, str(REPO / "scripts" / "probe_clone.py"), override,
                               f"hydra.run.dir={tmp_path / 'bad'}"], cwd=tmp_path, env=env, capture_output=True,
                              text=True, timeout=120)
         assert bad.returncode != 0 and bad.stderr.strip().splitlines()[-1] == message
     assert not (tmp_path / "fresh").exists() and not (tmp_path / "bad" / "clone_probe.json").exists()
-    far = subprocess.run([sys.executable, str(REPO / "examples" / "probe_clone.py"), "env=hopper",
+    far = subprocess.run([sys.executable, str(REPO / "scripts" / "probe_clone.py"), "env=hopper",
                           "data=medium-expert", "data.num_steps=1000", "algo.bc.steps=5", "algo.eval.episodes=1",
                           "probe.steps=[5000]", "progress=false", f"hydra.run.dir={tmp_path / 'far'}"], cwd=tmp_path,
                          env={**env, "TORCHRL_BIES_DATA": str(root)}, capture_output=True, text=True, timeout=300)

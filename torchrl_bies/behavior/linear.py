@@ -1,6 +1,6 @@
 """Linear behaviour policies ``a = clip(W s + b)``: a least-squares behaviour clone and a small random search.
 
-They give datasets of another kind than the SAC snapshots (``examples/linear_dataset.py``).
+They give datasets of another kind than the SAC snapshots (``scripts/linear_dataset.py``).
 
 Example:
     >>> import torch

@@ -1,5 +1,5 @@
 # Where a run's behaviour clone goes, next to its dataset's actions near the states it visits:
-#   python examples/probe_clone.py env=halfcheetah data=mixed seed=0
+#   python scripts/probe_clone.py env=halfcheetah data=mixed seed=0
 # The clone is the run's θ₀ (the same config and seeds as examples/bies.py's, so the same clone); the probe
 # writes clone_probe.json to its own directory (below; any override that changes the result adds a hash).
 defaults:

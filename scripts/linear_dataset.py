@@ -1,6 +1,6 @@
 """A dataset from a behaviour of another kind than the project's SAC policies: a noisy linear policy.
 
-    python examples/linear_dataset.py --env hopper --noise 0.1 --num-steps 200000
+    python scripts/linear_dataset.py --env hopper --noise 0.1 --num-steps 200000
 
 The linear policy ``a = W s + b`` starts from the ridge least-squares fit of the ``medium``
 dataset's actions (a linear behaviour clone of the SAC snapshot: hopper ≈ 9 normalised) and is

@@ -1,10 +1,10 @@
 """The adaptive-α study of issue #8 (protocol and selection rule: docs/results_preamble.md, "Study: an adaptive α").
 
-    python examples/alpha_study.py --task hopper --seeds 0                      # screening, every variant
-    python examples/alpha_study.py --task walker2d --seeds 1 2 --variants ars_alive_sgd ars_alive_adam
-    python examples/alpha_study.py --select                     # apply the declared selection rule to the archive
-    python examples/alpha_study.py --acceptance                 # the default over seeds 0-2 (issue #8's acceptance)
-    python examples/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \\
+    python scripts/alpha_study.py --task hopper --seeds 0                      # screening, every variant
+    python scripts/alpha_study.py --task walker2d --seeds 1 2 --variants ars_alive_sgd ars_alive_adam
+    python scripts/alpha_study.py --select                     # apply the declared selection rule to the archive
+    python scripts/alpha_study.py --acceptance                 # the default over seeds 0-2 (issue #8's acceptance)
+    python scripts/alpha_study.py --task hopper --label hopper-linear --baselines bc es_wp \\
         --extra data.source=minari data.dataset_id=torchrl_bies/hopper/linear-noise10pct-n200000-v1 \\
         model.train.holdout_unit=rows model.train.max_epochs=40 --archive docs/results_runs_linear
 

@@ -1,7 +1,7 @@
 """Where a run's behaviour clone goes, next to what its dataset does near the states it visits.
 
-    python examples/probe_clone.py env=halfcheetah data=mixed seed=0
-    python examples/probe_clone.py env=halfcheetah data=medium-expert seed=0 probe.k=100
+    python scripts/probe_clone.py env=halfcheetah data=mixed seed=0
+    python scripts/probe_clone.py env=halfcheetah data=medium-expert seed=0 probe.k=100
 
 The clone is rebuilt exactly as ``examples/bies.py`` builds a run's θ₀ (same config, same seeds:
 :func:`~torchrl_bies.builders.make_initial_policy`) and evaluated with the run's evaluation episodes and
