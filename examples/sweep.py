@@ -24,7 +24,7 @@ that they can be committed one by one while the sweep goes on, and a run already
 committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's model-quality
 report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``), and ``--smdp-store DIR`` for the
 S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, and its row in the
-store's index ``DIR/README.md``, :func:`torchrl_bies.models.cache.list_in_store`, which links its report:
+store's index ``DIR/README.md``, :func:`torchrl_bies.evaluation.smdp_store_index.list_in_store`, which links its report:
 the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_report.json``); every job
 searches the store after its cache: commit it, and a fresh machine of the same CPU model and library versions,
 whose regenerated dataset matches bit for bit, loads the S-MDP instead of training it for an hour).
@@ -50,7 +50,8 @@ from torchrl_bies.data.root import data_root  # noqa: E402
 from torchrl_bies.digests import add_to_manifest  # noqa: E402
 from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
 from torchrl_bies.evaluation.results import archive_run  # noqa: E402
-from torchrl_bies.models.cache import list_in_store, listed_in_store, stored_ensemble  # noqa: E402
+from torchrl_bies.evaluation.smdp_store_index import list_in_store, listed_in_store  # noqa: E402
+from torchrl_bies.models.cache import stored_ensemble  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 

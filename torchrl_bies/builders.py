@@ -16,7 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_bies.data import OfflineData, OfflineDataError, load_offline_data
-from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
+from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig, fit_or_load_ensemble
 from torchrl_bies.models.trainer import omit_original_values
 from torchrl_bies.tasks import COMPOSITE_LEVELS
 
@@ -181,7 +181,7 @@ def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str =
     """The S-MDP ensemble of ``data`` from ``cfg`` (a ``model`` config): loaded from the cache or a model store,
     else trained (``train="auto"``, announced by a warning) or refused (``train="never"``)."""
     model_cfg, train_cfg = ensemble_configs(cfg, seed, data.source)
-    return GaussianEnsemble.fit(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache,
+    return fit_or_load_ensemble(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache,
                                 train=train)
 
 

@@ -4,31 +4,32 @@ import torch
 
 import torchrl_bies.models.cache as cache
 from torchrl_bies.data import load_offline_data
-from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig, load_ensemble
+from torchrl_bies.data.root import STORE_ENV_VAR
+from torchrl_bies.models import EnsembleConfig, TrainConfig, fit_or_load_ensemble, load_ensemble
 
 TINY = EnsembleConfig(num_members=3, num_elites=2, hidden=(16,), weight_decay=(0.0, 0.0))
 
 
 def test_cache_hit_skips_training(root, monkeypatch):
     data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
-    model, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=2), TINY, root=root, progress=False)
+    model, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=2), TINY, root=root, progress=False)
     assert not info["cache_hit"] and info["epochs"] == 2
 
     def must_not_train(*args, **kwargs):
         raise AssertionError("trained although a cached model exists")
 
     monkeypatch.setattr(cache, "fit_ensemble", must_not_train)
-    again, info2 = GaussianEnsemble.fit(data, TrainConfig(max_epochs=2), TINY, root=root, progress=False)
+    again, info2 = fit_or_load_ensemble(data, TrainConfig(max_epochs=2), TINY, root=root, progress=False)
     assert info2["cache_hit"] and info2["path"] == info["path"]
     for (k, v), (k2, v2) in zip(model.state_dict().items(), again.state_dict().items()):
         assert k == k2 and torch.equal(v, v2)
     with pytest.raises(AssertionError, match="trained although"):  # another seed is another model
-        GaussianEnsemble.fit(data, TrainConfig(max_epochs=2, seed=1), TINY, root=root, progress=False)
+        fit_or_load_ensemble(data, TrainConfig(max_epochs=2, seed=1), TINY, root=root, progress=False)
 
 
 def test_saved_file_is_weights_only_and_corrupt_is_reported(root, tmp_path):
     data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
-    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
+    _, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
     blob = torch.load(info["path"], weights_only=True)
     assert {"state_dict", "config", "info", "obs_dim", "act_dim"} <= set(blob)
     model, meta = load_ensemble(info["path"])
@@ -50,7 +51,7 @@ def test_gradient_step_budget_becomes_whole_epochs_and_a_loose_cap_keeps_the_cac
     tight = cache.ensemble_cache_path(data, TINY, TrainConfig(max_epochs=40, max_gradient_steps=3 * batches), root)
     same_as_tight = cache.ensemble_cache_path(data, TINY, TrainConfig(max_epochs=3), root)
     assert plain == loose and tight == same_as_tight and tight != plain
-    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=40, max_gradient_steps=3 * batches - 1), TINY,
+    _, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=40, max_gradient_steps=3 * batches - 1), TINY,
                                    root=root, progress=False)
     assert info["epochs"] == 2 and info["stopped_by"] == "max_epochs"
 
@@ -75,12 +76,12 @@ def test_a_model_store_serves_a_trained_ensemble_without_training(root, tmp_path
     from pathlib import Path
 
     data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
-    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
+    _, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
     cached = Path(info["path"])
     store = tmp_path / "store"
     shutil.copytree(cached.parent, store / cached.parent.name)
     shutil.rmtree(cached.parent)
-    monkeypatch.setenv(cache.STORE_ENV_VAR, f"{tmp_path / 'missing'}:{store}")
+    monkeypatch.setenv(STORE_ENV_VAR, f"{tmp_path / 'missing'}:{store}")
     monkeypatch.setattr(cache, "fit_ensemble", lambda *a, **k: pytest.fail("trained although the store has it"))
-    _, again = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
+    _, again = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
     assert again["cache_hit"] and again["path"].startswith(str(store))

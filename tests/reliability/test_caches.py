@@ -11,7 +11,7 @@ from torchrl_bies.checkpoint import file_lock, remove_stale_temporaries
 def test_two_processes_needing_the_same_smdp_train_it_once(root, monkeypatch):
     import torchrl_bies.models.cache as cache
     from torchrl_bies.data import load_offline_data
-    from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
+    from torchrl_bies.models import EnsembleConfig, TrainConfig, fit_or_load_ensemble
 
     data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
     tiny = EnsembleConfig(num_members=2, num_elites=1, hidden=(8,), weight_decay=(0.0, 0.0))
@@ -26,7 +26,7 @@ def test_two_processes_needing_the_same_smdp_train_it_once(root, monkeypatch):
     results = []
 
     def fit():
-        results.append(GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), tiny, root=root, progress=False)[1])
+        results.append(fit_or_load_ensemble(data, TrainConfig(max_epochs=1), tiny, root=root, progress=False)[1])
 
     threads = [threading.Thread(target=fit) for _ in range(2)]
     for t in threads:

@@ -198,7 +198,7 @@ def test_a_killed_buffer_build_is_cleaned_up_unless_it_is_still_running(root):
 
 def test_a_killed_smdp_training_leaves_no_partial_temporary(root):
     from torchrl_bies.data import load_offline_data
-    from torchrl_bies.models import EnsembleConfig, GaussianEnsemble, TrainConfig
+    from torchrl_bies.models import EnsembleConfig, TrainConfig, fit_or_load_ensemble
     from torchrl_bies.models.cache import ensemble_cache_path
 
     data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
@@ -207,5 +207,5 @@ def test_a_killed_smdp_training_leaves_no_partial_temporary(root):
     debris = path.with_name(f"partial.pt.tmp-{os.getpid()}-0a1b2c3d")  # a live pid: only the lock tells
     debris.parent.mkdir(parents=True)
     debris.write_bytes(b"\0" * 1024)
-    GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), tiny, root=root, progress=False)
+    fit_or_load_ensemble(data, TrainConfig(max_epochs=1), tiny, root=root, progress=False)
     assert not debris.exists() and path.is_file()

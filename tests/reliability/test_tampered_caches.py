@@ -119,10 +119,10 @@ def _tiny():
 
 
 def _trained(root):
-    from torchrl_bies.models import GaussianEnsemble, TrainConfig
+    from torchrl_bies.models import TrainConfig, fit_or_load_ensemble
 
     data = _load(root)
-    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
+    _, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
     return data, Path(info["path"])
 
 
@@ -149,12 +149,12 @@ def _tamper(path, how):
 
 @pytest.mark.parametrize("how", ["flipped byte", "zeroed head", "layers x50"])
 def test_tampered_cached_ensemble_is_refused_naming_the_file(root, how):
-    from torchrl_bies.models import GaussianEnsemble, TrainConfig
+    from torchrl_bies.models import TrainConfig, fit_or_load_ensemble
 
     data, path = _trained(root)
     _tamper(path, how)
     with pytest.raises(ValueError) as err:
-        GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
+        fit_or_load_ensemble(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
     message = str(err.value)
     assert str(path) in message and "delete its folder" in message and "\n" not in message
 
@@ -173,28 +173,28 @@ def _store(tmp_path, path):
 
 
 def test_a_listed_store_file_loads_and_a_broken_one_falls_back_to_training(root, tmp_path, monkeypatch, caplog):
-    from torchrl_bies.models import GaussianEnsemble, TrainConfig
+    from torchrl_bies.models import TrainConfig, fit_or_load_ensemble
 
     data, path = _trained(root)
     store, stored = _store(tmp_path, path)
     monkeypatch.setenv("TORCHRL_BIES_MODEL_STORE", str(store))
-    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
+    _, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
     assert info["cache_hit"] and info["path"] == str(stored)
     _tamper(stored, "layers x50")
-    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
+    _, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
     assert not info["cache_hit"] and info["path"] == str(path)  # trained into the cache; the store left as it is
     assert f"the stored S-MDP {stored} is not usable (its SHA-256 differs from the one in MANIFEST.sha256)" \
         in caplog.text
 
 
 def test_a_store_file_missing_from_its_manifest_is_not_trusted(root, tmp_path, monkeypatch, caplog):
-    from torchrl_bies.models import GaussianEnsemble, TrainConfig
+    from torchrl_bies.models import TrainConfig, fit_or_load_ensemble
 
     data, path = _trained(root)
     store, stored = _store(tmp_path, path)
     (store / "MANIFEST.sha256").write_text("")
     monkeypatch.setenv("TORCHRL_BIES_MODEL_STORE", str(store))
-    _, info = GaussianEnsemble.fit(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
+    _, info = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), _tiny(), root=root, progress=False)
     assert not info["cache_hit"] and "it is not listed in MANIFEST.sha256" in caplog.text
 
 
@@ -209,12 +209,12 @@ def test_the_shipped_store_lists_every_file_with_its_sha256():
 
 
 def test_a_diverged_training_is_refused_and_never_cached(root):
-    from torchrl_bies.models import GaussianEnsemble, TrainConfig
+    from torchrl_bies.models import TrainConfig, fit_or_load_ensemble
     from torchrl_bies.models.cache import SMDPTrainingError, ensemble_cache_path
 
     data = _load(root)
     with pytest.raises(SMDPTrainingError) as err:  # Adam at 1e6: the variance bounds become NaN
-        GaussianEnsemble.fit(data, TrainConfig(max_epochs=1, lr=1e6), _tiny(), root=root, progress=False)
+        fit_or_load_ensemble(data, TrainConfig(max_epochs=1, lr=1e6), _tiny(), root=root, progress=False)
     assert "is broken (non-finite weights in max_logvar" in str(err.value) and "model.train.lr=1e+06" in str(err.value)
     path = ensemble_cache_path(data, _tiny(), TrainConfig(max_epochs=1, lr=1e6), root)
     assert not path.exists() and not (path.parent / "partial.pt").exists()

@@ -101,17 +101,6 @@ class GaussianEnsemble(nn.Module):
         self.register_buffer("input_std", torch.ones(obs_dim + act_dim))
         self.register_buffer("elites", torch.arange(min(cfg.num_elites, num_members)))
 
-    @classmethod
-    def fit(cls, data, train_cfg=None, model_cfg=None, device=None, root=None, progress=True, cache=True,
-            train="auto"):
-        """Trains (or loads from the cache) the ensemble of an :class:`~torchrl_bies.data.OfflineData`.
-
-        See :func:`torchrl_bies.models.cache.fit_or_load_ensemble`; returns ``(model, info)``.
-        """
-        from torchrl_bies.models.cache import fit_or_load_ensemble
-
-        return fit_or_load_ensemble(data, train_cfg, model_cfg, device, root, progress, cache, train)
-
     @property
     def num_members(self) -> int:
         return self.config.num_members
