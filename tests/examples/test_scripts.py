@@ -372,7 +372,7 @@ def test_readme_experiments_smdp_snippet_names_real_objects():
     not run; it must compile, its imports must resolve, and its calls must fit their signatures."""
     import inspect
 
-    from torchrl_bies.envs import make_smdp_env
+    from torchrl_bies import make_smdp_env
 
     text = (REPO / "README.md").read_text().split("## The library", 1)[1]
     block = text.split("```python")[2].split("```", 1)[0]
@@ -391,7 +391,7 @@ def test_the_one_call_env_is_the_main_jobs(root, tmp_path, monkeypatch):
     args = [a for a in TINY_BIES if not a.startswith(("env=", "data="))]
     _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=1", f"hydra.run.dir={run_dir}"],
          root, tmp_path)
-    code = ("from torchrl_bies.envs import make_smdp_env; "
+    code = ("from torchrl_bies import make_smdp_env; "
             f"env = make_smdp_env('hopper', 'random', seed=0, overrides={args!r}, train='never', progress=False); "
             "print(type(env).__name__, tuple(env.batch_size), env.max_steps)")
     proc = _run(["-c", code], root, tmp_path)  # cwd: the test's temporary folder, not the checkout

@@ -1,11 +1,13 @@
-"""``make_smdp_env("hopper", level, seed=k)``: the main job's S-MDP in one call, from the package's configs."""
+"""``torchrl_bies.make_smdp_env("hopper", level, seed=k)``: the main job's S-MDP in one call, from the package's
+configs (:mod:`torchrl_bies.experiment`)."""
 import warnings
 
 import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_bies.envs import SMDPEnv, make_smdp_env
+from torchrl_bies import make_smdp_env
+from torchrl_bies.envs import SMDPEnv
 from torchrl_bies.models.cache import SMDPNotTrainedError, SMDPTrainingWarning
 
 TINY = ["+experiment=quick", "model=tiny", "data.num_steps=2000", "progress=false"]
@@ -37,3 +39,12 @@ def test_one_call_checks_its_arguments_before_any_work(monkeypatch, tmp_path):
     with pytest.raises(Exception, match="epic"):  # Hydra names the unknown level and the valid ones
         make_smdp_env("hopper", "epic")
     assert not (tmp_path / "root").exists()  # no dataset was generated for any of them
+
+
+def test_the_env_layer_names_the_one_call_instead_of_composing_configs():
+    """``torchrl_bies.envs.make_smdp_env`` builds on a model and a dataset only: composing the experiments'
+    configs is the layer above's (an import of builders from envs made a circle)."""
+    from torchrl_bies.envs import make_smdp_env as on_a_model
+
+    with pytest.raises(TypeError, match=r"torchrl_bies.make_smdp_env\('hopper', 'random', seed=k\)"):
+        on_a_model("hopper", "random")
