@@ -11,7 +11,7 @@
 Runs ``examples/bies.py`` once per (variant, seed) in turn, one torch thread each
 (``OMP_NUM_THREADS=1``), skips runs whose ``summary.json`` exists (a killed study
 resumes: the unfinished run continues from its checkpoint), and archives every finished
-run (``summary.json``, ``metrics.csv``, ``learning_curves.png``) under
+run (``summary.json``, ``metrics.csv``; its plots are not archived) under
 ``--archive/<label, default <task>-medium>/<bies_<variant> or the baseline's config name>/seed<k>``.
 """
 from __future__ import annotations

@@ -17,7 +17,7 @@ pending, and runs nothing. A run and ``--status`` both say how long what is left
 timed by the finished ones most like it (:func:`torchrl_bies.sweep.time_left`; the sweep's,
 ``--archive``'s, ``--smdp-reports``'). ``--jobs`` jobs run side by side, each with ``cpus // jobs``
 torch threads, and each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With
-``--archive DIR`` each finished run's summary, metrics and curve are also copied to
+``--archive DIR`` each finished run's summary and metrics (not its plots) are also copied to
 ``DIR/<task>/<method>/seed<k>`` (the layout of ``docs/results_runs``) the moment it finishes, so
 that they can be committed one by one while the sweep goes on, and a run already there is not rerun
 (nor an S-MDP whose runs all are), so a fresh machine or sweep directory continues from the
@@ -141,7 +141,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="jobs side by side (each gets cpus // jobs threads)")
     parser.add_argument("--dir", type=Path, default=None, help="sweep directory (default: sweeps/<preset>)")
     parser.add_argument("--archive", type=Path, default=None,
-                        help="copy each finished run's summary, metrics and curve to ARCHIVE/<task>/<method>/seed<k>")
+                        help="copy each finished run's summary and metrics to ARCHIVE/<task>/<method>/seed<k>")
     parser.add_argument("--smdp-reports", type=Path, default=None,
                         help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
     parser.add_argument("--smdp-store", type=Path, default=None,

@@ -336,3 +336,18 @@ def test_each_run_is_listed_under_the_smdp_it_was_made_on(tmp_path):
         load_smdp_reports([docs])
     with pytest.raises(FileNotFoundError, match="no such S-MDP report directory"):
         load_smdp_reports([tmp_path / "nowhere"])
+
+
+def test_a_runs_archive_holds_its_summary_and_metrics_and_no_plot(tmp_path):
+    """Per-run plots are generated from the metrics (examples/results.py), not archived nor committed."""
+    from torchrl_bies.evaluation.results import archive_run
+
+    run = tmp_path / "run"
+    _fake_run(run, "bies", 0, 50.0)
+    (run / "plots").mkdir()
+    for name in ("learning_curves.png", "population_cloud.png"):
+        (run / "plots" / name).write_bytes(b"\x89PNG\r\n\x1a\n")
+    dst = archive_run(run, tmp_path / "archive" / "hopper-medium" / "bies" / "seed0")
+    assert sorted(p.name for p in dst.rglob("*")) == ["metrics.csv", "summary.json"]
+    assert (dst / "metrics.csv").read_text() == (run / "metrics.csv").read_text()
+    assert not list((tmp_path / "archive").rglob("*.png"))

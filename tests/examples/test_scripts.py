@@ -278,7 +278,7 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
             f"--paper-tables --smdp-reports {tmp_path / 'reports'}") in fourth.stdout  # the archive's tables
     archived = {str(p.relative_to(tmp_path / "archive")) for p in (tmp_path / "archive").rglob("*") if p.is_file()}
     assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
-                        "hopper-random/bies/seed0/metrics.csv", "hopper-random/bies/seed0/learning_curves.png"}
+                        "hopper-random/bies/seed0/metrics.csv"}
     assert [p.name for p in (tmp_path / "reports").iterdir()] == ["hopper-random-seed0.json"]
     assert "S-MDP epoch 1/" in (sweep / "smdp" / "hopper-random" / "seed0" / "job.log").read_text()
 

@@ -57,8 +57,9 @@ def collect_runs(dirs) -> list[dict]:
     return runs
 
 
-#: what a run's archive keeps (the tables and curves read nothing else): its summary, metrics and curve
-ARCHIVED_FILES = ("summary.json", "metrics.csv", "plots/learning_curves.png")
+#: what a run's archive keeps (the tables and curves read nothing else): its summary and metrics; its plots are
+#: generated from them (``examples/results.py``), never archived
+ARCHIVED_FILES = ("summary.json", "metrics.csv")
 
 
 def archive_run(src: str | Path, dst: str | Path) -> Path:
