@@ -1,19 +1,23 @@
-"""Runtime settings: denormal floats flushed to zero, the torch thread count a run gets."""
+"""Runtime settings: the request to flush denormal floats to zero, the torch thread count a run gets."""
 import pytest
 import torch
 
 from torchrl_bies.runtime import flush_denormals
 
 
-def test_flush_denormals():
-    tiny = torch.tensor([1e-39], dtype=torch.float32)  # below float32's smallest normal (1.18e-38)
+def test_flush_denormals_turns_torchs_flag_on_and_says_whether_the_cpu_took_it(monkeypatch):
+    """What the function controls: it asks torch to flush denormals (flag on, never off) and returns torch's
+    answer, False on a CPU without the instruction; whether the CPU then flushes is the hardware's business."""
+    calls = []
+    for supported in (True, False):
+        monkeypatch.setattr(torch, "set_flush_denormal", lambda on, answer=supported: calls.append(on) or answer)
+        assert flush_denormals() is supported
+    assert calls == [True, True]
+    monkeypatch.undo()
     try:
-        supported = flush_denormals()
-        assert supported  # x86 (SSE3) and ARM CPUs support it
-        assert (tiny * 1.0).item() == 0.0
+        assert flush_denormals() in (True, False)  # the real call goes through
     finally:
         torch.set_flush_denormal(False)
-    assert (tiny * 1.0).item() > 0.0
 
 
 def test_threads_auto_splits_the_cpus_between_jobs(monkeypatch):

@@ -76,6 +76,24 @@ TINY_BIES = ["env=hopper", "data=random", "+experiment=quick", "model=tiny", "da
              "algo.iterations=4", "algo.eval.every=2", "algo.bc.steps=200", "algo.horizon=30", "progress=false"]
 
 
+def _pin(name: str):
+    """The version specifier setup.cfg's ``install_requires`` gives distribution ``name`` (``>=4.0,<4.1``).
+
+    >>> "4.0.2" in _pin("mujoco"), "4.1.0" in _pin("mujoco")
+    (True, False)
+    """
+    import configparser
+
+    from packaging.requirements import Requirement
+
+    setup = configparser.ConfigParser()
+    setup.read(REPO / "setup.cfg")
+    lines = [line.split("#")[0].strip() for line in setup["options"]["install_requires"].splitlines()]
+    pins = [Requirement(line).specifier for line in lines if line and Requirement(line).name == name]
+    assert len(pins) == 1, f"setup.cfg pins {name} {len(pins)} times"
+    return pins[0]
+
+
 def test_bies_end_to_end_outputs(root, tmp_path):
     run_dir = tmp_path / "run"
     proc = _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"hydra.run.dir={run_dir}"], root, tmp_path)
@@ -87,7 +105,7 @@ def test_bies_end_to_end_outputs(root, tmp_path):
     from torchrl_bies.runtime import machine_name  # which data, on which CPU: a regeneration elsewhere may differ
 
     assert summary["machine"] == machine_name() and len(summary["data_digest"]) == 16
-    assert summary["versions"]["mujoco"].startswith("4.0") and summary["versions"]["torch"] == torch.__version__
+    assert summary["versions"]["mujoco"] in _pin("mujoco") and summary["versions"]["torch"] == torch.__version__
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(lines) == 5 and lines[0].startswith("iteration,alpha")
     import csv
