@@ -17,14 +17,14 @@ pending, and runs nothing. A run and ``--status`` both say how long what is left
 timed by the finished ones most like it (:func:`torchrl_bies.sweep.time_left`; the sweep's,
 ``--archive``'s, ``--smdp-reports``'). ``--jobs`` jobs run side by side, each with ``cpus // jobs``
 torch threads, and each logs a line per S-MDP epoch or per ~5 % of its run to its ``job.log``. With
-``--archive DIR`` each finished run's summary, metrics and curve are also copied to
+``--archive DIR`` each finished run's summary and metrics (not its plots) are also copied to
 ``DIR/<task>/<method>/seed<k>`` (the layout of ``docs/results_runs``) the moment it finishes, so
 that they can be committed one by one while the sweep goes on, and a run already there is not rerun
 (nor an S-MDP whose runs all are), so a fresh machine or sweep directory continues from the
 committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's model-quality
 report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``), and ``--smdp-store DIR`` for the
 S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, and its row in the
-store's index ``DIR/README.md``, :func:`torchrl_bies.models.cache.list_in_store`, which links its report:
+store's index ``DIR/README.md``, :func:`torchrl_bies.evaluation.smdp_store_index.list_in_store`, which links its report:
 the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_report.json``); every job
 searches the store after its cache: commit it, and a fresh machine of the same CPU model and library versions,
 whose regenerated dataset matches bit for bit, loads the S-MDP instead of training it for an hour).
@@ -50,7 +50,8 @@ from torchrl_bies.data.root import data_root  # noqa: E402
 from torchrl_bies.digests import add_to_manifest  # noqa: E402
 from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
 from torchrl_bies.evaluation.results import archive_run  # noqa: E402
-from torchrl_bies.models.cache import list_in_store, listed_in_store, stored_ensemble  # noqa: E402
+from torchrl_bies.evaluation.smdp_store_index import list_in_store, listed_in_store  # noqa: E402
+from torchrl_bies.models.cache import stored_ensemble  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 
@@ -140,7 +141,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="jobs side by side (each gets cpus // jobs threads)")
     parser.add_argument("--dir", type=Path, default=None, help="sweep directory (default: sweeps/<preset>)")
     parser.add_argument("--archive", type=Path, default=None,
-                        help="copy each finished run's summary, metrics and curve to ARCHIVE/<task>/<method>/seed<k>")
+                        help="copy each finished run's summary and metrics to ARCHIVE/<task>/<method>/seed<k>")
     parser.add_argument("--smdp-reports", type=Path, default=None,
                         help="copy each trained S-MDP's smdp_report.json to SMDP_REPORTS/<task>-seed<k>.json")
     parser.add_argument("--smdp-store", type=Path, default=None,

@@ -76,6 +76,24 @@ TINY_BIES = ["env=hopper", "data=random", "+experiment=quick", "model=tiny", "da
              "algo.iterations=4", "algo.eval.every=2", "algo.bc.steps=200", "algo.horizon=30", "progress=false"]
 
 
+def _pin(name: str):
+    """The version specifier setup.cfg's ``install_requires`` gives distribution ``name`` (``>=4.0,<4.1``).
+
+    >>> "4.0.2" in _pin("mujoco"), "4.1.0" in _pin("mujoco")
+    (True, False)
+    """
+    import configparser
+
+    from packaging.requirements import Requirement
+
+    setup = configparser.ConfigParser()
+    setup.read(REPO / "setup.cfg")
+    lines = [line.split("#")[0].strip() for line in setup["options"]["install_requires"].splitlines()]
+    pins = [Requirement(line).specifier for line in lines if line and Requirement(line).name == name]
+    assert len(pins) == 1, f"setup.cfg pins {name} {len(pins)} times"
+    return pins[0]
+
+
 def test_bies_end_to_end_outputs(root, tmp_path):
     run_dir = tmp_path / "run"
     proc = _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, f"hydra.run.dir={run_dir}"], root, tmp_path)
@@ -87,7 +105,7 @@ def test_bies_end_to_end_outputs(root, tmp_path):
     from torchrl_bies.runtime import machine_name  # which data, on which CPU: a regeneration elsewhere may differ
 
     assert summary["machine"] == machine_name() and len(summary["data_digest"]) == 16
-    assert summary["versions"]["mujoco"].startswith("4.0") and summary["versions"]["torch"] == torch.__version__
+    assert summary["versions"]["mujoco"] in _pin("mujoco") and summary["versions"]["torch"] == torch.__version__
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(lines) == 5 and lines[0].startswith("iteration,alpha")
     import csv
@@ -346,7 +364,7 @@ def test_sweep_resumes_after_a_kill_and_skips_finished_jobs(root, tmp_path):
             f"--paper-tables --smdp-reports {tmp_path / 'reports'}") in fourth.stdout  # the archive's tables
     archived = {str(p.relative_to(tmp_path / "archive")) for p in (tmp_path / "archive").rglob("*") if p.is_file()}
     assert archived == {"hopper-random/bc/seed0/summary.json", "hopper-random/bies/seed0/summary.json",
-                        "hopper-random/bies/seed0/metrics.csv", "hopper-random/bies/seed0/learning_curves.png"}
+                        "hopper-random/bies/seed0/metrics.csv"}
     assert [p.name for p in (tmp_path / "reports").iterdir()] == ["hopper-random-seed0.json"]
     assert "S-MDP epoch 1/" in (sweep / "smdp" / "hopper-random" / "seed0" / "job.log").read_text()
 
@@ -440,7 +458,7 @@ def test_readme_experiments_smdp_snippet_names_real_objects():
     not run; it must compile, its imports must resolve, and its calls must fit their signatures."""
     import inspect
 
-    from torchrl_bies.envs import make_smdp_env
+    from torchrl_bies import make_smdp_env
 
     text = (REPO / "README.md").read_text().split("## The library", 1)[1]
     block = text.split("```python")[2].split("```", 1)[0]
@@ -459,7 +477,7 @@ def test_the_one_call_env_is_the_main_jobs(root, tmp_path, monkeypatch):
     args = [a for a in TINY_BIES if not a.startswith(("env=", "data="))]
     _run([str(REPO / "examples" / "bies.py"), *TINY_BIES, "algo.iterations=1", f"hydra.run.dir={run_dir}"],
          root, tmp_path)
-    code = ("from torchrl_bies.envs import make_smdp_env; "
+    code = ("from torchrl_bies import make_smdp_env; "
             f"env = make_smdp_env('hopper', 'random', seed=0, overrides={args!r}, train='never', progress=False); "
             "print(type(env).__name__, tuple(env.batch_size), env.max_steps)")
     proc = _run(["-c", code], root, tmp_path)  # cwd: the test's temporary folder, not the checkout
