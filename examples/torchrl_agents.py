@@ -26,7 +26,7 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate
 from torchrl.objectives.value import GAE
 
-from torchrl_bies.envs import PenalizedReward, make_smdp_env
+from torchrl_bies import PenalizedReward, make_smdp_env
 
 
 def tanh_normal_actor(env: EnvBase, hidden: list[int]) -> ProbabilisticActor:
