@@ -37,8 +37,8 @@ from pathlib import Path
 import torch
 
 __all__ = ["atomic_save", "atomic_write_text", "atomic_copy", "load_checkpoint", "CheckpointError", "write_csv",
-           "write_json", "json_safe", "file_lock", "remove_stale_temporaries", "remove_abandoned_builds",
-           "lock_run_dir", "RunDirBusy", "write_error", "check_free_space"]
+           "AppendedCsv", "write_json", "json_safe", "file_lock", "remove_stale_temporaries",
+           "remove_abandoned_builds", "lock_run_dir", "RunDirBusy", "write_error", "check_free_space"]
 
 
 class CheckpointError(RuntimeError):
@@ -168,11 +168,60 @@ def write_csv(rows: list[dict], path: str | os.PathLike, fieldnames: list[str] |
     ['epoch,eval_length', '1,', '2,1000.0']
     """
     buf = io.StringIO(newline="")
-    writer = csv.DictWriter(buf, fieldnames=fieldnames or list(dict.fromkeys(k for row in rows for k in row)),
-                            extrasaction="ignore")
+    writer = csv.DictWriter(buf, fieldnames=fieldnames or _columns(rows), extrasaction="ignore")
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_text(buf.getvalue(), path)
+
+
+def _columns(rows, known: list[str] | None = None) -> list[str]:
+    """``known`` followed by the keys of ``rows`` it lacks, in the order they first appear."""
+    return list(dict.fromkeys([*(known or []), *(k for row in rows for k in row)]))
+
+
+class AppendedCsv:
+    """A CSV file kept equal to what :func:`write_csv` writes of a growing list of rows, by appending: each
+    :meth:`sync` adds the rows it has not written yet, one line each, so a run of n rows writes O(n) bytes in
+    all instead of O(n²).
+
+    The file is rewritten whole (atomically, :func:`write_csv`) only by the first :meth:`sync` of the
+    object, which thereby drops whatever the file held beyond ``rows`` (a line written after the last
+    checkpoint, or half of one) and adds what it lacks (a checkpoint written before its line), and when the
+    header must grow: without ``fieldnames``, a column that only later rows have (:func:`write_csv` keeps it).
+
+    Args:
+        path: the file.
+        fieldnames: the columns, as for :func:`write_csv`; default every key of the rows.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "m.csv"
+        >>> rows, csv_file = [{"epoch": 1}], AppendedCsv(path)
+        >>> csv_file.sync(rows); rows.append({"epoch": 2}); csv_file.sync(rows)  # the second: one line appended
+        >>> rows.append({"epoch": 3, "eval_length": 1000.0}); csv_file.sync(rows)  # a new column: rewritten
+        >>> path.read_text().splitlines()
+        ['epoch,eval_length', '1,', '2,', '3,1000.0']
+    """
+
+    def __init__(self, path: str | os.PathLike, fieldnames: list[str] | None = None):
+        self.path, self.fieldnames = Path(path), fieldnames
+        self._header: list[str] | None = None  # the file's, once this object wrote it
+        self._written = 0  # rows in the file
+
+    def sync(self, rows: list[dict]) -> None:
+        """Makes the file hold ``rows`` (whose first rows it already holds, unless this is the first call)."""
+        rewrite = self._header is None or len(rows) < self._written  # the first call, or rows taken back
+        header = self.fieldnames or (_columns(rows) if rewrite else _columns(rows[self._written:], self._header))
+        if rewrite or header != self._header:
+            write_csv(rows, self.path, header)
+        elif len(rows) > self._written:
+            try:
+                with open(self.path, "a", newline="") as f:
+                    csv.DictWriter(f, fieldnames=header, extrasaction="ignore").writerows(rows[self._written:])
+                    f.flush()
+            except OSError as err:
+                raise write_error(self.path, err) from None
+        self._header, self._written = header, len(rows)
 
 
 def write_json(obj, path: str | os.PathLike) -> None:

@@ -7,7 +7,9 @@ return of θ itself (M); every ``eval_every`` iterations and at the end it
 evaluates θ in the real environment (E). After each iteration it writes
 ``checkpoint.pt`` atomically (searcher and problem RNG states included), so a
 killed run restarted on the same directory continues where it stopped and ends
-with the same parameters as an uninterrupted run.
+with the same parameters as an uninterrupted run, then appends the iteration's
+row to ``metrics.csv`` (:class:`~torchrl_bies.checkpoint.AppendedCsv`; a resume
+first rewrites it to the checkpoint's rows: no row twice, none missing).
 
 Example:
     >>> loop = ESLoop(searcher, problem, policy, evaluate=lambda p: evaluate_policy("hopper", p),
@@ -25,7 +27,7 @@ from typing import Callable
 import torch
 from tqdm.auto import tqdm
 
-from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_csv
+from torchrl_bies.checkpoint import AppendedCsv, atomic_save, load_checkpoint
 from torchrl_bies.es.problem import SMDPProblem
 from torchrl_bies.es.searcher import Searcher
 from torchrl_bies.policies.mlp import MLPPolicy
@@ -85,6 +87,7 @@ class ESLoop:
         self.log, self.progress = log, progress
         self.run_dir = Path(run_dir)
         self.ckpt_path = self.run_dir / "checkpoint.pt"
+        self._csv = AppendedCsv(self.run_dir / "metrics.csv", CSV_FIELDS)
         self.history: list[dict] = []
         self.clouds: list[dict] = []
         self.initial_eval: dict | None = None
@@ -108,12 +111,15 @@ class ESLoop:
         self.history, self.clouds = state["history"], state["clouds"]
         self.initial_eval, self.elapsed = state["initial_eval"], state["elapsed"]
         self.extra = state.get("extra", {})
+        self._csv = AppendedCsv(self._csv.path, CSV_FIELDS)  # another history: the next write rewrites the file
 
     def save(self) -> None:
         atomic_save(self.state_dict(), self.ckpt_path)
 
     def resume(self) -> bool:
-        """Loads ``checkpoint.pt`` if present (once per loop; later calls return the same answer).
+        """Loads ``checkpoint.pt`` if present (once per loop; later calls return the same answer), and makes
+        ``metrics.csv`` hold its rows: a run killed after its checkpoint but before its CSV line (or during it)
+        resumes with neither a gap nor a row twice.
 
         Returns whether a checkpoint was loaded.
         """
@@ -124,6 +130,7 @@ class ESLoop:
             return False
         state = load_checkpoint(self.ckpt_path, config_key=self.config_key)
         self.load_state_dict(state)
+        self._write_csv()
         log.info("ES run resumes after iteration %d from %s", self.searcher.iteration, self.ckpt_path)
         self._resumed = True
         return True
@@ -231,4 +238,4 @@ class ESLoop:
         return self.history
 
     def _write_csv(self) -> None:
-        write_csv(self.history, self.run_dir / "metrics.csv", CSV_FIELDS)
+        self._csv.sync(self.history)

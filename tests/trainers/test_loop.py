@@ -1,0 +1,86 @@
+"""ESLoop's metrics.csv: one line appended per iteration, never the whole file again; a resume after a kill
+between the checkpoint and the CSV line (or during the line) leaves every iteration in it exactly once."""
+import csv
+import os
+
+import pytest
+
+from torchrl_bies.checkpoint import AppendedCsv, write_csv
+from torchrl_bies.trainers.loop import CSV_FIELDS
+
+
+def _iterations(path):
+    with open(path, newline="") as f:
+        return [int(r["iteration"]) for r in csv.DictReader(f)]
+
+
+def _as_written(rows, tmp_path, fieldnames=None):
+    """The text write_csv gives ``rows``: what the appended file must equal."""
+    write_csv(rows, tmp_path / "expected.csv", fieldnames)
+    return (tmp_path / "expected.csv").read_text()
+
+
+def test_each_iteration_appends_its_row_to_the_same_file(tmp_path, make_loop):
+    loop = make_loop(tmp_path / "run")
+    path = tmp_path / "run" / "metrics.csv"
+    loop.run(1)
+    inode = os.stat(path).st_ino  # an atomic rewrite is a new file (os.replace), an append the same one
+    for n in (2, 3, 4):
+        loop.run(n)
+        assert os.stat(path).st_ino == inode and _iterations(path) == list(range(1, n + 1))
+    assert path.read_text() == _as_written(loop.history, tmp_path, CSV_FIELDS)
+
+
+@pytest.mark.parametrize("kill", ["stray row", "missing row", "half a row"])
+def test_a_resume_after_a_kill_between_checkpoint_and_csv_has_each_row_once(tmp_path, make_loop, kill):
+    """Killed after iteration N's checkpoint: the CSV holds one row too many (a line of an iteration the
+    checkpoint never recorded), one too few, or a torn line; resumed to N + k, it holds rows 1..N+k once."""
+    run, n = tmp_path / "run", 3
+    make_loop(tmp_path / "clean").run(n)  # the same two pieces, not killed
+    make_loop(tmp_path / "clean").run(5)
+    make_loop(run).run(n)
+    path = run / "metrics.csv"
+    lines = path.read_text().splitlines(keepends=True)
+    if kill == "stray row":
+        path.write_text("".join(lines) + lines[-1].replace(f"{n},", f"{n + 1},", 1))
+    elif kill == "missing row":
+        path.write_text("".join(lines[:-1]))
+    else:
+        path.write_text("".join(lines) + lines[-1][:10])
+    assert _iterations(path) != list(range(1, n + 1))
+    resumed = make_loop(run)
+    resumed.resume()
+    assert _iterations(path) == list(range(1, n + 1))  # the checkpoint's rows, before any new iteration
+    resumed.run(5)
+    assert _iterations(path) == [1, 2, 3, 4, 5]
+    assert path.read_text() == _as_written(resumed.history, tmp_path, CSV_FIELDS)
+    with open(tmp_path / "clean" / "metrics.csv", newline="") as a, open(path, newline="") as b:
+        strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
+        assert strip(csv.DictReader(a)) == strip(csv.DictReader(b))  # the rows of the run not killed
+
+
+def test_a_finished_run_resumed_gets_its_missing_last_row(tmp_path, make_loop):
+    make_loop(tmp_path / "run").run(2)
+    path = tmp_path / "run" / "metrics.csv"
+    path.write_text("".join(path.read_text().splitlines(keepends=True)[:-1]))  # killed after the last checkpoint
+    make_loop(tmp_path / "run").run(2)  # nothing left to run
+    assert _iterations(path) == [1, 2]
+
+
+def test_appended_csv_equals_write_csv_as_rows_and_columns_come(tmp_path):
+    """Without fixed columns a later row may bring a column (a resumed run of a newer version): the header
+    grows and the file is rewritten; otherwise rows are appended. The file is always write_csv's text."""
+    path = tmp_path / "m.csv"
+    out = AppendedCsv(path)
+    rows = []
+    for row in ({"epoch": 1, "loss": 0.5}, {"epoch": 2, "loss": 0.4}, {"epoch": 3, "eval_length": 1000.0},
+                {"epoch": 4, "loss": 0.3, "alpha": 0.1}, {"epoch": 5}):
+        rows.append(row)
+        out.sync(rows)
+        assert path.read_text() == _as_written(rows, tmp_path)
+    rows.pop()  # rows taken back (another history loaded): rewritten
+    out.sync(rows)
+    assert path.read_text() == _as_written(rows, tmp_path)
+    fixed = AppendedCsv(tmp_path / "f.csv", ["epoch", "loss"])
+    fixed.sync(rows)  # columns not in fieldnames are left out, as write_csv leaves them
+    assert (tmp_path / "f.csv").read_text() == _as_written(rows, tmp_path, ["epoch", "loss"])
