@@ -27,15 +27,13 @@ from omegaconf import DictConfig
 from torchrl_bies.builders import (log_config, log_summary, logger_callback, make_evaluator, make_experiment_env,
                                    make_initial_policy, make_logger, make_offline_data, make_problem, make_searcher,
                                    method_name, replay_history, restart_logger_files, run_config_key, run_hparams,
-                                   search_iterations, wandb_run_id)
+                                   search_iterations, start_run, wandb_run_id)
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.checkpoint import write_json
-from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
-from torchrl_bies.validation import ConfigError, validate_run_config
+from torchrl_bies.runtime import provenance
 from torchrl_bies.deploy import uncertainty_stop
 from torchrl_bies.evaluation.tradeoff import weight_trend
 from torchrl_bies.refusals import guarded_run
-from torchrl_bies.seeding import run_seeds
 from torchrl_bies.trainers.loop import ESLoop, mean_length
 
 log = logging.getLogger(__name__)
@@ -45,15 +43,8 @@ log = logging.getLogger(__name__)
 @guarded_run  # one run per run directory; a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    try:  # every value checked before any work: one line naming the key and its range
-        validate_run_config(cfg)
-    except ConfigError as err:
-        raise SystemExit(f"error: {err}") from None
-    threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
-    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
-    seeds = run_seeds(cfg.seed)  # every random stream of the run, in one place
+    threads, seeds = start_run(cfg)  # config checked, threads, denormals flushed, every random stream seeded
     method = method_name(cfg.algo)  # algo.name, '_no_bc' added when algo/bc=none turned BC off
-    torch.manual_seed(seeds.run)
     times = {}
     if not cfg.resume:
         (run_dir / "checkpoint.pt").unlink(missing_ok=True)

@@ -22,7 +22,6 @@ import json
 from pathlib import Path
 
 import hydra
-import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from torchrl.collectors import Collector
@@ -33,14 +32,11 @@ from torchrl_bies.policies.actor import ActorSpec
 from torchrl_bies.checkpoint import write_json
 from torchrl_bies.builders import (log_config, log_summary, logger_callback, make_logger, make_offline_data,
                                    make_smdp_model, replay_history, restart_logger_files, run_config_key, run_hparams,
-                                   wandb_run_id)
+                                   start_run, wandb_run_id)
 from torchrl_bies.refusals import guarded_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
-from torchrl_bies.seeding import run_seeds
 from torchrl_bies.trainers.mopo import MOPOConfig, MOPOTrainer
-from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
-from torchrl_bies.validation import ConfigError, validate_run_config
 
 def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]:
     """(h, λ): the config's, else MOPO's published choice for the task, else the default."""
@@ -53,14 +49,7 @@ def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]
 @guarded_run  # one run per run directory; a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
-    try:  # every value checked before any work: one line naming the key and its range
-        validate_run_config(cfg)
-    except ConfigError as err:
-        raise SystemExit(f"error: {err}") from None
-    threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
-    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
-    seeds = run_seeds(cfg.seed)  # every random stream of the run, in one place
-    torch.manual_seed(seeds.run)
+    threads, seeds = start_run(cfg)  # config checked, threads, denormals flushed, every random stream seeded
     m = cfg.mopo
     horizon, penalty = mopo_task_choice(cfg, cfg.env.name, cfg.data.level)
 

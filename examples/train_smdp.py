@@ -25,14 +25,12 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchrl_bies.builders import make_offline_data, make_smdp_model
+from torchrl_bies.builders import make_offline_data, make_smdp_model, start_run
 from torchrl_bies.data import load_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
 from torchrl_bies.models.trainer import thread_pieces
 from torchrl_bies.checkpoint import write_json
-from torchrl_bies.seeding import run_seeds
-from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs, provenance
-from torchrl_bies.validation import ConfigError, validate_run_config
+from torchrl_bies.runtime import provenance
 from torchrl_bies.refusals import guarded_run
 
 log = logging.getLogger(__name__)
@@ -56,14 +54,7 @@ def heldout_rows(cfg: DictConfig, data, info: dict):
 @hydra.main(config_path="../torchrl_bies/conf", config_name="config", version_base="1.3")
 @guarded_run  # a refusal is one line, not a traceback
 def main(cfg: DictConfig) -> None:
-    try:  # every value checked before any work: one line naming the key and its range
-        validate_run_config(cfg)
-    except ConfigError as err:
-        raise SystemExit(f"error: {err}") from None
-    threads = configure_threads(cfg.threads, launcher_jobs())  # before any torch work: no oversubscription
-    flush_denormals()  # trained ensembles hold denormal floats: ~1.5x slower without this
-    seeds = run_seeds(cfg.seed)
-    torch.manual_seed(seeds.run)
+    threads, seeds = start_run(cfg)  # config checked, threads, denormals flushed, every random stream seeded
     # Create the dataset
     t0 = time.perf_counter()
     data = make_offline_data(cfg.env.name, cfg.data, progress=cfg.progress)

@@ -208,3 +208,27 @@ def test_logger_callback_on_csv_writes_every_metric(tmp_path):
     logger_callback(logger)({"alpha": 0.5, "J_r_mean": 3.0}, 2)
     files = {p.stem: p.read_text() for p in tmp_path.rglob("*.csv")}
     assert "2,0.5" in files["alpha"] and "2,3.0" in files["J_r_mean"], files
+
+
+def test_start_run_checks_the_config_then_sets_threads_denormals_and_seeds(monkeypatch):
+    """The scripts' first steps (bies.py, mopo.py, train_smdp.py): a bad value ends the process with one line
+    before anything is set; a good config gets its threads, flushed denormals and every stream's seed."""
+    from torchrl_bies import runtime
+    from torchrl_bies.builders import start_run
+    from torchrl_bies.config import experiment_config
+    from torchrl_bies.seeding import run_seeds
+
+    before = torch.get_num_threads()
+    monkeypatch.setenv("OMP_NUM_THREADS", "")  # restored after the test (configure_threads exports it)
+    monkeypatch.setenv("MKL_NUM_THREADS", "")
+    with monkeypatch.context() as m:
+        m.setattr(runtime, "configure_threads", lambda threads, jobs: pytest.fail("threads set"))
+        with pytest.raises(SystemExit, match="^error: seed=-1: must be a non-negative integer$"):
+            start_run(experiment_config("hopper", "medium", overrides=["seed=-1"]))
+    try:
+        threads, seeds = start_run(experiment_config("hopper", "medium", seed=4, overrides=["threads=2"]))
+        assert threads == 2 == torch.get_num_threads() and seeds == run_seeds(4) and torch.initial_seed() == 4
+        assert (torch.tensor([1e-39]) * 1.0).item() == 0.0  # denormals flushed
+    finally:
+        torch.set_num_threads(before)
+        torch.set_flush_denormal(False)

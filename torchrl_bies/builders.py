@@ -23,7 +23,38 @@ from torchrl_bies.tasks import COMPOSITE_LEVELS
 __all__ = ["make_offline_data", "composite_parts", "make_smdp_model", "ensemble_configs", "make_policy", "make_initial_policy", "make_bc_config", "make_evaluator", "method_name", "make_searcher", "make_problem",
            "make_logger", "restart_logger_files", "RESTARTED_LOGGERS", "logger_callback", "wandb_run_id",
            "replay_history", "log_config", "summary_scalars", "SUMMARY_SKIPPED", "write_summary", "log_summary",
-           "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES"]
+           "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES",
+           "start_run"]
+
+
+def start_run(cfg: DictConfig):
+    """A run script's first steps, in order: the config checked
+    (:func:`~torchrl_bies.validation.validate_run_config`; a bad value ends the process with one line,
+    ``error: …``, before any work), torch's threads set (:func:`~torchrl_bies.runtime.configure_threads` with
+    ``cfg.threads`` and the jobs running beside it, before any torch work: no oversubscription), denormals
+    flushed (trained ensembles hold them: ~1.5x slower without), and every random stream of ``cfg.seed``
+    derived (:func:`~torchrl_bies.seeding.run_seeds`), torch's global one seeded with its ``run`` seed.
+    Returns ``(threads, seeds)``.
+
+    >>> from torchrl_bies.config import experiment_config
+    >>> threads, seeds = start_run(experiment_config("hopper", "medium", seed=3, overrides=["threads=1"]))
+    >>> threads, seeds.run, torch.initial_seed()
+    (1, 3, 3)
+    >>> _ = torch.set_flush_denormal(False)  # (this doctest's process as it was)
+    """
+    from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
+    from torchrl_bies.seeding import run_seeds
+    from torchrl_bies.validation import ConfigError, validate_run_config
+
+    try:
+        validate_run_config(cfg)
+    except ConfigError as err:
+        raise SystemExit(f"error: {err}") from None
+    threads = configure_threads(cfg.threads, launcher_jobs())
+    flush_denormals()
+    seeds = run_seeds(cfg.seed)
+    torch.manual_seed(seeds.run)
+    return threads, seeds
 
 
 def make_offline_data(env: str, cfg: DictConfig, progress: bool = True, batch_size: int = 256) -> OfflineData:
