@@ -13,14 +13,12 @@ checkpoint (``resume=false`` starts over).
 """
 from __future__ import annotations
 
-import json
 import math
 import logging
 import time
 from pathlib import Path
 
 import hydra
-import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
@@ -29,10 +27,9 @@ from torchrl_bies.builders import (log_config, log_summary, logger_callback, mak
                                    method_name, replay_history, restart_logger_files, run_config_key, run_hparams,
                                    search_iterations, start_run, wandb_run_id)
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
-from torchrl_bies.checkpoint import write_json
+from torchrl_bies.evaluation.results import group_config_key
+from torchrl_bies.evaluation.summary import RunSummary
 from torchrl_bies.runtime import provenance
-from torchrl_bies.deploy import uncertainty_stop
-from torchrl_bies.evaluation.tradeoff import weight_trend
 from torchrl_bies.refusals import guarded_run
 from torchrl_bies.trainers.loop import ESLoop, mean_length
 
@@ -110,12 +107,12 @@ def main(cfg: DictConfig) -> dict:
     loop.extra["times"] = dict(times)
     loop.save()
     if finished:
-        summary = json.loads((run_dir / "summary.json").read_text())
+        summary = RunSummary.read(run_dir / "summary.json")
         log.info("%s: already finished, its summary kept (%s)", method, run_dir / "summary.json")
-        if log_summary(logger, summary, loop.searcher.iteration, hparams, loop.extra, cfg.logger.backend):
+        if log_summary(logger, summary.to_dict(), loop.searcher.iteration, hparams, loop.extra, cfg.logger.backend):
             loop.save()  # (a logger that had not had it yet: logged once, and recorded)
-        print(f"already finished: final score {summary['final_score']:.1f}; {run_dir / 'summary.json'}")
-        return summary
+        print(f"already finished: final score {summary.final_score:.1f}; {run_dir / 'summary.json'}")
+        return summary.to_dict()
 
     # Report
     title = f"{cfg.env.name}-{cfg.data.level} {method} seed {cfg.seed}"
@@ -123,58 +120,27 @@ def main(cfg: DictConfig) -> dict:
         plot_learning_curves(history, run_dir / "plots" / "learning_curves.png", title, initial=loop.initial_eval)
         plot_population_cloud(loop.clouds, run_dir / "plots" / "population_cloud.png", title)
     start = loop.initial_eval
-    evals = [(h["eval_score"], h["eval_score_std"]) for h in history if h["eval_score"] is not None] \
-        or [(start["score_mean"], start["score_std"])]
-    alphas = torch.tensor([h["alpha"] for h in history] or [float("nan")], dtype=torch.float64)
-    alpha_q = torch.quantile(alphas, torch.tensor([0.25, 0.75], dtype=torch.float64)).tolist()
-    last = history[-1] if history else {"model_return": float("nan"), "model_score": float("nan"), "wall_time_s": 0.0}
-    summary = {
-        "env": cfg.env.name, "level": cfg.data.level, "algo": method, "seed": cfg.seed,
-        "dataset": data.dataset_id, "data_digest": data.digest, "data_sha256": data.content_sha256, **provenance(),
-        "ref_source": data.stats.ref_source,
-        "dataset_score": float(data.stats.normalized_score(data.stats.episode_returns.mean())), "initial_score": start["score_mean"],
-        "bc_score": start["score_mean"] if cfg.algo.bc.enabled else None,
-        "final_score": evals[-1][0], "final_score_std": evals[-1][1], "best_score": max(e[0] for e in evals),
-        # the final θ's mean real episode length (1000 on hopper/walker2d: it never fell; halfcheetah: always)
-        "final_length": next((h.get("eval_length") for h in reversed(history) if h["eval_score"] is not None),
-                             mean_length(start)),
-        "model_return": last["model_return"], "model_score": last["model_score"],
-        "alpha_mean": float(alphas.mean()), "alpha_min": float(alphas.min()), "alpha_max": float(alphas.max()),
-        "alpha_q25": alpha_q[0], "alpha_q75": alpha_q[1], "alpha_iqr": alpha_q[1] - alpha_q[0],
-        "iterations": len(history), "smdp_cache_hit": loop.extra["smdp_cache_hit"], "bc": loop.extra.get("bc"), "times": times,
-        "es_wall_time_s": last["wall_time_s"], "threads": threads,
-        # a model-only deployment rule, reported beside the final θ (never used to choose anything)
-        "deployed_uncertainty_stop": uncertainty_stop(history, start["score_mean"]),
-        # the weight's medians over the first and last 20 iterations (α; and λ for weighting=constrained)
-        "weight_trend": weight_trend(history),
-    }
-    write_json(summary, run_dir / "summary.json")
-    if not math.isfinite(summary["final_score"]):  # a run that produced garbage must not look like a result
-        raise SystemExit(f"error: the final score is not finite ({summary['final_score']}) after "
-                         f"{summary['iterations']} iterations; see {run_dir / 'metrics.csv'}")
+    summary = RunSummary.from_search(
+        history, start, start_length=mean_length(start), bc_enabled=cfg.algo.bc.enabled,
+        env=cfg.env.name, level=cfg.data.level, algo=method, seed=cfg.seed, dataset=data.dataset_id,
+        data_digest=data.digest, data_sha256=data.content_sha256, **provenance(), ref_source=data.stats.ref_source,
+        dataset_score=float(data.stats.normalized_score(data.stats.episode_returns.mean())),
+        smdp_cache_hit=loop.extra["smdp_cache_hit"], bc=loop.extra.get("bc"), times=times, threads=threads,
+        config_key=group_config_key(cfg))  # its group, also where an archive keeps no .hydra/config.yaml
+    summary.write(run_dir / "summary.json")
+    if not math.isfinite(summary.final_score):  # a run that produced garbage must not look like a result
+        raise SystemExit(f"error: the final score is not finite ({summary.final_score}) after "
+                         f"{summary.iterations} iterations; see {run_dir / 'metrics.csv'}")
     # the summary's scalars at the last iteration's step, once per logger (a rerun adds nothing to a W&B run)
-    if log_summary(logger, summary, loop.searcher.iteration, hparams, loop.extra, cfg.logger.backend):
+    if log_summary(logger, summary.to_dict(), loop.searcher.iteration, hparams, loop.extra, cfg.logger.backend):
         loop.save()
     log.info("%s: final score %.1f ± %.1f from %.1f (%s), best %.1f, model return %.1f, α mean %.2f, IQR %.2f; %s",
-             method, summary["final_score"], summary["final_score_std"], summary["initial_score"],
-             "BC" if cfg.algo.bc.enabled else "random θ₀", summary["best_score"], summary["model_return"],
-             summary["alpha_mean"], summary["alpha_iqr"], run_dir)
-    rows = [("BC score" if cfg.algo.bc.enabled else "initial score", f"{summary['initial_score']:.1f}"),
-            ("final score", f"{summary['final_score']:.1f} ± {summary['final_score_std']:.1f}"),
-            ("best score", f"{summary['best_score']:.1f}"),
-            *([("deployed (uncertainty_stop)", f"{dep['score']:.1f} (θ of iteration {dep['iteration']})")]
-              if (dep := summary["deployed_uncertainty_stop"]) else []),
-            ("model return (θ)", f"{summary['model_return']:.1f} (score {summary['model_score']:.1f})"),
-            ("alpha mean [min, max] (IQR)", "–" if not math.isfinite(summary["alpha_mean"]) else
-             f"{summary['alpha_mean']:.2f} [{summary['alpha_min']:.2f}, {summary['alpha_max']:.2f}] "
-             f"({summary['alpha_iqr']:.2f})"),
-            *([("weight, first → last 20 iterations", _trend_text(summary["weight_trend"]))]
-              if summary["weight_trend"]["alpha_first"] is not None else []),
-            ("wall time", ", ".join(f"{k[:-2]} {v:.0f}s" for k, v in times.items()))]
-    width = max(len(k) for k, _ in rows)
-    print("\n".join(f"{k:<{width}}  {v}" for k, v in rows))
+             method, summary.final_score, summary.final_score_std, summary.initial_score,
+             "BC" if cfg.algo.bc.enabled else "random θ₀", summary.best_score, summary.model_return,
+             summary.alpha_mean, summary.alpha_iqr, run_dir)
+    print(summary.table())
     print(f"run directory: {run_dir}")
-    return summary
+    return summary.to_dict()
 
 
 def accumulate_times(extra: dict, times: dict) -> dict:
@@ -189,14 +155,6 @@ def accumulate_times(extra: dict, times: dict) -> dict:
     total = {k: before.get(k, 0.0) + v for k, v in times.items()}
     extra["times"] = {**before, **total}
     return total
-
-
-def _trend_text(trend: dict) -> str:
-    """``α 0.47 → 0.81`` (and ``, λ 1.00 → 0.00`` for the constrained weight): medians of the first and last 20."""
-    text = f"α {trend['alpha_first']:.2f} → {trend['alpha_last']:.2f}"
-    if trend["multiplier_first"] is not None:
-        text += f", λ {trend['multiplier_first']:.2f} → {trend['multiplier_last']:.2f}"
-    return text
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ restarting the same command continues from the last finished epoch
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import hydra
@@ -29,13 +28,14 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_bies.agents import SACAgent
 from torchrl_bies.policies.actor import ActorSpec
-from torchrl_bies.checkpoint import write_json
 from torchrl_bies.builders import (log_config, log_summary, logger_callback, make_logger, make_offline_data,
                                    make_smdp_model, replay_history, restart_logger_files, run_config_key, run_hparams,
                                    start_run, wandb_run_id)
 from torchrl_bies.refusals import guarded_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
+from torchrl_bies.evaluation.results import group_config_key
+from torchrl_bies.evaluation.summary import RunSummary
 from torchrl_bies.trainers.mopo import MOPOConfig, MOPOTrainer
 
 def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]:
@@ -95,17 +95,17 @@ def main(cfg: DictConfig) -> dict:
 
     # Report
     evals = [h for h in history if h["eval_score"] is not None]
-    summary = {"threads": threads, "env": cfg.env.name, "level": cfg.data.level, "algo": algo,
-               "seed": cfg.seed, "dataset": data.dataset_id, "horizon": horizon, "penalty": penalty,
-               "final_score": evals[-1]["eval_score"], "final_score_std": evals[-1]["eval_score_std"],
-               "final_length": evals[-1].get("eval_length"),
-               "best_score": max(h["eval_score"] for h in evals), "wall_time_s": history[-1]["wall_time_s"]}
-    write_json(summary, run_dir / "summary.json")
+    summary = RunSummary(threads=threads, env=cfg.env.name, level=cfg.data.level, algo=algo, seed=cfg.seed,
+                         dataset=data.dataset_id, horizon=horizon, penalty=penalty,
+                         final_score=evals[-1]["eval_score"], final_score_std=evals[-1]["eval_score_std"],
+                         final_length=evals[-1].get("eval_length"), best_score=max(h["eval_score"] for h in evals),
+                         wall_time_s=history[-1]["wall_time_s"], config_key=group_config_key(cfg))
+    summary.write(run_dir / "summary.json")
     # its scalars at the last epoch's step, once per logger (a rerun adds nothing to a W&B run)
-    if log_summary(logger, summary, len(history), hparams, trainer.extra, cfg.logger.backend):
+    if log_summary(logger, summary.to_dict(), len(history), hparams, trainer.extra, cfg.logger.backend):
         trainer.save()
-    print(json.dumps(summary, indent=1))
-    return summary
+    print(summary.to_json())
+    return summary.to_dict()
 
 
 if __name__ == "__main__":

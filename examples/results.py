@@ -140,7 +140,8 @@ def main() -> None:
                       for method, others in SAME_AS.items() if present & set(others))
     configs = (" A method run under more than one configuration has a column per configuration, "
                "`<method>@<config key>`: the key hashes the run's `.hydra/config.yaml` without its seed, task and "
-               "run-only keys (`@unrecorded`: a run folder without one, e.g. an archived run)."
+               "run-only keys; an archived run, which keeps no `.hydra/`, has the key its `summary.json` recorded "
+               "(`@unrecorded`: neither, a run archived before summaries recorded it)."
                if any("@" in m for m in method_labels(runs).values()) else "")
     out_md.write_text(preamble +
         "Normalised score of the final policy, mean ± std over seeds (number of seeds), every method under the "

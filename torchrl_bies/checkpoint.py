@@ -37,7 +37,7 @@ from pathlib import Path
 import torch
 
 __all__ = ["atomic_save", "atomic_write_text", "atomic_copy", "load_checkpoint", "CheckpointError", "write_csv",
-           "AppendedCsv", "write_json", "json_safe", "file_lock", "remove_stale_temporaries",
+           "AppendedCsv", "write_json", "json_text", "json_safe", "file_lock", "remove_stale_temporaries",
            "remove_abandoned_builds", "lock_run_dir", "RunDirBusy", "write_error", "check_free_space"]
 
 
@@ -224,9 +224,21 @@ class AppendedCsv:
         self._header, self._written = header, len(rows)
 
 
+def json_text(obj) -> str:
+    """``obj`` as strict JSON text (non-finite numbers as ``null``), as :func:`write_json` writes it.
+
+    >>> print(json_text({"score": float("nan"), "seed": 0}))
+    {
+     "score": null,
+     "seed": 0
+    }
+    """
+    return json.dumps(json_safe(obj), indent=1, allow_nan=False)
+
+
 def write_json(obj, path: str | os.PathLike) -> None:
     """Strict JSON (non-finite numbers as ``null``), written atomically."""
-    atomic_write_text(json.dumps(json_safe(obj), indent=1, allow_nan=False), path)
+    atomic_write_text(json_text(obj), path)
 
 
 @contextlib.contextmanager

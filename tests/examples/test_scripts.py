@@ -102,9 +102,19 @@ def test_bies_end_to_end_outputs(root, tmp_path):
                             root, tmp_path).stdout)
     assert len(other["lengths"]) == 3 and other["eval_seed"] == 7
     assert (run_dir / "checkpoint.pt").is_file() and (run_dir / ".hydra" / "config.yaml").is_file()
+    assert summary["config_key"] == _group_key(run_dir)  # an archive without .hydra/ is grouped by it
     for png in ("learning_curves.png", "population_cloud.png"):
         assert (run_dir / "plots" / png).read_bytes()[:4] == b"\x89PNG"
     assert any((run_dir).glob("*/scalars/alpha.csv"))  # torchrl CSVLogger
+
+
+def _group_key(run_dir):
+    """The run's group (results.py's config key) from its ``.hydra/config.yaml``."""
+    from omegaconf import OmegaConf
+
+    from torchrl_bies.evaluation.results import group_config_key
+
+    return group_config_key(OmegaConf.load(run_dir / ".hydra" / "config.yaml"))
 
 
 def test_bies_resume_matches_uninterrupted_run(root, tmp_path):
@@ -152,6 +162,7 @@ def test_mopo_script_tiny_and_resumed(root, tmp_path):
     _run([*args, "mopo.epochs=2", "logger=tensorboard"], root, tmp_path)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["algo"] == "mopo" and (summary["horizon"], summary["penalty"]) == (5, 1.0)  # MOPO: hopper-random
+    assert summary["config_key"] == _group_key(run_dir)
     assert 1 <= summary["final_length"] <= 1000
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
     assert len(lines) == 3 and lines[:2] == first  # epoch 1 was not redone: its row (wall time included) is kept

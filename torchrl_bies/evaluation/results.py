@@ -18,13 +18,13 @@ Example:
 from __future__ import annotations
 
 import csv
-import json
 import math
 import warnings
 from collections import defaultdict
 from pathlib import Path
 
 from torchrl_bies.checkpoint import atomic_copy
+from torchrl_bies.evaluation.summary import RunSummary
 
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR",
@@ -97,7 +97,8 @@ def _config_tag(key: str | None) -> str:
 def method_labels(runs: list[dict]) -> dict[tuple, str]:
     """``{(algo, config key): label}``: the method's name, and where the runs of a method have more than one
     configuration, ``@`` and the first 8 characters of each one's config key (``@unrecorded``: runs without
-    ``.hydra/config.yaml``, as archived), so no two configurations share a column.
+    ``.hydra/config.yaml`` whose summary recorded no key either, as archived before it did), so no two
+    configurations share a column.
 
     >>> method_labels([{"algo": "bies", "config_key": "a1b2c3d4e5f6a7b8"}, {"algo": "bies"}, {"algo": "bc"}])
     {('bies', None): 'bies@unrecorded', ('bies', 'a1b2c3d4e5f6a7b8'): 'bies@a1b2c3d4', ('bc', None): 'bc'}
@@ -126,8 +127,10 @@ def mixed_groups(runs: list[dict]) -> list[str]:
 
 
 def collect_runs(dirs) -> list[dict]:
-    """Every run (``summary.json``) under the given folders, with its metrics rows and its config key
-    (``config_key``, :func:`group_config_key` of its ``.hydra/config.yaml``; ``None`` without one) attached.
+    """Every run (``summary.json``, read as a :class:`~torchrl_bies.evaluation.summary.RunSummary`) under the
+    given folders, as the dict of its summary with its metrics rows and its config key attached (``config_key``:
+    :func:`group_config_key` of its ``.hydra/config.yaml``; without one, as archived, the key its summary
+    recorded at run time; ``None`` for a run from before summaries recorded it).
 
     A second run of the same group (:func:`run_group`) and seed, e.g. a copy of a run folder, is dropped with
     a warning naming both: the first found is kept (the folders in the order given, each searched in path
@@ -139,17 +142,14 @@ def collect_runs(dirs) -> list[dict]:
         if not d.exists():
             raise FileNotFoundError(f"no such run directory: {d}")
         for path in sorted(d.rglob("summary.json")):
-            try:
-                summary = json.loads(path.read_text())
-            except json.JSONDecodeError as err:
-                raise ValueError(f"corrupt summary file {path}: {err}") from err
+            summary = RunSummary.read(path).to_dict()
             metrics = path.parent / "metrics.csv"
             summary["metrics"] = _rows(metrics) if metrics.is_file() else []
             summary["curve"] = _curve(metrics) if metrics.is_file() else []
             if summary.get("initial_score") is not None:  # θ₀'s evaluation (BC) starts the curve
                 summary["curve"].insert(0, (0.0, float(summary["initial_score"])))
             summary["path"] = str(path.parent)
-            summary["config_key"] = _run_config_key(path.parent)
+            summary["config_key"] = _run_config_key(path.parent) or summary.get("config_key")
             key = (*run_group(summary), summary.get("seed"))
             if key in seen:
                 warnings.warn(f"duplicate run (same dataset, config and seed {summary.get('seed')}): keeping "
