@@ -27,7 +27,7 @@ from torchrl_bies.builders import (log_config, log_summary, logger_callback, mak
                                    method_name, replay_history, restart_logger_files, run_config_key, run_hparams,
                                    search_iterations, start_run, wandb_run_id)
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
-from torchrl_bies.evaluation.results import group_config_key
+from torchrl_bies.builders import group_config_key
 from torchrl_bies.evaluation.summary import RunSummary
 from torchrl_bies.runtime import provenance
 from torchrl_bies.refusals import guarded_run

@@ -34,7 +34,7 @@ from torchrl_bies.builders import (log_config, log_summary, logger_callback, mak
 from torchrl_bies.refusals import guarded_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
-from torchrl_bies.evaluation.results import group_config_key
+from torchrl_bies.builders import group_config_key
 from torchrl_bies.evaluation.summary import RunSummary
 from torchrl_bies.trainers.mopo import MOPOConfig, MOPOTrainer
 

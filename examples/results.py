@@ -22,6 +22,7 @@ import argparse
 import csv
 from pathlib import Path
 
+from torchrl_bies.builders import group_config_key
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
 from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_REFERENCE, PAPER_TABLES, SAME_AS, claims_table,
                                            load_paper_numbers, paper_table, verdicts_table)
@@ -116,7 +117,7 @@ def main() -> None:
     if args.smdp_reports and not args.paper_tables:
         parser.error("--smdp-reports lists the S-MDPs under the paper's tables: add --paper-tables")
     folder, name = output_paths(args.out)
-    runs = collect_runs(args.dirs)
+    runs = collect_runs(args.dirs, config_key=group_config_key)
     if args.paper_tables and (mixed := mixed_groups(runs)):
         raise ValueError(f"the paper's tables take one dataset and configuration per task and method, and "
                          f"{mixed[0]}" + (f" (and {len(mixed) - 1} more)" if len(mixed) > 1 else "")

@@ -24,7 +24,7 @@ __all__ = ["make_offline_data", "composite_parts", "make_smdp_model", "ensemble_
            "make_logger", "restart_logger_files", "RESTARTED_LOGGERS", "logger_callback", "wandb_run_id",
            "replay_history", "log_config", "summary_scalars", "SUMMARY_SKIPPED", "write_summary", "log_summary",
            "run_config_key", "run_hparams", "search_iterations", "run_tag", "register_resolvers", "RESUMABLE_CHANGES",
-           "start_run"]
+           "start_run", "group_config_key", "GROUP_IGNORED"]
 
 
 def start_run(cfg: DictConfig):
@@ -191,6 +191,27 @@ def run_config_key(cfg: DictConfig, ignore: tuple[str, ...] = RESUMABLE_CHANGES)
             node = node.get(p, {})
         node.pop(leaf, None)
     return hashlib.sha1(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+#: config entries a run's group ignores (dotted keys): its seed (what a group's runs differ by), its task
+#: (``env``, ``data.level``: the table's row, beside the dataset id) and the entries that change no result
+GROUP_IGNORED = ("seed", "env", "data.level", "progress", "resume", "device", "logger", "threads", "model.cache")
+
+
+def group_config_key(cfg) -> str:
+    """The configuration a run's seed is one of: :func:`run_config_key` of ``cfg``
+    without :data:`GROUP_IGNORED`, so the seeds of a method share it, on every task, and a quick preset or
+    ``model=tiny`` does not.
+
+    >>> from omegaconf import OmegaConf
+    >>> cfg = OmegaConf.create({"seed": 0, "env": {"name": "hopper"}, "data": {"level": "medium"},
+    ...                         "model": {"ensemble": {"hidden": [200, 200]}}, "device": "cpu"})
+    >>> other_seed_task = OmegaConf.merge(cfg, {"seed": 1, "env": {"name": "walker2d"}, "device": "cuda"})
+    >>> tiny = OmegaConf.merge(cfg, {"model": {"ensemble": {"hidden": [64, 64]}}})
+    >>> group_config_key(cfg) == group_config_key(other_seed_task) != group_config_key(tiny)
+    True
+    """
+    return run_config_key(cfg, ignore=GROUP_IGNORED)
 
 
 def run_hparams(cfg: DictConfig) -> dict:

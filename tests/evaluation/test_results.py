@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from torchrl_bies.builders import group_config_key
 from torchrl_bies.evaluation.results import collect_runs, details_table, results_table
 
 REPO = Path(__file__).resolve().parents[2]
@@ -132,10 +133,9 @@ def test_runs_group_by_dataset_and_config_and_a_copied_run_counts_once(tmp_path)
     shutil.copytree(tmp_path / "outputs" / "hopper-medium" / "bies" / "seed0", tmp_path / "multirun" / "bies" / "0")
     with pytest.warns(UserWarning, match="duplicate run .*seed 0.*keeping .*outputs/hopper-medium/bies/seed0, "
                                          "dropping .*multirun/bies/0"):
-        runs = collect_runs([tmp_path / "outputs", tmp_path / "multirun"])
+        runs = collect_runs([tmp_path / "outputs", tmp_path / "multirun"], config_key=group_config_key)
     assert len(runs) == 4
     md, _ = results_table(runs)
-    from torchrl_bies.evaluation.results import group_config_key
 
     k_full, k_quick, k_tiny = (group_config_key(c)[:8] for c in (full, quick, tiny))
     columns = sorted([f"bies@{k_full}", f"bies@{k_quick}", f"bies@{k_tiny}"])

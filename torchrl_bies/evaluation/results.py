@@ -5,7 +5,7 @@ A run is a folder with ``summary.json`` (``env``, ``level``, ``algo``, ``seed``,
 as written by ``examples/bies.py`` and ``examples/mopo.py``. Rows are
 dataset × environment × dataset id, columns methods, cells mean ± std over seeds of the
 final (last-iteration) policy's normalised score. The seeds of a cell are the runs of one group
-(:func:`run_group`: the same dataset id and configuration, :func:`group_config_key`); a method run under
+(:func:`run_group`: the same dataset id and configuration, :func:`torchrl_bies.builders.group_config_key`); a method run under
 several configurations gets a column per configuration (:func:`method_labels`), and a second run of one
 group and seed (a copied run folder) is dropped with a warning, never counted twice. The paper's own
 tables and claims are :mod:`torchrl_bies.evaluation.paper`, the facts behind them
@@ -29,7 +29,7 @@ from torchrl_bies.evaluation.summary import RunSummary
 __all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR",
            "archive_run", "ARCHIVED_FILES", "mean_std", "seeds_cell", "WITHOUT_ALPHA", "without_alpha",
-           "GROUP_IGNORED", "group_config_key", "run_group", "method_labels", "mixed_groups"]
+           "run_group", "method_labels", "mixed_groups"]
 
 #: an MGDA weight is called adaptive when its interquartile range over the iterations is at least this
 ADAPTIVE_IQR = 0.05
@@ -39,38 +39,16 @@ METHOD_ORDER = ["bc", "bies", "bies_paper", "es_wp", "es_wp_sgd", "bies_no_bc", 
                 "bies_l2_alive", "como_cma_es", "mopo", "mbpo"]
 
 
-#: config entries a run's group ignores (dotted keys): its seed (what a group's runs differ by), its task
-#: (``env``, ``data.level``: the table's row, beside the dataset id) and the entries that change no result
-GROUP_IGNORED = ("seed", "env", "data.level", "progress", "resume", "device", "logger", "threads", "model.cache")
-
-
-def group_config_key(cfg) -> str:
-    """The configuration a run's seed is one of: :func:`~torchrl_bies.builders.run_config_key` of ``cfg``
-    without :data:`GROUP_IGNORED`, so the seeds of a method share it, on every task, and a quick preset or
-    ``model=tiny`` does not.
-
-    >>> from omegaconf import OmegaConf
-    >>> cfg = OmegaConf.create({"seed": 0, "env": {"name": "hopper"}, "data": {"level": "medium"},
-    ...                         "model": {"ensemble": {"hidden": [200, 200]}}, "device": "cpu"})
-    >>> other_seed_task = OmegaConf.merge(cfg, {"seed": 1, "env": {"name": "walker2d"}, "device": "cuda"})
-    >>> tiny = OmegaConf.merge(cfg, {"model": {"ensemble": {"hidden": [64, 64]}}})
-    >>> group_config_key(cfg) == group_config_key(other_seed_task) != group_config_key(tiny)
-    True
-    """
-    from torchrl_bies.builders import run_config_key
-
-    return run_config_key(cfg, ignore=GROUP_IGNORED)
-
-
-def _run_config_key(run_dir: Path) -> str | None:
-    """:func:`group_config_key` of the run's ``.hydra/config.yaml``; ``None`` without one (an archived run)."""
+def _run_config_key(run_dir: Path, config_key) -> str | None:
+    """``config_key`` of the run's ``.hydra/config.yaml``; ``None`` without one (an archived run) or without
+    ``config_key``."""
     path = run_dir / ".hydra" / "config.yaml"
-    if not path.is_file():
+    if config_key is None or not path.is_file():
         return None
     from omegaconf import OmegaConf
 
     try:
-        return group_config_key(OmegaConf.load(path))
+        return config_key(OmegaConf.load(path))
     except Exception as err:  # noqa: BLE001 - a damaged YAML file: say which
         raise ValueError(f"unreadable run config {path}: {err}") from err
 
@@ -126,11 +104,12 @@ def mixed_groups(runs: list[dict]) -> list[str]:
             for (env, level, algo), gs in sorted(groups.items()) if len(gs) > 1]
 
 
-def collect_runs(dirs) -> list[dict]:
+def collect_runs(dirs, config_key=None) -> list[dict]:
     """Every run (``summary.json``, read as a :class:`~torchrl_bies.evaluation.summary.RunSummary`) under the
-    given folders, as the dict of its summary with its metrics rows and its config key attached (``config_key``:
-    :func:`group_config_key` of its ``.hydra/config.yaml``; without one, as archived, the key its summary
-    recorded at run time; ``None`` for a run from before summaries recorded it).
+    given folders, as the dict of its summary with its metrics rows and its config key attached (``config_key``
+    of the summary: :func:`torchrl_bies.builders.group_config_key` of the run's config, recorded at run time;
+    for a run from before summaries recorded it, ``config_key(cfg)`` of its ``.hydra/config.yaml`` when a
+    function is given — ``examples/results.py`` passes ``group_config_key`` — else ``None``).
 
     A second run of the same group (:func:`run_group`) and seed, e.g. a copy of a run folder, is dropped with
     a warning naming both: the first found is kept (the folders in the order given, each searched in path
@@ -149,7 +128,7 @@ def collect_runs(dirs) -> list[dict]:
             if summary.get("initial_score") is not None:  # θ₀'s evaluation (BC) starts the curve
                 summary["curve"].insert(0, (0.0, float(summary["initial_score"])))
             summary["path"] = str(path.parent)
-            summary["config_key"] = _run_config_key(path.parent) or summary.get("config_key")
+            summary["config_key"] = summary.get("config_key") or _run_config_key(path.parent, config_key)
             key = (*run_group(summary), summary.get("seed"))
             if key in seen:
                 warnings.warn(f"duplicate run (same dataset, config and seed {summary.get('seed')}): keeping "
