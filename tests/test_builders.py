@@ -9,6 +9,7 @@ from omegaconf import OmegaConf
 
 from torchrl_bies.builders import make_logger, make_searcher
 from torchrl_bies.config import CONFIG_DIR
+from tests.logger_files import csv_scalars, tensorboard_scalars, wandb_history
 
 
 @pytest.mark.parametrize("backend", ["csv", "tensorboard", "wandb"])
@@ -19,7 +20,9 @@ def test_loggers(backend, tmp_path, monkeypatch):
     logger.log_scalar("alpha", 0.5, step=1)
     if backend == "wandb":
         logger.experiment.finish()
-    assert any(tmp_path.rglob("*")), os.listdir(tmp_path)
+    read = {"csv": lambda: csv_scalars(tmp_path, "alpha"), "tensorboard": lambda: tensorboard_scalars(tmp_path, "alpha"),
+            "wandb": lambda: {row["step"]: row["alpha"] for row in wandb_history(tmp_path) if "alpha" in row}}
+    assert read[backend]() == {1: 0.5}, os.listdir(tmp_path)  # the value itself, read back from the files
 
 
 def test_unknown_choices():

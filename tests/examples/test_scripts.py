@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 from torchrl_bies.config import CONFIG_DIR
+from tests.logger_files import wandb_history
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -249,37 +250,6 @@ def _tensorboard_hparams(run_dir):
     return hparams, scalars
 
 
-def _wandb_history(run_dir):
-    """The history rows (``{key: value}``) of every W&B offline run file under ``run_dir``, read from the
-    files' record log (a LevelDB-style log of ``wandb_internal_pb2.Record``: 32 KiB blocks, each record
-    in chunks behind a 7-byte header ``crc32, length, type``), in order."""
-    import struct
-
-    from wandb.proto import wandb_internal_pb2
-
-    rows = []
-    for path in sorted(run_dir.rglob("run-*.wandb")):
-        data = path.read_bytes()
-        assert data[:4] == b":W&B", path
-        pos, record = 7, b""  # after the file's header: ":W&B", magic, version
-        while pos + 7 <= len(data):
-            if 32768 - pos % 32768 < 7:  # a block's tail too short for a header: padding
-                pos += 32768 - pos % 32768
-                continue
-            _, length, kind = struct.unpack("<IHB", data[pos:pos + 7])
-            if kind == 0:
-                break
-            record += data[pos + 7:pos + 7 + length]
-            pos += 7 + length
-            if kind in (1, 4):  # full, or the last chunk of one
-                parsed = wandb_internal_pb2.Record.FromString(record)
-                if parsed.WhichOneof("record_type") == "history":
-                    rows.append({i.key or "/".join(i.nested_key): json.loads(i.value_json)
-                                 for i in parsed.history.item})
-                record = b""
-    return rows
-
-
 @pytest.mark.parametrize("logger", ["csv", "tensorboard", "wandb"])
 def test_logger_files_carry_the_run_config_and_its_summary_once(root, tmp_path, logger, monkeypatch):
     """A TensorBoard run's hparams and a W&B offline run's config hold the resolved config; the numbers of
@@ -310,7 +280,7 @@ def test_logger_files_carry_the_run_config_and_its_summary_once(root, tmp_path, 
         blobs = [p.read_bytes() for p in run_dir.rglob("run-*.wandb")]
         # keys that are not on the command line (which W&B records too): only the logged config has them
         assert blobs and any(b"algo.num_pairs" in b and b"model.ensemble.num_members" in b for b in blobs)
-        rows = [row for row in _wandb_history(run_dir) if "summary/final_score" in row]
+        rows = [row for row in wandb_history(run_dir) if "summary/final_score" in row]
         assert len(blobs) == 2 and len(rows) == 1, rows  # two processes, one W&B run, the summary logged once
         assert rows[0]["summary/step"] == 1 and {k: rows[0][k] for k in expected} == pytest.approx(expected)
         return
