@@ -29,6 +29,9 @@ import torch
 
 from torchrl_bies.runtime import machine_name
 
+#: one worker computes the module's golden runs (a module fixture), not each worker that gets a test
+pytestmark = pytest.mark.xdist_group("golden")
+
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).with_name("golden.json")
 ALGOS = ("bies", "bies_paper", "es_wp", "como_cma_es")

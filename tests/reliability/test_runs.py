@@ -50,6 +50,7 @@ def _alpha_steps(run_dir):
     return [int(line.split(",")[0]) for line in next(run_dir.glob("*/scalars/alpha.csv")).read_text().split()]
 
 
+@pytest.mark.xdist_group("finished_run")  # one worker builds the module's finished run
 def test_a_second_run_on_a_busy_directory_refuses_in_one_line(finished, tmp_path):
     run_dir, root = _copy(finished, tmp_path)
     holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from torchrl_bies.checkpoint import "
@@ -67,6 +68,7 @@ def test_a_second_run_on_a_busy_directory_refuses_in_one_line(finished, tmp_path
         holder.wait()
 
 
+@pytest.mark.xdist_group("finished_run")  # one worker builds the module's finished run
 def test_logger_files_follow_the_checkpoint(finished, tmp_path):
     """kill -9 between the checkpoint and the logger's row, a resumed run, resume=false: each checkpointed
     iteration's row is in the logger files once, and a fresh start drops the old run's rows."""
@@ -81,6 +83,7 @@ def test_logger_files_follow_the_checkpoint(finished, tmp_path):
     assert _alpha_steps(run_dir) == [1]
 
 
+@pytest.mark.xdist_group("finished_run")  # one worker builds the module's finished run
 def test_evaluate_refuses_a_config_edited_after_the_run(finished, tmp_path):
     run_dir, root = _copy(finished, tmp_path)
     config = run_dir / ".hydra" / "config.yaml"
@@ -89,6 +92,7 @@ def test_evaluate_refuses_a_config_edited_after_the_run(finished, tmp_path):
     assert "was written by a run of another configuration than" in _refusal(proc)
 
 
+@pytest.mark.xdist_group("finished_run")  # one worker builds the module's finished run
 def test_evaluate_refuses_a_non_finite_theta(finished, tmp_path):
     from torchrl_bies.checkpoint import atomic_save
 
