@@ -16,7 +16,8 @@ import torch
 from tensordict import TensorDict
 from hydra import compose, initialize
 
-from torchrl_bies.builders import make_offline_data, make_smdp_model
+from torchrl_bies.builders import make_smdp_model
+from torchrl_bies.data import make_offline_data
 from torchrl_bies.envs.factory import make_smdp_env
 
 

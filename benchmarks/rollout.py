@@ -131,7 +131,9 @@ def compaction(device, repeats: int) -> dict:
     """(d): one BiES iteration (64 candidates x 4 starts, H = 1000) on the trained hopper-medium S-MDP."""
     from hydra import compose, initialize_config_dir
 
-    from torchrl_bies.builders import make_offline_data, make_policy, make_problem, make_smdp_model
+    from torchrl_bies.builders import make_policy, make_smdp_model
+    from torchrl_bies.data import make_offline_data
+    from torchrl_bies.es.from_config import make_problem
     from torchrl_bies.envs import make_smdp_env
     from torchrl_bies.policies import BCConfig, behavior_cloning
 

@@ -22,16 +22,19 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchrl_bies.builders import (log_config, log_summary, logger_callback, make_evaluator, make_experiment_env,
-                                   make_initial_policy, make_logger, make_offline_data, make_problem, make_searcher,
-                                   method_name, replay_history, restart_logger_files, run_config_key, run_hparams,
-                                   search_iterations, start_run, wandb_run_id)
+from torchrl_bies.builders import make_evaluator, make_experiment_env, make_initial_policy
+from torchrl_bies.data import make_offline_data
+from torchrl_bies.es.from_config import make_problem, make_searcher, search_iterations
+from torchrl_bies.loggers import (log_config, log_summary, logger_callback, make_logger, replay_history,
+                                  restart_logger_files, run_hparams, wandb_run_id)
+from torchrl_bies.run_identity import group_config_key, method_name, register_resolvers, run_config_key
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
-from torchrl_bies.builders import group_config_key
 from torchrl_bies.evaluation.summary import RunSummary
 from torchrl_bies.runtime import provenance
-from torchrl_bies.refusals import guarded_run
+from torchrl_bies.refusals import guarded_run, start_run
 from torchrl_bies.trainers.loop import ESLoop, mean_length
+
+register_resolvers()  # hydra.run.dir's run_tag, resolved as the app starts
 
 log = logging.getLogger(__name__)
 

@@ -29,7 +29,9 @@ from omegaconf import OmegaConf  # noqa: E402
 
 import torch  # noqa: E402
 
-from torchrl_bies.builders import make_offline_data, make_policy, run_config_key  # noqa: E402
+from torchrl_bies.builders import make_policy  # noqa: E402
+from torchrl_bies.data import make_offline_data  # noqa: E402
+from torchrl_bies.run_identity import run_config_key  # noqa: E402
 from torchrl_bies.checkpoint import json_safe, load_checkpoint  # noqa: E402
 from torchrl_bies.refusals import one_line_errors  # noqa: E402
 from torchrl_bies.evaluation.real_env import evaluate_policy  # noqa: E402

@@ -28,15 +28,19 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_bies.agents import SACAgent
 from torchrl_bies.policies.actor import ActorSpec
-from torchrl_bies.builders import (log_config, log_summary, logger_callback, make_logger, make_offline_data,
-                                   make_smdp_model, replay_history, restart_logger_files, run_config_key, run_hparams,
-                                   start_run, wandb_run_id)
-from torchrl_bies.refusals import guarded_run
+from torchrl_bies.builders import make_smdp_model
+from torchrl_bies.data import make_offline_data
+from torchrl_bies.loggers import (log_config, log_summary, logger_callback, make_logger, replay_history,
+                                  restart_logger_files, run_hparams, wandb_run_id)
+from torchrl_bies.run_identity import group_config_key, register_resolvers, run_config_key
+from torchrl_bies.refusals import guarded_run, start_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
-from torchrl_bies.builders import group_config_key
 from torchrl_bies.evaluation.summary import RunSummary
 from torchrl_bies.trainers.mopo import MOPOConfig, MOPOTrainer
+
+register_resolvers()  # hydra.run.dir's run_tag, resolved as the app starts
+
 
 def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]:
     """(h, λ): the config's, else MOPO's published choice for the task, else the default."""

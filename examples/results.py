@@ -22,7 +22,7 @@ import argparse
 import csv
 from pathlib import Path
 
-from torchrl_bies.builders import group_config_key
+from torchrl_bies.run_identity import group_config_key
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
 from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_REFERENCE, PAPER_TABLES, SAME_AS, claims_table,
                                            load_paper_numbers, paper_table, verdicts_table)

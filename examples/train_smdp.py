@@ -25,13 +25,16 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchrl_bies.builders import make_offline_data, make_smdp_model, start_run
-from torchrl_bies.data import load_offline_data
+from torchrl_bies.builders import make_smdp_model
+from torchrl_bies.data import load_offline_data, make_offline_data
 from torchrl_bies.models.quality import open_loop_report, real_segments
 from torchrl_bies.models.trainer import thread_pieces
 from torchrl_bies.checkpoint import write_json
+from torchrl_bies.refusals import guarded_run, start_run
+from torchrl_bies.run_identity import register_resolvers
 from torchrl_bies.runtime import provenance
-from torchrl_bies.refusals import guarded_run
+
+register_resolvers()  # hydra.run.dir's run_tag, resolved as the app starts
 
 log = logging.getLogger(__name__)
 

@@ -24,14 +24,17 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchrl_bies.builders import composite_parts, make_initial_policy, make_offline_data, method_name
+from torchrl_bies.builders import make_initial_policy
 from torchrl_bies.checkpoint import write_json
-from torchrl_bies.data import OfflineDataError
+from torchrl_bies.data import OfflineDataError, composite_parts, make_offline_data
 from torchrl_bies.evaluation.clone_probe import fit_by_part, mean_abs, neighbour_actions, part_labels
 from torchrl_bies.evaluation.real_env import evaluate_policy
+from torchrl_bies.run_identity import method_name, register_resolvers
 from torchrl_bies.runtime import configure_threads, flush_denormals, provenance
 from torchrl_bies.seeding import run_seeds
 from torchrl_bies.validation import ConfigError, validate_run_config
+
+register_resolvers()  # hydra.run.dir's run_tag, resolved as the app starts
 
 log = logging.getLogger(__name__)
 

@@ -8,7 +8,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_bies"
 
 #: bottom to top; a package may import its own layer's ground modules and anything below
 LAYERS = [
-    {"tasks", "runtime", "checkpoint", "digests", "seeding", "validation", "deploy", "sweep", "config"},
+    {"tasks", "runtime", "checkpoint", "digests", "seeding", "validation", "deploy", "sweep", "config", "loggers"},
     {"policies"},  # the MLP policy, BC, the SAC actor
     {"agents"},  # SAC (TorchRL losses) on that actor
     {"behavior"},  # behaviour policies, their training and snapshots, the real-env collector
@@ -18,6 +18,7 @@ LAYERS = [
     {"es"},  # searchers and the population problem on the env
     {"trainers"},  # the driver
     {"evaluation"},  # real-env scores, plots, tables, the model store's index (ground floor only)
+    {"run_identity"},  # a run's directory tag, resume key, group (from the config; the models' training keys)
     {"builders", "refusals"},  # config -> objects; what the scripts refuse
     {"experiment"},  # an experiment's S-MDP in one call, from names
     {"__init__"},  # the package's names for users

@@ -39,7 +39,8 @@ def experiment_config(env: str, level: str, seed: int = 0, overrides: Sequence[s
 
     if GlobalHydra.instance().is_initialized():
         raise RuntimeError("experiment_config() cannot compose inside a running Hydra app: pass the app's cfg "
-                           "to torchrl_bies.builders (make_offline_data, make_experiment_env) instead")
+                           "to torchrl_bies.data.make_offline_data and torchrl_bies.builders.make_experiment_env "
+                           "instead")
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         return compose(config_name=config_name, overrides=[f"env={env}", f"data={level}", f"seed={seed}",
                                                            *overrides])

@@ -19,8 +19,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from torchrl_bies.builders import make_experiment_env, make_offline_data
+from torchrl_bies.builders import make_experiment_env
 from torchrl_bies.config import experiment_config
+from torchrl_bies.data.from_config import make_offline_data
 from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.envs.factory import make_smdp_env as make_env_on
 from torchrl_bies.envs.smdp import SMDPEnv

@@ -1,11 +1,14 @@
-"""What a script refuses, in one line: its errors for the user, and one run per run directory.
+"""What a script refuses, in one line: its errors for the user, one run per run directory, and a bad config
+before its first steps (:func:`start_run`).
 
 A refusal names what is wrong and what to do (``error: …``, non-zero exit) instead of a traceback:
 a config value out of range, a dataset that cannot be used, a damaged or edited cache file, a
 training that diverged, a run directory another run holds, a disk that is full or not writable.
 Anything else is a bug and keeps its traceback.
 
-Example (a Hydra script)::
+Example (a Hydra script; the configs' ``hydra.run.dir`` needs the ``run_tag`` resolver registered first)::
+
+    register_resolvers()  # torchrl_bies.run_identity, at the script's import
 
     @hydra.main(config_path="../torchrl_bies/conf", config_name="config", version_base="1.3")
     @guarded_run  # below hydra.main: it needs the run directory Hydra made
@@ -18,12 +21,16 @@ import functools
 import logging
 from pathlib import Path
 
+import torch
+
 from torchrl_bies.checkpoint import CheckpointError, RunDirBusy, lock_run_dir, remove_abandoned_builds
 from torchrl_bies.data.errors import OfflineDataError
 from torchrl_bies.models.cache import EnsembleFileError, SMDPNotTrainedError, SMDPTrainingError
-from torchrl_bies.validation import ConfigError
+from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
+from torchrl_bies.seeding import run_seeds
+from torchrl_bies.validation import ConfigError, validate_run_config
 
-__all__ = ["USER_ERRORS", "one_line", "one_line_errors", "guarded_run"]
+__all__ = ["USER_ERRORS", "one_line", "one_line_errors", "guarded_run", "start_run"]
 
 log = logging.getLogger(__name__)
 
@@ -72,3 +79,29 @@ def guarded_run(task):
                 log.info("removed %d temporary file(s) a killed run left in %s", removed, run_dir)
             return task(cfg)
     return run
+
+
+def start_run(cfg):
+    """A run script's first steps, in order: the config checked
+    (:func:`~torchrl_bies.validation.validate_run_config`; a bad value ends the process with one line,
+    ``error: …``, before any work), torch's threads set (:func:`~torchrl_bies.runtime.configure_threads` with
+    ``cfg.threads`` and the jobs running beside it, before any torch work: no oversubscription), denormals
+    flushed (trained ensembles hold them: ~1.5x slower without), and every random stream of ``cfg.seed``
+    derived (:func:`~torchrl_bies.seeding.run_seeds`), torch's global one seeded with its ``run`` seed.
+    Returns ``(threads, seeds)``.
+
+    >>> from torchrl_bies.config import experiment_config
+    >>> threads, seeds = start_run(experiment_config("hopper", "medium", seed=3, overrides=["threads=1"]))
+    >>> threads, seeds.run, torch.initial_seed()
+    (1, 3, 3)
+    >>> _ = torch.set_flush_denormal(False)  # (this doctest's process as it was)
+    """
+    try:
+        validate_run_config(cfg)
+    except ConfigError as err:
+        raise SystemExit(f"error: {err}") from None
+    threads = configure_threads(cfg.threads, launcher_jobs())
+    flush_denormals()
+    seeds = run_seeds(cfg.seed)
+    torch.manual_seed(seeds.run)
+    return threads, seeds

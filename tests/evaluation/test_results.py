@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from torchrl_bies.builders import group_config_key
+from torchrl_bies.run_identity import group_config_key
 from torchrl_bies.evaluation.results import collect_runs, details_table, results_table
 
 REPO = Path(__file__).resolve().parents[2]

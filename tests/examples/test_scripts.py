@@ -131,7 +131,7 @@ def _group_key(run_dir):
     """The run's group (results.py's config key) from its ``.hydra/config.yaml``."""
     from omegaconf import OmegaConf
 
-    from torchrl_bies.builders import group_config_key
+    from torchrl_bies.run_identity import group_config_key
 
     return group_config_key(OmegaConf.load(run_dir / ".hydra" / "config.yaml"))
 

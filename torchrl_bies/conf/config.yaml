@@ -16,7 +16,7 @@ resume: true     # continue from checkpoint.pt in the run directory if there is 
 hydra:
   run:
     # deterministic: the same command finds its own checkpoint again; any override that changes results
-    # (model=tiny, +experiment=quick, data.source=..., algo.sigma=...) adds a hash of them (builders.run_tag)
+    # (model=tiny, +experiment=quick, data.source=..., algo.sigma=...) adds a hash of them (run_identity.run_tag)
     dir: outputs/${env.name}-${data.level}/${algo.name}/seed${seed}${run_tag:${hydra:job.override_dirname}}
   sweep:
     # fixed (no timestamp): rerunning a killed sweep finds each job's checkpoint and resumes it

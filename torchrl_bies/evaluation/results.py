@@ -5,7 +5,7 @@ A run is a folder with ``summary.json`` (``env``, ``level``, ``algo``, ``seed``,
 as written by ``examples/bies.py`` and ``examples/mopo.py``. Rows are
 dataset × environment × dataset id, columns methods, cells mean ± std over seeds of the
 final (last-iteration) policy's normalised score. The seeds of a cell are the runs of one group
-(:func:`run_group`: the same dataset id and configuration, :func:`torchrl_bies.builders.group_config_key`); a method run under
+(:func:`run_group`: the same dataset id and configuration, :func:`torchrl_bies.run_identity.group_config_key`); a method run under
 several configurations gets a column per configuration (:func:`method_labels`), and a second run of one
 group and seed (a copied run folder) is dropped with a warning, never counted twice. The paper's own
 tables and claims are :mod:`torchrl_bies.evaluation.paper`, the facts behind them
@@ -107,7 +107,7 @@ def mixed_groups(runs: list[dict]) -> list[str]:
 def collect_runs(dirs, config_key=None) -> list[dict]:
     """Every run (``summary.json``, read as a :class:`~torchrl_bies.evaluation.summary.RunSummary`) under the
     given folders, as the dict of its summary with its metrics rows and its config key attached (``config_key``
-    of the summary: :func:`torchrl_bies.builders.group_config_key` of the run's config, recorded at run time;
+    of the summary: :func:`torchrl_bies.run_identity.group_config_key` of the run's config, recorded at run time;
     for a run from before summaries recorded it, ``config_key(cfg)`` of its ``.hydra/config.yaml`` when a
     function is given — ``examples/results.py`` passes ``group_config_key`` — else ``None``).
 

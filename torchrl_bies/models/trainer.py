@@ -42,7 +42,7 @@ from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.runtime import module_device, show_bars
 
-__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "omit_original_values", "thread_pieces"]
+__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "holdout_unit", "omit_original_values", "thread_pieces"]
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +54,7 @@ ORIGINAL_VALUES = {"holdout_unit": "rows", "lr_schedule": "constant", "lr_min": 
 #: the learning-rate schedules of :class:`TrainConfig`
 LR_SCHEDULES = ("constant", "cosine")
 
-#: how :func:`fit_ensemble` holds rows out (``auto`` is resolved by the builder from the data source)
+#: how :func:`fit_ensemble` holds rows out (``auto`` is resolved from the data source: :func:`holdout_unit`)
 HOLDOUT_UNITS = ("rows", "episodes")
 
 
@@ -126,6 +126,19 @@ class TrainConfig:
         if self.max_epochs is not None:
             epochs = min(epochs, self.max_epochs)
         return dataclasses.replace(self, max_epochs=epochs, max_gradient_steps=None)
+
+
+def holdout_unit(setting: str, source: str) -> str:
+    """``model.train.holdout_unit`` resolved: ``auto`` holds out random rows for ``generated`` data (its
+    open-loop quality is scored on a dataset generated with another seed) and whole episodes for every
+    other source (so that the held-out episodes are the unseen trajectories the quality report uses).
+
+    >>> holdout_unit("auto", "generated"), holdout_unit("auto", "minari"), holdout_unit("rows", "d4rl")
+    ('rows', 'episodes', 'rows')
+    """
+    if setting == "auto":
+        return "rows" if source == "generated" else "episodes"
+    return setting
 
 
 def omit_original_values(train: dict) -> dict:

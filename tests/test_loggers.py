@@ -1,0 +1,53 @@
+"""Loggers of every backend log a scalar (read back from their files); one W&B run per run; a metrics row is
+one call; an unknown backend names the valid ones."""
+import os
+import re
+
+import pytest
+from omegaconf import OmegaConf
+
+from torchrl_bies.loggers import logger_callback, make_logger, wandb_run_id
+from tests.logger_files import csv_scalars, tensorboard_scalars, wandb_history
+
+
+@pytest.mark.parametrize("backend", ["csv", "tensorboard", "wandb"])
+def test_loggers(backend, tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    logger = make_logger(OmegaConf.create({"backend": backend, "project": "t", "mode": "offline"}), tmp_path, "exp")
+    logger.log_scalar("alpha", 0.5, step=1)
+    if backend == "wandb":
+        logger.experiment.finish()
+    read = {"csv": lambda: csv_scalars(tmp_path, "alpha"), "tensorboard": lambda: tensorboard_scalars(tmp_path, "alpha"),
+            "wandb": lambda: {row["step"]: row["alpha"] for row in wandb_history(tmp_path) if "alpha" in row}}
+    assert read[backend]() == {1: 0.5}, os.listdir(tmp_path)  # the value itself, read back from the files
+
+
+def test_a_resumed_run_logs_into_the_same_wandb_run_one_row_per_step(tmp_path, monkeypatch):
+    """Two processes of one run (a resume) get one W&B run id; a metrics row is one ``log_metrics`` call."""
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    cfg = OmegaConf.create({"backend": "wandb", "project": "t", "mode": "offline"})
+    run_id = wandb_run_id(tmp_path, "key")
+    for _ in range(2):
+        logger = make_logger(cfg, tmp_path, "exp", run_id=run_id)
+        calls = []
+        logger.log_metrics = lambda metrics, step, _f=logger.log_metrics: (calls.append(step), _f(metrics, step))
+        logger_callback(logger)({"alpha": 0.5, "J_r_mean": 3.0}, 1)
+        assert calls == [1]
+        logger.experiment.finish()
+    runs = [p.name for p in tmp_path.rglob("offline-run-*")]
+    # one folder per process, each of the same run id (W&B adds "-1" to the second when both start in one second)
+    assert len(runs) == 2 and all(re.fullmatch(rf"offline-run-\d{{8}}_\d{{6}}-{run_id}(-\d+)?", r) for r in runs), runs
+
+
+def test_logger_callback_on_csv_writes_every_metric(tmp_path):
+    logger = make_logger(OmegaConf.create({"backend": "csv"}), tmp_path, "exp")
+    logger_callback(logger)({"alpha": 0.5, "J_r_mean": 3.0}, 2)
+    files = {p.stem: p.read_text() for p in tmp_path.rglob("*.csv")}
+    assert "2,0.5" in files["alpha"] and "2,3.0" in files["J_r_mean"], files
+
+
+def test_an_unknown_backend_names_the_valid_ones():
+    with pytest.raises(ValueError, match="valid choices: csv, wandb, tensorboard"):
+        make_logger(OmegaConf.create({"backend": "mlflow"}), "/tmp", "x")
