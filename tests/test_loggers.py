@@ -18,6 +18,8 @@ def test_loggers(backend, tmp_path, monkeypatch):
     logger.log_scalar("alpha", 0.5, step=1)
     if backend == "wandb":
         logger.experiment.finish()
+    if backend == "tensorboard":
+        logger.experiment.flush()  # SummaryWriter writes its event file from a queue: flushed, not yet on disk
     read = {"csv": lambda: csv_scalars(tmp_path, "alpha"), "tensorboard": lambda: tensorboard_scalars(tmp_path, "alpha"),
             "wandb": lambda: {row["step"]: row["alpha"] for row in wandb_history(tmp_path) if "alpha" in row}}
     assert read[backend]() == {1: 0.5}, os.listdir(tmp_path)  # the value itself, read back from the files
