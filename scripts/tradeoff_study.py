@@ -110,7 +110,9 @@ def _plot(by: dict, path: Path) -> None:
     tasks = [t for t in TASKS if any((t, v) in by for v in VARIANTS)]
     if not tasks:
         return
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks), 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.5 * len(tasks) + 1.5, 3.4), squeeze=False,
+                             layout="constrained")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, task in zip(axes[0], tasks):
         for v in VARIANTS:
             if (task, v) not in by:
@@ -118,13 +120,15 @@ def _plot(by: dict, path: Path) -> None:
             rows = by[(task, v)]["metrics"]
             xs = [float(r["iteration"]) for r in rows if r.get("alpha") not in (None, "")]
             ys = [float(r["alpha"]) for r in rows if r.get("alpha") not in (None, "")]
-            ax.plot(xs, ys, label=v.removeprefix("bies_"), lw=1.2)
+            ax.plot(xs, ys, label=v.removeprefix("bies_"), lw=1.2, color=colors[VARIANTS.index(v) % len(colors)])
         ax.set_title(task)
         ax.set_xlabel("iteration")
         ax.set_ylim(-0.02, 1.02)
     axes[0][0].set_ylabel("α (weight on J^r)")
-    axes[0][-1].legend(fontsize=7, loc="best")
-    fig.tight_layout()
+    legend = {}  # each variant once, in one colour on every panel
+    for ax in axes[0]:
+        legend.update(zip(*reversed(ax.get_legend_handles_labels())))
+    fig.legend(legend.values(), legend.keys(), fontsize=8, loc="outside right center")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
