@@ -1,0 +1,4 @@
+- env=hopper
+- data=medium
+- algo=bies_con_adam_lcb
+- seed=0

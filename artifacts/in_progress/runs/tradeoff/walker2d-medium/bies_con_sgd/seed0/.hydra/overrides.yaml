@@ -1,0 +1,4 @@
+- env=walker2d
+- data=medium
+- algo=bies_con_sgd
+- seed=0

@@ -1,4 +1,0 @@
-- env=walker2d
-- data=medium
-- algo=es_wp_sgd_decay
-- seed=0
