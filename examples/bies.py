@@ -74,7 +74,7 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the searcher, the problem and the loop
     searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
-    problem = make_problem(cfg.algo, env, policy, seed=cfg.seed)
+    problem = make_problem(cfg.algo, env, policy, seed=cfg.seed, workers=threads)  # the rollouts on every thread
     exp_name = f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}"
     restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
     logger = make_logger(cfg.logger, run_dir, exp_name=exp_name,  # resume=false: a new W&B run too

@@ -32,9 +32,9 @@ def test_threads_auto_splits_the_cpus_between_jobs(monkeypatch):
     monkeypatch.setenv("OMP_NUM_THREADS", "")  # restored after the test (configure_threads exports it)
     monkeypatch.setenv("MKL_NUM_THREADS", "")
     try:
-        assert configure_threads("auto", jobs=1) == available_cpus() == torch.get_num_threads()
+        assert configure_threads("auto", jobs=1, busy=0) == available_cpus() == torch.get_num_threads()
         assert configure_threads("auto", jobs=available_cpus() + 5) == 1 == torch.get_num_threads()
-        assert configure_threads("auto", jobs=1) == available_cpus()  # its own export is not a user choice
+        assert configure_threads("auto", jobs=1, busy=0) == available_cpus()  # its own export is not a user choice
         monkeypatch.setattr(runtime, "_USER_THREADS", "1")  # the user's or the scheduler's choice wins
         assert configure_threads("auto", jobs=1) == 1
         assert configure_threads(3) == 3 and torch.get_num_threads() == 3
@@ -43,6 +43,45 @@ def test_threads_auto_splits_the_cpus_between_jobs(monkeypatch):
                 configure_threads(bad)
     finally:
         torch.set_num_threads(before)
+
+
+def test_threads_auto_leaves_the_busy_cpus_and_an_explicit_excess_is_told(monkeypatch, caplog):
+    import torch
+
+    from torchrl_bies import runtime
+
+    before = torch.get_num_threads()
+    monkeypatch.setattr(runtime, "_USER_THREADS", "")
+    monkeypatch.setenv("OMP_NUM_THREADS", "")
+    monkeypatch.setenv("MKL_NUM_THREADS", "")
+    monkeypatch.setattr(runtime, "available_cpus", lambda: 4)
+    try:
+        with caplog.at_level("INFO", logger="torchrl_bies.runtime"):
+            assert runtime.configure_threads("auto", busy=1.9) == 2  # two cores busy: two left
+            assert "threads=auto: 2 of 4 CPUs are busy with other work: 2 thread(s)" in caplog.text
+            assert runtime.configure_threads("auto", busy=3.9) == 1  # at least one
+            assert runtime.configure_threads("auto", busy=0.2) == 4  # a little noise takes no core
+            caplog.clear()
+            assert runtime.configure_threads(4, busy=2.0) == 4  # as asked, with a warning
+            assert "threads=4 oversubscribes this machine: 2 of its 4 CPUs are busy" in caplog.text
+            assert "(threads=auto would take 2)" in caplog.text
+            caplog.clear()
+            assert runtime.configure_threads(2, busy=2.0) == 2 and "oversubscribes" not in caplog.text
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_busy_cpus_sees_a_busy_core():
+    import subprocess
+    import sys
+
+    from torchrl_bies.runtime import busy_cpus
+
+    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        assert busy_cpus(0.5) >= 0.8  # the spinning process's core (and whatever else runs)
+    finally:
+        spin.kill()
 
 
 def test_cgroup_quota_caps_the_cpus(tmp_path):

@@ -25,16 +25,21 @@ Example:
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
+import logging
 import math
 import os
 import platform
 import sys
+import time
 from pathlib import Path
 
 import torch
 
-__all__ = ["flush_denormals", "available_cpus", "configure_threads", "launcher_jobs", "machine_name",
+log = logging.getLogger(__name__)
+
+__all__ = ["flush_denormals", "available_cpus", "configure_threads", "busy_cpus", "intra_op_threads", "launcher_jobs", "machine_name",
            "library_versions", "provenance", "show_bars", "module_device"]
 
 
@@ -132,26 +137,102 @@ def launcher_jobs() -> int:
     return available_cpus() if n <= 0 else n
 
 
-def configure_threads(threads: int | str = "auto", jobs: int = 1) -> int:
+def busy_cpus(interval: float = 0.2) -> float:
+    """How many of this process's CPUs other work keeps busy now: their non-idle share over ``interval``
+    seconds (``/proc/stat``; this process sleeps meanwhile), summed; 0.0 where that cannot be read.
+
+    Example:
+        >>> 0.0 <= busy_cpus(0.05) <= available_cpus() + 0.5
+        True
+    """
+    try:
+        cpus = {f"cpu{i}" for i in os.sched_getaffinity(0)}
+    except AttributeError:
+        return 0.0
+
+    def sample():
+        out = {}
+        with open("/proc/stat") as f:
+            for line in f:
+                name, *fields = line.split()
+                if name in cpus:
+                    values = [int(x) for x in fields[:8]]
+                    out[name] = (sum(values), values[3] + values[4])  # total, idle + iowait
+        return out
+
+    try:
+        a = sample()
+        time.sleep(interval)
+        b = sample()
+    except (OSError, ValueError):
+        return 0.0
+    busy = 0.0
+    for name in a.keys() & b.keys():
+        total, idle = b[name][0] - a[name][0], b[name][1] - a[name][1]
+        busy += 0.0 if total <= 0 else 1.0 - idle / total
+    return busy
+
+
+def configure_threads(threads: int | str = "auto", jobs: int = 1, busy: float | None = None) -> int:
     """Sets torch's intra-op threads (and ``OMP_NUM_THREADS``/``MKL_NUM_THREADS`` for child processes);
     returns the number set.
 
     Args:
         threads: a positive int, or ``"auto"``: ``$OMP_NUM_THREADS`` when the process started with it
-            set (the user or the scheduler chose), else :func:`available_cpus` // ``jobs`` (at least 1).
+            set (the user or the scheduler chose), else :func:`available_cpus` // ``jobs``, less the CPUs
+            other work keeps busy (at least 1; the log says so when it takes any off).
         jobs: runs sharing the machine (see :func:`launcher_jobs`).
+        busy: CPUs busy with other work (default :func:`busy_cpus`, measured only when needed). A number
+            of threads above what is free is set as asked, with a warning: more threads than free cores
+            run slower than fewer (on 2 cores beside another job, 10 ES iterations took 195 s at 2 threads
+            and 86 s at 1).
     """
+    def free(busy):  # the CPUs other work leaves (≥ 1) and how many it keeps busy
+        busy = busy_cpus() if busy is None else busy
+        return max(1, math.floor(available_cpus() - busy + 0.25)), round(busy)
+
     if threads == "auto":
         n = max(1, available_cpus() // max(1, int(jobs)))
         if _USER_THREADS.isdigit() and int(_USER_THREADS) > 0:
             n = int(_USER_THREADS)
+        elif n > 1 and (left := free(busy))[0] < n:
+            log.info("threads=auto: %d of %d CPUs are busy with other work: %d thread(s)", left[1],
+                     available_cpus(), left[0])
+            n = left[0]
     elif isinstance(threads, int) and not isinstance(threads, bool) and threads > 0:
         n = threads
+        if n > 1 and (left := free(busy))[0] < n:
+            log.warning("threads=%d oversubscribes this machine: %d of its %d CPUs are busy with other work "
+                        "(threads=auto would take %d)", n, left[1], available_cpus(), left[0])
     else:
         raise ValueError(f"threads must be a positive integer or 'auto', got {threads!r}")
     torch.set_num_threads(n)
     os.environ["OMP_NUM_THREADS"] = os.environ["MKL_NUM_THREADS"] = str(n)
     return n
+
+
+@contextlib.contextmanager
+def intra_op_threads(n: int):
+    """torch's intra-op threads set to ``n`` inside the block, restored after: a block of work that runs
+    its own threads (e.g. :class:`~torchrl_bies.es.problem.SMDPProblem`'s ``workers``) at one torch
+    thread each, instead of each op spreading over every core as well.
+
+    Example:
+        >>> before = torch.get_num_threads()
+        >>> with intra_op_threads(1):
+        ...     torch.get_num_threads()
+        1
+        >>> torch.get_num_threads() == before
+        True
+    """
+    before = torch.get_num_threads()
+    if before != n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
 
 
 #: ``$OMP_NUM_THREADS`` as the process started with it: the user's or the scheduler's choice, which

@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from torchrl_bies.envs.smdp import SMDPEnv
-from torchrl_bies.es.problem import SMDPProblem
+from torchrl_bies.es.problem import SMDPProblem, tiled_rows
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.models.termination import hopper
 from torchrl_bies.policies.mlp import MLPPolicy, PolicyPopulation
@@ -37,17 +37,21 @@ def test_fused_and_env_rollout_agree():
 
 
 def test_fused_and_env_rollout_agree_in_sample_mode():
-    """Resets draw from their own generator, so the transition noise lines up in both paths."""
+    """Resets draw from their own generator, so the transition noise lines up in both paths; the fused
+    path draws every step's noise first, so its generator ends where the env path's does however early
+    its rollouts stop: the next evaluation agrees too."""
     problem, theta = _setup(next_state="sample")
     starts = problem.start_states(3)
     state = problem.state_dict()
-    fused = problem.evaluate(theta, starts)
+    fused = [problem.evaluate(theta, starts) for _ in range(2)]
     problem.load_state_dict(state)
     problem.rollout = "env"
-    env = problem.evaluate(theta, starts)
-    for k in fused:
-        torch.testing.assert_close(fused[k], env[k], atol=1e-4, rtol=1e-4)
-    assert (fused["length"] < 25).any()
+    env = [problem.evaluate(theta, starts) for _ in range(2)]
+    for f, e in zip(fused, env):
+        for k in f:
+            torch.testing.assert_close(f[k], e[k], atol=1e-4, rtol=1e-4)
+    assert (fused[0]["length"] < 25).any()
+    assert not torch.equal(fused[0]["J_r"], fused[1]["J_r"])  # the second evaluation had other draws
 
 
 @pytest.mark.parametrize("next_state", ["mean", "sample"])
@@ -61,20 +65,71 @@ def test_compaction_skips_dead_rows_and_keeps_the_objectives(next_state):
     world = problem.env.world
     original = world.forward
 
-    def spy(obs, action, rows=None):
+    def spy(obs, action, rows=None, draws=None):
         computed.append(obs.shape[0] if rows is None else rows.numel())
-        return original(obs, action, rows)
+        return original(obs, action, rows, draws)
 
     world.forward = spy
     compact = problem.evaluate(theta, starts)
-    assert min(computed) < theta.shape[0] * 3 and computed[0] == theta.shape[0] * 3
+    rows = theta.shape[0] * 3  # 18 rows, computed as 3 tiles of 8
+    assert min(computed) < rows and computed[0] == 24
     problem.load_state_dict(state)
     problem.compact = False
     computed.clear()
     full = problem.evaluate(theta, starts)
-    assert set(computed) == {theta.shape[0] * 3}
-    for k in full:
-        torch.testing.assert_close(compact[k], full[k], atol=1e-5, rtol=1e-5)
+    assert set(computed) == {24}
+    for k in full:  # whole tiles: a row's transition does not depend on the rows beside it
+        assert torch.equal(compact[k], full[k]), k
+
+
+@pytest.mark.parametrize("rows", [8, 16, 24, 64, 128, 200])
+def test_a_row_in_whole_tiles_gets_the_same_bits_in_any_batch(rows):
+    """The machine property the blocks and the compaction rest on: on this CPU's kernels, a row of a batch
+    of whole tiles (TILE rows) gets the transition it gets in any other such batch. A CPU where this
+    fails would give results that depend on the number of workers: this test names it."""
+    from torchrl_bies.envs.smdp import SMDPWorldModel
+
+    torch.manual_seed(rows)
+    world = SMDPWorldModel(GaussianEnsemble(OBS, ACT, num_members=7), hopper)
+    s, a = torch.randn(256, OBS), torch.randn(256, ACT)
+    draws = world.draw(256)
+    with torch.inference_mode():
+        full = world(s, a, None, draws)
+        idx = torch.randperm(256)[:rows]
+        part = world(s[idx], a[idx], None, tuple(x[idx] for x in draws))
+    for name, f, p in zip(("next_obs", "reward", "q", "terminated", "u"), full, part):
+        assert torch.equal(f[idx], p), name
+
+
+def test_tiled_rows_pads_with_the_first_row():
+    assert tiled_rows(8) is None and tiled_rows(8, torch.arange(8)) is None
+    rows, n = tiled_rows(20, torch.tensor([4, 9, 11]))
+    assert n == 3 and rows.tolist() == [4, 9, 11, 4, 4, 4, 4, 4]
+    rows, n = tiled_rows(12)
+    assert n == 12 and rows.numel() == 16 and rows[:12].tolist() == list(range(12))
+
+
+@pytest.mark.parametrize("crn,next_state,lcb_k", [("none", "sample", None), ("pairs", "sample", None),
+                                                  ("none", "mean", None), ("pairs", "sample", 1.0)])
+def test_the_objectives_are_the_same_bits_on_any_number_of_workers(crn, next_state, lcb_k):
+    problem, theta = _setup(next_state=next_state, horizon=40, crn=crn, lcb_k=lcb_k)
+    state = problem.state_dict()
+    outs = []
+    for workers in (1, 2, 3, 6):
+        problem.load_state_dict(state)
+        problem.workers = workers
+        outs.append(problem.evaluate(theta) | {"rng": problem.env.rng_state()})
+    for out in outs[1:]:
+        for k in ("J_r", "J_q", "J_pen", "length", "diverged"):
+            assert torch.equal(outs[0][k], out[k]), k
+        assert str(out["rng"]) == str(outs[0]["rng"])  # the generators end in the same state
+
+
+def test_workers_must_be_a_positive_integer():
+    problem, _ = _setup()
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="workers must be a positive integer"):
+            SMDPProblem(problem.env, problem.population, workers=bad)
 
 
 def test_pairs_share_starts():

@@ -116,7 +116,8 @@ def test_quick_preset_reproduces_the_golden_run(records, algo):
 
 def test_a_cpu_without_a_record_skips_with_the_command():
     proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", str(Path(__file__)), "-k", "reproduces"],
-                          env={**os.environ, "TORCHRL_BIES_GOLDEN_MACHINE": "A CPU no one recorded"},
+                          env={**{k: v for k, v in os.environ.items() if k != "TORCHRL_BIES_UPDATE_GOLDEN"},
+                               "TORCHRL_BIES_GOLDEN_MACHINE": "A CPU no one recorded"},  # (an update records nothing)
                           capture_output=True, text=True, timeout=300, cwd=REPO)
     assert proc.returncode == 0 and "4 skipped" in proc.stdout, proc.stdout[-2000:]
     assert "no golden record for this CPU ('A CPU no one recorded'" in proc.stdout

@@ -37,12 +37,13 @@ def search_iterations(cfg: DictConfig) -> int:
     return 0 if cfg.searcher == "bc" else int(cfg.iterations)
 
 
-def make_problem(cfg: DictConfig, env, policy, seed: int = 0):
-    """The S-MDP evaluation problem of ``cfg.algo`` (``seed``: that of θ's fixed-draw diagnostics)."""
+def make_problem(cfg: DictConfig, env, policy, seed: int = 0, workers: int = 1):
+    """The S-MDP evaluation problem of ``cfg.algo`` (``seed``: that of θ's fixed-draw diagnostics; ``workers``:
+    the threads its rollouts run on, which change no result)."""
     if (cfg.objective == "lcb") != (cfg.get("lcb_k") is not None):
         raise ValueError(f"algo.objective=lcb and algo.lcb_k go together (got objective={cfg.objective!r}, "
                          f"lcb_k={cfg.get('lcb_k')!r})")
     return SMDPProblem(env, PolicyPopulation(policy), horizon=cfg.horizon, num_starts=cfg.num_starts,
                        q_average=cfg.q_average, penalty_lambda=cfg.penalty_lambda, rollout=cfg.rollout,
                        compile=cfg.compile, crn=cfg.get("crn", "none"), lcb_k=cfg.get("lcb_k"),
-                       diag_starts=cfg.get("diag_starts"), diag_seed=seed)
+                       diag_starts=cfg.get("diag_starts"), diag_seed=seed, workers=workers)

@@ -27,9 +27,17 @@ Two paths compute the same numbers for one evaluation: a fused loop over the
 S-MDP transition (``rollout="fused"``, stops once every row has terminated)
 and TorchRL's ``SMDPEnv.rollout`` (``rollout="env"``, which keeps stepping and
 resets terminated rows). Resets draw from the env's start-state generator, so
-they never shift the transition noise; but the fused path's early stop leaves
-the transition generator at another state afterwards, so later iterations of
-the two paths differ in ``next_state="sample"`` mode.
+they never shift the transition noise, and the fused path draws all ``H`` steps'
+noise before it steps (in step order, as the env path draws it), so its early stop
+leaves the generator where the env path leaves it: later iterations agree too.
+
+The fused path runs the candidates as ``workers`` blocks, each on its own thread at one torch
+thread (the rollouts of a BiES iteration are independent; the blocks are the parallelism a
+2-core machine gets, where torch's own intra-op threads gain ~1.2× on these sizes). Each block
+computes its rows as whole tiles of :data:`TILE` rows (padding with a copy of a row where
+needed), and a row in a batch of whole tiles gets the same bits whatever rows are beside it (the
+matmul kernels treat every row of a full tile alike; tested on the machine the tests run on), so
+the objectives are the same bits for any number of workers, with or without the compaction below.
 
 Common random numbers (``crn``, fused path): with ``"pairs"`` the two candidates of an
 antithetic pair also share the transition draws (the elite picked and the Gaussian noise of
@@ -47,7 +55,7 @@ model return) and ``J_r`` becomes the mean over members.
 ``diag_starts`` set, θ is scored from that many start states with draws that are the same at
 every call (a fixed generator), so the iteration-to-iteration change of θ's model score and
 disagreement is θ's, not the sampling's; member-wise returns of θ come with it. Without it, θ
-gets the population's estimator (one antithetic pair of θ), as before.
+gets the population's estimator: one rollout from each of ``num_starts`` fresh start states.
 
 Example:
     >>> problem = SMDPProblem(env, PolicyPopulation(policy), horizon=100, num_starts=4)  # doctest: +SKIP
@@ -57,18 +65,48 @@ Example:
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
 from torchrl_bies.envs.smdp import SMDPEnv
 from torchrl_bies.policies.mlp import PolicyPopulation
+from torchrl_bies.runtime import intra_op_threads
 
-__all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES", "CRN_MODES", "lower_confidence_bound"]
+__all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES", "CRN_MODES", "TILE", "tiled_rows", "lower_confidence_bound"]
 
 ROLLOUT_MODES = ("fused", "env")
 Q_AVERAGES = ("horizon", "alive")
 CRN_MODES = ("none", "pairs", "population")
+
+
+#: rows per tile: in a batch of whole tiles, a row's transition is the same bits whatever the other rows
+#: are (the ensemble's matmul kernels treat every row of a full tile alike; ``tests/es/test_problem.py``
+#: checks it on the machine it runs on), so neither compaction nor the blocks change a result
+TILE = 8
+
+
+def tiled_rows(total: int, rows: torch.Tensor | None = None, device=None) -> tuple[torch.Tensor, int] | None:
+    """The rows of a batch of ``total`` to compute (``rows``, default all), padded to whole tiles of
+    :data:`TILE` rows with copies of the first: ``(indices, n)``, the first ``n`` the rows themselves; ``None`` when that
+    is every row of a batch of whole tiles (no gather needed).
+
+    Example:
+        >>> tiled_rows(16) is None, tiled_rows(16, torch.tensor([3, 5, 6]))
+        (True, (tensor([3, 5, 6, 3, 3, 3, 3, 3]), 3))
+        >>> tiled_rows(6)
+        (tensor([0, 1, 2, 3, 4, 5, 0, 0]), 6)
+    """
+    if rows is None:
+        if total % TILE == 0:
+            return None
+        rows = torch.arange(total, device=device)
+    n = rows.numel()
+    if n == total and total % TILE == 0:
+        return None
+    return torch.cat([rows, rows[:1].expand(-n % TILE)]), n
 
 
 def lower_confidence_bound(j_members: torch.Tensor, k: float) -> torch.Tensor:
@@ -113,18 +151,21 @@ class SMDPProblem:
             draw random numbers differently from eager mode.
         compact: in the fused path, run the ensemble only on the rows still alive (the set is
             refreshed every 16 steps, at the loop's one host sync). Terminated rows cost nothing
-            after that; every row's random draws are unchanged, so the objectives are those of the
-            full computation (up to float rounding). Off with ``compile``.
+            after that; every row's random draws are unchanged and its rows are computed in whole
+            tiles, so the objectives are the full computation's, bit for bit. Off with ``compile``.
         crn: common random numbers: ``none``, ``pairs`` or ``population`` (fused path only).
         lcb_k: ``None``, or k of ``J_r_lcb`` (every candidate scored member-wise; k ≥ 0).
         diag_starts: ``None``, or the start states of θ's fixed-draw diagnostics.
         diag_seed: seed of those diagnostics' draws.
+        workers: threads the fused path's rollouts run on: the candidates split into that many blocks,
+            each rolled out on its own thread at one torch thread (torch's intra-op threads are set to 1
+            while they run). The objectives are the same bits for any number (:data:`TILE`).
     """
 
     def __init__(self, env: SMDPEnv, population: PolicyPopulation, horizon: int = 1000, num_starts: int = 4,
                  q_average: str = "horizon", penalty_lambda: float = 1.0, rollout: str = "fused",
                  compile: bool = False, compact: bool = True, crn: str = "none", lcb_k: float | None = None,
-                 diag_starts: int | None = None, diag_seed: int = 0):
+                 diag_starts: int | None = None, diag_seed: int = 0, workers: int = 1):
         if q_average not in Q_AVERAGES:
             raise ValueError(f"unknown q_average {q_average!r}; valid choices: {', '.join(Q_AVERAGES)}")
         if rollout not in ROLLOUT_MODES:
@@ -136,6 +177,8 @@ class SMDPProblem:
             raise ValueError("crn, lcb_k and diag_starts need rollout='fused' (they pass the transition draws)")
         if lcb_k is not None and not lcb_k >= 0:
             raise ValueError(f"lcb_k must be >= 0 or None, got {lcb_k}")
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"workers must be a positive integer, got {workers!r}")
         if diag_starts is not None and not diag_starts >= 1:
             raise ValueError(f"diag_starts must be a positive integer or None, got {diag_starts}")
         self.crn, self.lcb_k, self.diag_starts, self.diag_seed = crn, lcb_k, diag_starts, diag_seed
@@ -143,21 +186,29 @@ class SMDPProblem:
         self.horizon, self.num_starts = horizon, num_starts
         self.q_average, self.penalty_lambda, self.rollout = q_average, penalty_lambda, rollout
         self.compile = compile
+        self.workers = 1 if compile else workers  # a compiled step runs on the calling thread
+        self._pool: ThreadPoolExecutor | None = None  # the blocks' threads beside the caller's, made once
         self.compact = compact and not compile  # row subsets would recompile the graph at every size
         self._step = torch.compile(self._step_eager) if compile else self._step_eager
 
-    def _step_eager(self, theta: torch.Tensor, s: torch.Tensor, rows: torch.Tensor | None = None,
+    def _step_eager(self, theta: torch.Tensor, s: torch.Tensor, live: torch.Tensor | None = None,
                     draws: tuple[torch.Tensor, torch.Tensor] | None = None):
         """One fused step for ``[P, M, obs]`` states: population actions (every row: they cost ~1 % of
-        the ensemble), then the S-MDP transition of ``rows`` (all rows if ``None``) with the given
-        transition ``draws`` (fresh ones if ``None``)."""
+        the ensemble), then the S-MDP transition of the rows ``live`` (:func:`tiled_rows`; all rows if
+        ``None``) with their ``draws`` (the world's own if ``None``). Rows not in ``live`` are reported
+        terminated, with zero reward, ``q`` and ``u``, where they were."""
         P, M, obs_dim = s.shape
         a = self.population(theta, s).reshape(P * M, -1)
         s = s.reshape(P * M, obs_dim)
-        if draws is not None:
-            return self.env.world(s, a, rows, draws)
-        # a world model that never terminates is never asked for a subset (``rows``)
-        return self.env.world(s, a) if rows is None else self.env.world(s, a, rows)
+        if live is None:
+            return self.env.world(s, a) if draws is None else self.env.world(s, a, None, draws)
+        rows, n = live
+        sub = (s[rows], a[rows]) if draws is None else (s[rows], a[rows], None, tuple(x[rows] for x in draws))
+        nxt, r, q, term, u = (x[:n] for x in self.env.world(*sub))  # the padding's rows dropped
+        rows = rows[:n]
+        signals = s.new_zeros(P * M, 3).index_copy_(0, rows, torch.cat([r, q, u], -1))
+        r, q, u = signals.split(1, -1)
+        return s.index_copy(0, rows, nxt), r, q, term.new_ones(P * M, 1).index_copy_(0, rows, term), u
 
     def start_states(self, num_pairs: int) -> torch.Tensor:
         """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates (with
@@ -168,9 +219,10 @@ class SMDPProblem:
         return torch.cat([starts, starts])
 
     def _population_draws(self, P: int, M: int):
-        """``draws(t)`` for the population's ``P·M`` rows under :attr:`crn` (``None``: the world draws)."""
+        """``draws(t)`` for the population's ``P·M`` rows under :attr:`crn` (``None``: the world draws; an odd
+        population, as θ alone, has no pairs)."""
         world = self.env.world
-        if self.crn == "none" or world.next_state != "sample":
+        if self.crn == "none" or world.next_state != "sample" or (self.crn == "pairs" and P % 2):
             return None
         if self.crn == "pairs":  # rows of candidate k and k + P/2 see the same draw
             def draws(t):
@@ -259,13 +311,13 @@ class SMDPProblem:
         """θ's own model return ``J_r``, ``J_q`` and ``length`` (and, with ``diag_starts``, its member-wise
         returns: ``J_r_member_min/max/std`` and ``J_r_lcb`` at k = ``lcb_k`` or 1), as floats.
 
-        Without ``diag_starts``: one antithetic pair of θ through :meth:`evaluate` (it draws from the
-        env's generators). With it: ``diag_starts`` starts and draws from a generator seeded with
+        Without ``diag_starts``: θ alone through :meth:`evaluate`, from ``num_starts`` fresh start states
+        (it draws from the env's generators). With it: ``diag_starts`` starts and draws from a generator seeded with
         ``diag_seed`` at every call (the env's generators untouched), so two calls on the same θ agree
         exactly and successive iterates are compared under the same draws."""
         if self.diag_starts is None:
-            out = self.evaluate(theta.unsqueeze(0).expand(2, -1))
-            return {k: float(v[0]) for k, v in out.items()}
+            out = self.evaluate(theta.unsqueeze(0), self.env.sample_start_states(1, self.num_starts))
+            return {k: float(v[0]) for k, v in out.items() if v.dim() == 1}
         theta = theta.to(self.env.device).unsqueeze(0)
         gen = torch.Generator(device=self.env.device).manual_seed(self.diag_seed)
         init = self.env.init_states
@@ -283,7 +335,8 @@ class SMDPProblem:
 
     @torch.inference_mode()
     def evaluate(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """Objectives of ``candidates [P, d]`` (P even: antithetic pairs ``k`` and ``k + P/2``)."""
+        """Objectives of ``candidates [P, d]``: antithetic pairs ``k`` and ``k + P/2`` share their ``starts``
+        (default :meth:`start_states`, for an even P; give an odd population its ``starts [P, M, obs]``)."""
         P = candidates.shape[0]
         candidates = candidates.to(self.env.device)
         if starts is None:
@@ -302,15 +355,52 @@ class SMDPProblem:
         return self._objectives(r, q, u, alive, P, M)
 
     def _fused(self, theta, starts, draws=None):
+        """``r, q, u, alive [P·M, H]`` of candidates ``theta [P, d]`` from ``starts [P, M, obs]``.
+
+        The transition draws of all ``H`` steps are made first, in step order, on the calling thread
+        (``draws(t)``, or the world's own for every row), so the generators end where the env path's do,
+        whenever the rollouts end; the candidates then run as :attr:`workers` blocks, each on its own
+        thread with its own early stop and compaction."""
+        P, M, _ = starts.shape
+        pre = self._all_draws(draws, P * M)
+        bounds = torch.linspace(0, P, min(self.workers, P) + 1).round().long().tolist()
+        blocks = [(b, e) for b, e in zip(bounds[:-1], bounds[1:]) if e > b]
+
+        def block(span):
+            b, e = span
+            mine = None if pre is None else tuple(x[:, b * M:e * M] for x in pre)
+            return self._fused_block(theta[b:e], starts[b:e], mine)
+
+        if len(blocks) == 1:
+            parts = [block(blocks[0])]
+        else:
+            with intra_op_threads(1):  # one core per block: the blocks are the parallelism
+                if self._pool is None:
+                    self._pool = ThreadPoolExecutor(self.workers - 1, thread_name_prefix="smdp-block")
+                rest = [self._pool.submit(block, span) for span in blocks[1:]]
+                parts = [block(blocks[0])] + [f.result() for f in rest]
+        return tuple(torch.cat(x, 0) for x in zip(*parts))
+
+    def _all_draws(self, draws, rows: int):
+        """``(member [H, rows], noise [H, rows, obs + 1])`` of every step (``None``: a world that draws
+        nothing, ``next_state="mean"`` without given draws)."""
+        world = self.env.world
+        if draws is None:
+            if getattr(world, "next_state", None) != "sample":
+                return None
+            draws = lambda t: world.draw(rows)  # noqa: E731 - what the world would draw at every step
+        picks, noises = zip(*(draws(t) for t in range(self.horizon)))
+        return torch.stack(picks), torch.stack(noises)
+
+    def _fused_block(self, theta, starts, pre):
         P, M, _ = starts.shape
         s = starts.reshape(P * M, -1)
         alive = torch.ones(P * M, dtype=torch.bool, device=s.device)
-        rows = None
+        live = tiled_rows(P * M, device=s.device)  # the rows computed (padded to whole tiles), None: all
         rs, qs, us, alives = [], [], [], []
         for t in range(self.horizon):
-            out = self._step(theta, s.reshape(P, M, -1), rows) if draws is None else \
-                self._step(theta, s.reshape(P, M, -1), rows, draws(t))
-            nxt, r, q, term, u = out
+            d = None if pre is None else (pre[0][t], pre[1][t])
+            nxt, r, q, term, u = self._step(theta, s.reshape(P, M, -1), live, d)
             rs.append(r.squeeze(-1)); qs.append(q.squeeze(-1)); us.append(u.squeeze(-1))
             alives.append(alive)
             alive = alive & ~term.squeeze(-1)
@@ -318,7 +408,7 @@ class SMDPProblem:
                 if not alive.any():
                     break
                 if self.compact:  # from now on the ensemble only runs on the rows still alive
-                    rows = None if alive.all() else alive.nonzero().squeeze(-1)
+                    live = tiled_rows(P * M, alive.nonzero().squeeze(-1))
             s = torch.where(alive.unsqueeze(-1), nxt, s)  # terminated rows stay where they fell
         pad = self.horizon - len(rs)
         stack = [torch.stack(x, -1) for x in (rs, qs, us, alives)]
