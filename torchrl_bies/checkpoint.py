@@ -25,6 +25,7 @@ import csv
 import errno
 import fcntl
 import io
+import itertools
 import json
 import math
 import os
@@ -222,6 +223,61 @@ class AppendedCsv:
             except OSError as err:
                 raise write_error(self.path, err) from None
         self._header, self._written = header, len(rows)
+
+
+class JsonLines:
+    """A file of rows, one JSON object per line, kept equal to a growing list of rows by appending (as
+    :class:`AppendedCsv`): each :meth:`sync` adds the rows not written yet; the object's first sync rewrites
+    the file whole (atomically), which drops whatever it held beyond ``rows``. Numbers come back exactly as
+    they went in (ints as ints, floats to the last bit, ``NaN``/``±inf`` included); nothing but JSON is read.
+
+    Example:
+        >>> import tempfile
+        >>> rows, lines = [{"iteration": 1, "alpha": 0.5}], JsonLines(Path(tempfile.mkdtemp()) / "h.jsonl")
+        >>> lines.sync(rows); rows.append({"iteration": 2, "alpha": float("nan")}); lines.sync(rows)
+        >>> lines.read(2)[1]["iteration"], JsonLines(lines.path).read(1)
+        (2, [{'iteration': 1, 'alpha': 0.5}])
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self._written: int | None = None  # rows in the file, once this object wrote it
+
+    @staticmethod
+    def _lines(rows: list[dict]) -> str:
+        return "".join(json.dumps(row, allow_nan=True) + "\n" for row in rows)
+
+    def sync(self, rows: list[dict]) -> None:
+        """Makes the file hold ``rows`` (whose first rows it already holds, unless this is the first call)."""
+        if self._written is None or len(rows) < self._written:
+            atomic_write_text(self._lines(rows), self.path)
+        elif len(rows) > self._written:
+            try:
+                with open(self.path, "a") as f:
+                    f.write(self._lines(rows[self._written:]))
+                    f.flush()
+            except OSError as err:
+                raise write_error(self.path, err) from None
+        self._written = len(rows)
+
+    def read(self, n: int) -> list[dict]:
+        """The file's first ``n`` rows (a torn last line after them is ignored).
+
+        Raises:
+            CheckpointError: the file holds fewer than ``n`` whole rows."""
+        rows = []
+        try:
+            with open(self.path) as f:
+                for line in itertools.islice(f, n):
+                    rows.append(json.loads(line))
+        except FileNotFoundError:
+            pass
+        except (OSError, ValueError) as err:
+            raise CheckpointError(f"{self.path} is not readable ({err}): pass resume=false to start over") from None
+        if len(rows) < n:
+            raise CheckpointError(f"{self.path} holds {len(rows)} rows, its checkpoint {n}: restore the file, "
+                                  "or pass resume=false to start over")
+        return rows
 
 
 def json_text(obj) -> str:

@@ -148,7 +148,11 @@ def test_bies_resume_matches_uninterrupted_run(root, tmp_path):
     b = torch.load(part / "checkpoint.pt", weights_only=True)
     assert b["searcher"]["iteration"] == 4
     assert torch.equal(a["searcher"]["theta"], b["searcher"]["theta"])
-    assert [h["J_r_mean"] for h in a["history"]] == [h["J_r_mean"] for h in b["history"]]
+    assert a["rows"] == b["rows"] == 4 and "history" not in a  # the rows are in history.jsonl, not re-saved
+    assert (full / "history.jsonl").read_text().splitlines() != []
+    strip = lambda d: [{k: v for k, v in json.loads(x).items() if k != "wall_time_s"}  # noqa: E731
+                       for x in (d / "history.jsonl").read_text().splitlines()]
+    assert strip(full) == strip(part)
 
 
 def test_bies_multirun_two_jobs(root, tmp_path):

@@ -84,3 +84,69 @@ def test_appended_csv_equals_write_csv_as_rows_and_columns_come(tmp_path):
     fixed = AppendedCsv(tmp_path / "f.csv", ["epoch", "loss"])
     fixed.sync(rows)  # columns not in fieldnames are left out, as write_csv leaves them
     assert (tmp_path / "f.csv").read_text() == _as_written(rows, tmp_path, ["epoch", "loss"])
+
+
+def test_the_checkpoint_counts_the_history_rows_and_history_jsonl_holds_them(tmp_path, make_loop):
+    """checkpoint.pt is rewritten every iteration without the rows (O(n) bytes of history per run, not
+    O(n²)); history.jsonl grows by one line per iteration, in place, and gives the rows back exactly."""
+    import torch
+
+    loop = make_loop(tmp_path / "run")
+    loop.run(1)
+    path = tmp_path / "run" / "history.jsonl"
+    inode = os.stat(path).st_ino
+    sizes = []
+    for n in (2, 3, 4):
+        loop.run(n)
+        state = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
+        assert state["rows"] == n and "history" not in state
+        assert os.stat(path).st_ino == inode and len(path.read_text().splitlines()) == n
+        sizes.append(os.path.getsize(tmp_path / "run" / "checkpoint.pt"))
+    assert sizes[-1] - sizes[0] < 2000  # (the population clouds, every other iteration, are what grows)
+    resumed = make_loop(tmp_path / "run")
+    resumed.resume()
+    assert resumed.history == loop.history  # ints as ints, floats to the bit, None as None
+
+
+def test_a_kill_between_the_history_line_and_the_checkpoint_drops_the_line(tmp_path, make_loop):
+    """The rows' lines go first, the checkpoint that counts them second: killed in between, the file holds
+    one row too many (or half of one), which the resumed run drops before recomputing that iteration."""
+    make_loop(tmp_path / "clean").run(3)  # the same two pieces, not killed (a run's last iteration is scored)
+    make_loop(tmp_path / "clean").run(4)
+    run = tmp_path / "run"
+    make_loop(run).run(3)
+    path = run / "history.jsonl"
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines) + lines[-1].replace('"iteration": 3', '"iteration": 4') + lines[-1][:7])
+    resumed = make_loop(run)
+    resumed.run(4)
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]  # noqa: E731
+    clean = make_loop(tmp_path / "clean")
+    clean.resume()
+    assert [r["iteration"] for r in resumed.history] == [1, 2, 3, 4]
+    assert strip(resumed.history) == strip(clean.history)
+    assert len(path.read_text().splitlines()) == 4
+
+
+def test_a_history_file_shorter_than_its_checkpoint_is_refused_in_one_line(tmp_path, make_loop):
+    from torchrl_bies.checkpoint import CheckpointError
+
+    make_loop(tmp_path / "run").run(3)
+    path = tmp_path / "run" / "history.jsonl"
+    path.write_text("".join(path.read_text().splitlines(keepends=True)[:2]))
+    with pytest.raises(CheckpointError, match=r"history.jsonl holds 2 rows, its checkpoint 3: restore the file"):
+        make_loop(tmp_path / "run").run(4)
+
+
+def test_ask_and_tell_alternate(tmp_path, make_loop):
+    loop = make_loop(tmp_path / "run")
+    with pytest.raises(RuntimeError, match="ask\\(\\) for a population first"):
+        loop.tell({})
+    population = loop.ask(2)
+    assert population.iteration == 0 and population.candidates.shape[0] == loop.searcher.population_size
+    with pytest.raises(RuntimeError, match="was not told yet"):
+        loop.ask(2)
+    row = loop.tell(population.objectives)
+    assert row["iteration"] == 1 and loop.step(2)["iteration"] == 2
+    with pytest.raises(RuntimeError, match="already has 2 of 2 iterations"):
+        loop.ask(2)

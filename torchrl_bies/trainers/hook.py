@@ -38,9 +38,10 @@ class ESPopulationCollector:
         self.loop, self.iterations = loop, iterations
 
     def __iter__(self):
-        for candidates, out in self.loop.populations(self.iterations):
-            yield TensorDict({**out, "candidate": torch.arange(candidates.shape[0])},
-                             batch_size=[candidates.shape[0]])
+        while not self.loop.done(self.iterations):
+            population = self.loop.ask(self.iterations)
+            size = population.candidates.shape[0]
+            yield TensorDict({**population.objectives, "candidate": torch.arange(size)}, batch_size=[size])
 
     def set_seed(self, seed: int, static_seed: bool = False) -> int:
         return seed
@@ -63,7 +64,7 @@ class BiESHook(TrainerHookBase):
         self.last: dict = {}
 
     def __call__(self, batch: TensorDict) -> TensorDict:
-        self.last = self.loop.tell({k: batch[k] for k in ("J_r", "J_q", "J_pen", "length")})
+        self.last = self.loop.tell({k: batch[k] for k in batch.keys() if k != "candidate"})
         return batch
 
     def log(self, batch: TensorDict) -> dict:
@@ -78,7 +79,7 @@ class BiESHook(TrainerHookBase):
         trainer.register_module(name, self)
 
     def state_dict(self) -> dict[str, Any]:
-        return self.loop.state_dict()
+        return self.loop.state_dict(with_history=True)  # the trainer's file stands alone
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.loop.load_state_dict(state_dict)
