@@ -3,6 +3,7 @@
     python examples/generate_datasets.py --env hopper --level medium
     python examples/generate_datasets.py --env hopper --level all          # the six levels
     python examples/generate_datasets.py --env all --level all --seed 1
+    python examples/generate_datasets.py --env walker2d --level expert --workers 1   # one process
 
 Datasets go under ``$TORCHRL_BIES_DATA/minari`` (default ``~/.cache/torchrl_bies``);
 an existing dataset is reused unless ``--overwrite``. Prints a summary line per
@@ -24,11 +25,14 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--num-steps", type=int, default=DEFAULT_STEPS, help="transitions per base level")
     parser.add_argument("--num-envs", type=int, default=32, help="simulators stepped side by side")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="processes collecting a level's parts (default: one per CPU, at most 2; "
+                             "the data do not depend on it)")
     parser.add_argument("--root", default=None, help="data root (default $TORCHRL_BIES_DATA or ~/.cache/torchrl_bies)")
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args()
-    for name in ("num_steps", "num_envs"):
-        if getattr(args, name) < 1:
+    for name in ("num_steps", "num_envs", "workers"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
     envs = list(ENVS) if args.env == "all" else [args.env]
     levels = list(LEVELS) if args.level == "all" else [args.level]
@@ -36,7 +40,7 @@ def main() -> None:
         for level in levels:
             t0 = time.perf_counter()
             path = generate_dataset(env, level, args.seed, args.num_steps, args.root, args.num_envs,
-                                    overwrite=args.overwrite)
+                                    overwrite=args.overwrite, workers=args.workers)
             gen_s = time.perf_counter() - t0
             data = load_offline_data(env, level, seed=args.seed, num_steps=args.num_steps, root=args.root)
             s = data.stats

@@ -24,7 +24,7 @@ def _run(args, root, cwd, threads="1"):
 
 def test_generate_datasets_script(root, tmp_path):
     proc = _run([str(REPO / "examples" / "generate_datasets.py"), "--env", "hopper", "--level", "random",
-                 "--num-steps", "2000"], root, tmp_path)
+                 "--num-steps", "2000", "--workers", "1"], root, tmp_path)
     # whole episodes (v1): at least the budget, at most one episode (≤ 1000 steps) past it
     found = re.search(r"hopper-random: (\d+) transitions, (\d+) episodes", proc.stdout)
     assert found and 2000 <= int(found[1]) < 3000 and int(found[2]) >= 1, proc.stdout
