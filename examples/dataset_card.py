@@ -3,6 +3,9 @@
     python examples/dataset_card.py                       # every env with shipped snapshots, six levels
     python examples/dataset_card.py --env hopper --out docs/datasets.md
     python examples/dataset_card.py --levels medium-replay       # some levels only (the card says which)
+
+The medium-replay BC scores come from the archived ``bc`` runs: ``docs/results_runs`` (the first edition)
+and ``docs/results_runs_v1`` (this one); a run archived later shows once the card is generated again.
 """
 from __future__ import annotations
 
@@ -14,8 +17,10 @@ from pathlib import Path
 
 from torchrl_bies.behavior.snapshots import package_snapshot_dir
 from torchrl_bies.data import ENVS, LEVELS
-from torchrl_bies.data.card import card_row, render_card
+from torchrl_bies.data.card import card_row, edition_comparison, render_card
 from torchrl_bies.data.generate import DATASET_VERSION, DEFAULT_STEPS
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 PROTOCOL = [
     "## Protocol: D4RL's, and where ours differs",
@@ -56,7 +61,10 @@ def main() -> None:
     parser.add_argument("--levels", default="all", help="comma-separated levels (default: all six)")
     parser.add_argument("--num-steps", type=int, default=DEFAULT_STEPS)
     parser.add_argument("--root", default=None)
-    parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "datasets.md"))
+    parser.add_argument("--out", default=str(DOCS / "datasets.md"))
+    parser.add_argument("--runs-v0", default=str(DOCS / "results_runs"), help="archived runs of the first edition")
+    parser.add_argument("--runs", default=str(DOCS / f"results_runs_v{DATASET_VERSION}"),
+                        help="archived runs of this edition")
     args = parser.parse_args()
     envs = [e for e in ENVS if (package_snapshot_dir(e) / "index.json").is_file()] if args.env == "all" \
         else [args.env]
@@ -71,6 +79,19 @@ def main() -> None:
                          f"{index['expert']['step']:,} frames (evaluation return {index['expert']['return_mean']:.0f}); "
                          f"medium-replay = {sum(s['frames'] for s in index['replay_segments']):,} frames "
                          f"replayed from {len(index['replay_segments'])} segments.")
+    cut = [f"{r.env}-{r.level} ({r.cut:,})" for r in rows if r.cut]
+    whole = ("Episodes cut: none. On every level above, every episode ends by termination or at step 1000, where "
+             "`truncations` is set and nowhere else (counted on the data by `torchrl_bies.data.card.cut_episodes`)."
+             if not cut else f"Episodes cut (ending neither by termination nor at step 1000): {', '.join(cut)}.")
+    replay = [] if "medium-replay" not in levels else [
+        "", "## medium-replay: the first edition and this one", "",
+        "Behaviour score: the dataset's mean normalised episode return. BC score: the final score of "
+        "`python examples/bies.py env=<env> data=medium-replay algo=bc` (the behaviour clone in the real "
+        "environment), mean ± std over seeds (seeds), from the archived runs (`docs/results_runs` for `-v0`, "
+        f"`docs/results_runs_v{DATASET_VERSION}` for `-v{DATASET_VERSION}`); `–`: no such run archived yet. The "
+        "first edition's episodes stopped at about 156 steps, so its behaviour scores are returns of at most about "
+        "156 steps.",
+        "", edition_comparison(rows, args.runs_v0, args.runs, 0, DATASET_VERSION)]
     text = "\n".join([
         "# Generated datasets",
         "",
@@ -84,6 +105,9 @@ def main() -> None:
         render_card(rows),
         *([] if levels == LEVELS else ["", f"Levels on this card: {', '.join(levels)} only; the others are not "
                                            f"generated in this edition yet (`python examples/dataset_card.py`)."]),
+        "",
+        whole,
+        *replay,
         "",
         *PROTOCOL,
         "",

@@ -8,6 +8,7 @@ import torch
 from torchrl_bies.policies.actor import ActorSpec, load_snapshot, make_actor, save_snapshot
 from torchrl_bies.behavior.snapshots import export_snapshots, read_package_index, select_levels
 from torchrl_bies.data import load_offline_data
+from torchrl_bies.data.card import cut_episodes
 from torchrl_bies.data.generate import generate_dataset
 from torchrl_bies.data.minari_io import read_minari_dataset
 
@@ -77,10 +78,11 @@ def test_missing_package_snapshots_error(tmp_path):
         read_package_index("hopper", tmp_path / "none")
 
 
-@pytest.mark.parametrize("level", ["medium", "expert", "medium-replay", "medium-expert", "mixed"])
+@pytest.mark.parametrize("level", ["random", "medium", "expert", "medium-replay", "medium-expert", "mixed"])
 def test_levels_generate_from_snapshots(level, fake_run, root):
     data = load_offline_data("hopper", level, num_steps=400, root=root, snapshot_dir=fake_run, progress=False)
-    expected = {"medium": 400, "expert": 400, "medium-replay": 200, "medium-expert": 800, "mixed": 1200}[level]
+    expected = {"random": 400, "medium": 400, "expert": 400, "medium-replay": 200, "medium-expert": 800,
+                "mixed": 1200}[level]
     assert expected <= len(data) < expected + 6 * 1000  # whole episodes: a part runs over by < 1 episode per shard
     # every episode ends where the env ends it: terminated, or truncated at its 1000th step
     ep, done = data.data["episode"], data.data["next", "done"].squeeze(-1)
@@ -90,6 +92,7 @@ def test_levels_generate_from_snapshots(level, fake_run, root):
     starts = torch.cat([torch.tensor([0]), torch.nonzero(ep[1:] != ep[:-1]).squeeze(-1) + 1])
     step = torch.arange(len(ep)) - starts[torch.searchsorted(starts, torch.arange(len(ep)), right=True) - 1]
     assert (step[trunc] == 999).all()
+    assert cut_episodes(data.data) == 0  # the card's count agrees
     assert torch.isfinite(data.data["observation"]).all()
 
 

@@ -30,6 +30,23 @@ def test_generate_datasets_script(root, tmp_path):
     assert found and 2000 <= int(found[1]) < 3000 and int(found[2]) >= 1, proc.stdout
 
 
+def test_dataset_card_script(root, tmp_path):
+    """A small medium-replay card: its row, the cut count, and the BC scores of both editions' archived runs."""
+    for edition, score in ((0, 9.0), (1, 20.0)):
+        run = tmp_path / f"runs_v{edition}" / "hopper-medium-replay" / "bc" / "seed0"
+        run.mkdir(parents=True)
+        (run / "summary.json").write_text(json.dumps({"dataset": f"torchrl_bies/hopper/medium-replay-v{edition}",
+                                                      "final_score": score, "dataset_score": 4.9}))
+    out = tmp_path / "card.md"
+    _run([str(REPO / "examples" / "dataset_card.py"), "--env", "hopper", "--levels", "medium-replay",
+          "--num-steps", "2000", "--out", str(out), "--runs-v0", str(tmp_path / "runs_v0"),
+          "--runs", str(tmp_path / "runs_v1")], root, tmp_path)
+    card = out.read_text()
+    assert re.search(r"^\| hopper \| medium-replay \| [\d,]+ \|", card, re.M), card
+    assert "Episodes cut: none." in card and "Levels on this card: medium-replay only" in card
+    assert re.search(r"^\| hopper \| 4\.9 \| [\d.]+ \| 9\.0 ± 0\.0 \(1\) \| 20\.0 ± 0\.0 \(1\) \|$", card, re.M), card
+
+
 def test_generate_datasets_bad_level(root, tmp_path):
     env = {**os.environ, "TORCHRL_BIES_DATA": str(root)}
     proc = subprocess.run([sys.executable, str(REPO / "examples" / "generate_datasets.py"), "--level", "epic"],

@@ -3,6 +3,8 @@
 Per level: transitions, episodes, their mean and longest length, returns, normalised scores,
 the behaviour's SAC frames, and D4RL v2's size of that level for reference
 (:data:`D4RL_TRANSITIONS`) and the data digest (the same on every CPU: compare it on another machine).
+Each row also counts the episodes cut (:func:`cut_episodes`: none, where every episode is whole), and
+:func:`edition_comparison` sets a level's behaviour and archived BC scores next to another edition's.
 
 Example:
     >>> rows = [card_row("hopper", "random", num_steps=1000, root="/tmp/tb_doc")]  # doctest: +SKIP
@@ -11,13 +13,18 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
+
+import torch
 
 from torchrl_bies.behavior.snapshots import read_package_index
 from torchrl_bies.data.generate import DEFAULT_STEPS
 from torchrl_bies.data.offline import load_offline_data
-from torchrl_bies.tasks import COMPOSITE_LEVELS
+from torchrl_bies.tasks import COMPOSITE_LEVELS, EPISODE_STEPS
 
-__all__ = ["CardRow", "card_row", "render_card", "behavior_steps", "D4RL_TRANSITIONS"]
+__all__ = ["CardRow", "card_row", "render_card", "behavior_steps", "cut_episodes", "archived_scores",
+           "edition_comparison", "D4RL_TRANSITIONS"]
 
 #: transitions of D4RL v2's MuJoCo datasets, per level (medium-replay per env), for reference
 D4RL_TRANSITIONS = {
@@ -41,6 +48,7 @@ class CardRow:
     behavior_steps: str
     d4rl_transitions: int | None = None
     digest: str = ""  # the data digest that keys S-MDPs: the same on every CPU
+    cut: int = 0  # episodes that end neither by termination nor at the time limit (:func:`cut_episodes`)
 
 
 def d4rl_transitions(env: str, level: str) -> int | None:
@@ -61,6 +69,30 @@ def behavior_steps(env: str, level: str, snapshot_dir=None) -> str:
     return f"{index[level]['step']:,}"
 
 
+def cut_episodes(rows, max_steps: int = EPISODE_STEPS) -> int:
+    """Episodes of ``rows`` (a flat transition TensorDict with ``episode``) that the env did not end: an episode
+    is whole when it ends by termination, or at its ``max_steps``-th step with ``truncated`` set there, and no
+    other row of it is done or truncated. A cut one (an episode stopped to fit a shard, say) is counted.
+
+    >>> from tensordict import TensorDict
+    >>> f = lambda *v: torch.tensor(v).unsqueeze(-1)
+    >>> rows = TensorDict({"episode": torch.tensor([0, 0, 1, 1]), ("next", "terminated"): f(False, True, False, False),
+    ...                    ("next", "truncated"): f(False, False, False, True)}, batch_size=[4])
+    >>> cut_episodes(rows, max_steps=3)  # episode 1 is truncated at its 2nd step, not its 3rd
+    1
+    """
+    ep = rows["episode"]
+    term, trunc = rows["next", "terminated"].squeeze(-1), rows["next", "truncated"].squeeze(-1)
+    last = torch.ones_like(term)
+    last[:-1] = ep[1:] != ep[:-1]
+    starts = torch.nonzero(torch.cat([torch.tensor([True]), ep[1:] != ep[:-1]])).squeeze(-1)
+    index = torch.arange(len(ep))
+    step = index - starts[torch.searchsorted(starts, index, right=True) - 1]  # 0 at each episode's first row
+    timeout = trunc & (step == max_steps - 1)
+    bad = (trunc & ~timeout) | (term & ~last) | (last & ~(term | timeout))
+    return len(torch.unique(ep[bad]))
+
+
 def card_row(env: str, level: str, seed: int = 0, num_steps: int = DEFAULT_STEPS, root=None,
              snapshot_dir=None) -> CardRow:
     """Generates (or loads) one dataset and summarises it."""
@@ -71,7 +103,8 @@ def card_row(env: str, level: str, seed: int = 0, num_steps: int = DEFAULT_STEPS
     lengths = s.episode_lengths
     return CardRow(env, level, s.num_transitions, s.num_episodes, float(lengths.float().mean()),
                    int(lengths.max()), float(ret.mean()), float(ret.std()), float(score.mean()), float(score.std()),
-                   behavior_steps(env, level, snapshot_dir), d4rl_transitions(env, level), data.digest)
+                   behavior_steps(env, level, snapshot_dir), d4rl_transitions(env, level), data.digest,
+                   cut_episodes(data.data))
 
 
 def render_card(rows: list[CardRow]) -> str:
@@ -85,4 +118,36 @@ def render_card(rows: list[CardRow]) -> str:
                      f"{r.mean_length:.0f} / {r.max_length:,} | "
                      f"{r.return_mean:.1f} ± {r.return_std:.1f} | {r.score_mean:.1f} ± {r.score_std:.1f} | "
                      f"{r.behavior_steps} | {d4rl} | `{r.digest}` |")
+    return "\n".join(lines)
+
+
+def archived_scores(archive: str | Path, env: str, level: str, algo: str, version: int) -> list[dict]:
+    """The ``summary.json`` of every archived run of ``algo`` on ``env``-``level`` (``<archive>/<env>-<level>/
+    <algo>/seed*/``) whose dataset is edition ``version`` (its id ends in ``-v<version>``), by seed folder."""
+    runs = [json.loads(p.read_text()) for p in sorted(Path(archive).glob(f"{env}-{level}/{algo}/seed*/summary.json"))]
+    return [r for r in runs if str(r.get("dataset", "")).endswith(f"-v{version}")]
+
+
+def _mean_std(values: list[float]) -> str:
+    if not values:
+        return "–"
+    m = sum(values) / len(values)
+    std = (sum((v - m) ** 2 for v in values) / len(values)) ** 0.5
+    return f"{m:.1f} ± {std:.1f} ({len(values)})"
+
+
+def edition_comparison(rows: list[CardRow], old_archive: str | Path, new_archive: str | Path, old_version: int,
+                       new_version: int, level: str = "medium-replay") -> str:
+    """A Markdown table of ``level``'s behaviour score (the dataset's mean normalised return) and BC score (the
+    archived ``bc`` runs' final scores, mean ± std over seeds, (seeds)) in two editions: the old edition's
+    behaviour score as its runs recorded it (``dataset_score``), the new one's from ``rows`` (this card);
+    ``–`` where no run of that edition is archived yet."""
+    lines = [f"| env | behaviour score `-v{old_version}` | behaviour score `-v{new_version}` | BC score `-v{old_version}` "
+             f"| BC score `-v{new_version}` |", "|---|---:|---:|---:|---:|"]
+    for r in (r for r in rows if r.level == level):
+        old = archived_scores(old_archive, r.env, level, "bc", old_version)
+        new = archived_scores(new_archive, r.env, level, "bc", new_version)
+        old_behaviour = f"{old[0]['dataset_score']:.1f}" if old and old[0].get("dataset_score") is not None else "–"
+        lines.append(f"| {r.env} | {old_behaviour} | {r.score_mean:.1f} | {_mean_std([x['final_score'] for x in old])} "
+                     f"| {_mean_std([x['final_score'] for x in new])} |")
     return "\n".join(lines)
