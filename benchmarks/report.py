@@ -193,6 +193,25 @@ def main() -> None:
                               [[str(t), f"{by[(t, 'default')]:.1f}", f"{by[(t, 'PASSIVE')]:.1f}",
                                 f"{by[(t, 'PASSIVE')] / by[(t, 'default')]:.2f}"]
                                for t in sorted({c["threads"] for c in w["cells"]})]), ""]
+    stage = _load("es_stage")
+    if stage:
+        by = stage["s_per_iteration"]
+        threads = sorted({int(k.split("@")[1]) for k in by})
+        same = stage["same_metrics_at_every_thread_count"]
+        lines += ["## The main job's ES stage (`benchmarks/es_stage.py`)", "",
+                  f"{stage['machine']}, {stage['cpus']} CPUs, load average {stage['loadavg_1min'][0]:.1f} → "
+                  f"{stage['loadavg_1min'][1]:.1f}, {stage['date']}; hopper-medium, the main job's ES stage from its "
+                  f"behaviour clone, {stage['iterations']} iterations × {stage['rounds']} rounds per cell, cells "
+                  f"alternating; median seconds per iteration. Baseline: commit `{stage['baseline']}` (torch's "
+                  "intra-op threads); this checkout: the population in one block per thread, one torch thread each.",
+                  "", *_table(["threads", "baseline [s/it]", "this [s/it]", "this / baseline"],
+                              [[str(t), f"{by[f'baseline@{t}']:.2f}", f"{by[f'this@{t}']:.2f}",
+                                f"{by[f'this@{t}'] / by[f'baseline@{t}']:.2f}"] for t in threads]), "",
+                  f"metrics.csv the same at every thread count: baseline {same['baseline']}, this {same['this']}. "
+                  "The blocks do not make the stage faster on this machine: at 256 rows an S-MDP step is bound by "
+                  "the per-op overhead (half the population alone takes ~80 % of the whole population's time), "
+                  "which holds the GIL, so two blocks on two threads run no faster than one thread with torch's "
+                  "intra-op threads; what they buy is the same result at any thread count.", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))
