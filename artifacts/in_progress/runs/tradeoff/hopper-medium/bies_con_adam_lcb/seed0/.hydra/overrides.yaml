@@ -1,4 +1,0 @@
-- env=hopper
-- data=medium
-- algo=bies_con_adam_lcb
-- seed=0

@@ -1,4 +1,0 @@
-- env=walker2d
-- data=medium
-- algo=bies_con_sgd
-- seed=0

@@ -1,0 +1,4 @@
+- env=hopper
+- data=medium-replay
+- algo=es_wp_sgd_decay
+- seed=0
