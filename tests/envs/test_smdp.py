@@ -338,3 +338,72 @@ def test_serial_and_parallel_envs_over_smdp_env_pass_specs_and_match_the_env_alo
         check_env_specs(envs)
     finally:
         envs.close()
+
+
+def _bits(outputs):
+    return [t.clone() for t in outputs]
+
+
+@pytest.mark.parametrize("kw", [{}, {"next_state": "mean"}, {"uncertainty_members": "elites"}])
+def test_the_workspace_step_is_the_allocating_step_bit_for_bit(kw):
+    """Without autograd the world model keeps its activations in buffers between steps: the same bits as
+    the step that allocates them (every output, every size: one block, several blocks with a short last
+    one, row subsets), and nothing it returns is a buffer a later step overwrites."""
+    import copy
+
+    from torchrl_bies.envs.smdp import SMDPWorldModel
+
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT, num_members=5, num_elites=3, hidden=(32, 32, 32), weight_decay=(0.0,) * 4)
+    model.set_input_stats(torch.randn(100, OBS + ACT) * 2 + 1)
+    with torch.no_grad():  # log-variances from far below the lower bound to far above the upper one:
+        model.min_logvar.fill_(-30.0)  # both soft bounds bite, each softplus on both sides of its threshold
+        model.max_logvar.fill_(-1.0)
+        model.head.bias[..., OBS + 1:] = torch.linspace(-60.0, 40.0, OBS + 1)
+    world = SMDPWorldModel(model, hopper, **kw)
+    world.chunk_rows = 64
+    allocating = copy.deepcopy(world)  # a copied workspace starts empty
+    allocating._work = None
+    g = torch.Generator().manual_seed(1)
+    with torch.no_grad():
+        for rows_n, subset in ((200, None), (64, None), (30, None), (200, 150), (500, 77)):
+            s, a = torch.randn(rows_n, OBS, generator=g), torch.rand(rows_n, ACT, generator=g) * 2 - 1
+            s[:, 0] += 1.25
+            rows = None if subset is None else torch.randperm(rows_n, generator=g)[:subset].sort().values
+            draws = world.draw(rows_n, generator=g)
+            got = _bits(world(s, a, rows, draws))
+            want = allocating(s, a, rows, draws)
+            for x, y in zip(got, want):
+                assert torch.equal(x, y)
+            kept = world(s, a, rows, draws)
+            world(torch.randn(rows_n, OBS), torch.rand(rows_n, ACT), rows, draws)  # another step overwrites buffers
+            for x, y in zip(kept, want):
+                assert torch.equal(x, y)  # what a step returned is the caller's
+
+
+def test_two_threads_stepping_one_world_model_get_their_own_buffers():
+    import threading
+
+    from torchrl_bies.envs.smdp import SMDPWorldModel
+
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT, num_members=4, num_elites=3, hidden=(64, 64), weight_decay=(0.0,) * 3)
+    world = SMDPWorldModel(model, halfcheetah, next_state="mean")
+    inputs = [(torch.randn(300, OBS), torch.rand(300, ACT)) for _ in range(2)]
+    with torch.no_grad():
+        alone = [_bits(world(s, a)) for s, a in inputs]
+    results, barrier = [None, None], threading.Barrier(2)
+
+    def run(k):
+        barrier.wait()
+        with torch.no_grad():
+            for _ in range(20):
+                results[k] = _bits(world(*inputs[k]))
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for got, want in zip(results, alone):
+        assert all(torch.equal(x, y) for x, y in zip(got, want))

@@ -57,7 +57,7 @@ from torch import nn
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs.model_based import ModelBasedEnvBase
 
-from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.ensemble import GaussianEnsemble, Workspace
 
 __all__ = ["SMDPEnv", "SMDPWorldModel", "NEXT_STATE_MODES", "STATE_KEY", "START_KEY"]
 
@@ -78,6 +78,11 @@ class SMDPWorldModel(nn.Module):
         termination_fn: ``fn(obs, action, next_obs) -> [..., 1] bool``.
         next_state: ``"sample"`` (a random elite's Gaussian per row) or ``"mean"`` (elite mean).
         penalty: kept for the env's spec (whether it emits ``u``); ``u`` is always computed and returned.
+
+    Without autograd a step keeps the ensemble's activations and outputs in buffers reused from step to step
+    (a :class:`~torchrl_bies.models.ensemble.Workspace`, one set per thread): the same ops on the same values
+    as allocating them (the same bits), without the page faults of fresh large tensors on CPU
+    (``benchmarks/peer.py``). What a step returns is always the caller's own.
     """
 
     def __init__(self, ensemble: GaussianEnsemble, termination_fn: Callable, next_state: str = "sample",
@@ -96,6 +101,7 @@ class SMDPWorldModel(nn.Module):
         self.generator: torch.Generator | None = None
         self.grad = False  # the S-MDP is a simulator: no autograd graph unless asked for
         self.chunk_rows = 512  # rows per ensemble forward (benchmarks/rollout.py: best rate at ~512)
+        self._work = Workspace()  # the buffers of steps without autograd (one set per thread)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None,
                 draws: tuple[torch.Tensor, torch.Tensor] | None = None):
@@ -138,7 +144,16 @@ class SMDPWorldModel(nn.Module):
                                  f"({list(pick_all.shape)}, {list(noise_all.shape)})")
         s, a = (s_all, a_all) if rows is None else (s_all[rows], a_all[rows])
         B = s.shape[0]
-        if B > self.chunk_rows:  # cache-sized blocks: large batches run ~1.5x faster on CPU
+        # without autograd the ensemble's activations and outputs live in buffers kept between steps
+        work = None if torch.is_grad_enabled() or torch.compiler.is_compiling() or \
+            not isinstance(self.ensemble, GaussianEnsemble) else self._work
+        if work is not None:  # the same ops on the same values as below: the same bits, no large allocation
+            ens = self.ensemble
+            out = work.buffer("out", (ens.num_members, B, 2 * ens.out_dim), s)
+            for sc, ac, oc in zip(s.split(self.chunk_rows), a.split(self.chunk_rows), out.split(self.chunk_rows, 1)):
+                ens.head_output(sc, ac, out=oc, work=work)  # cache-sized blocks: ~1.5x faster on CPU
+            mean_all, logvar_all = ens.split_output(out, work)
+        elif B > self.chunk_rows:  # cache-sized blocks: large batches run ~1.5x faster on CPU
             parts = [self.ensemble(sc, ac) for sc, ac in zip(s.split(self.chunk_rows), a.split(self.chunk_rows))]
             mean_all, logvar_all = (torch.cat(x, dim=1) for x in zip(*parts))
         else:
@@ -149,7 +164,7 @@ class SMDPWorldModel(nn.Module):
         else:
             mean_u, logvar_u = mean_all[elites], logvar_all[elites]
         reward = GaussianEnsemble.reward(mean_u).mean(0)  # the encoding of the targets lives with the model
-        mu = mean_u.transpose(0, 1)  # [B, M, D]
+        mu = mean_u.transpose(0, 1).contiguous()  # [B, M, D]: one copy (cdist copies each operand it gets strided)
         # direct differences (not |a|²+|b|²−2ab, which loses the small disagreements to float32 rounding)
         q = -torch.cdist(mu, mu, compute_mode="donot_use_mm_for_euclid_dist").flatten(1).amax(-1).square()
         # the next state comes from the elites; only the picked member's row is read (no [K, B, D] copies)
@@ -161,14 +176,15 @@ class SMDPWorldModel(nn.Module):
             delta = mean_all[elites].mean(0)
         next_obs = GaussianEnsemble.next_state(s, delta)
         terminated = self.termination_fn(s, a, next_obs).reshape(B, 1)
-        u = logvar_u.exp().sum(-1).amax(0).sqrt()  # MOPO: max over members of ||σ||₂
+        var = logvar_u.exp() if work is None else torch.exp(logvar_u, out=work.buffer("var", logvar_u.shape, s))
+        u = var.sum(-1).amax(0).sqrt()  # MOPO: max over members of ||σ||₂
         signals = torch.stack([reward, q, u], -1)  # [B, 3]: one finiteness check, one mask
         finite = torch.isfinite(next_obs).all(-1, keepdim=True) & torch.isfinite(signals).all(-1, keepdim=True)
         # a non-finite prediction terminates its row with q = -inf (worst, never best); r̂, u and s' stay finite
-        next_obs = torch.where(finite, next_obs, s)
-        signals = signals.masked_fill(~finite, 0.0)
-        signals[:, 1:2].masked_fill_(~finite, -float("inf"))
-        terminated = terminated | ~finite
+        next_obs, bad = torch.where(finite, next_obs, s), ~finite
+        signals = signals.masked_fill(bad, 0.0)
+        signals[:, 1:2].masked_fill_(bad, -float("inf"))
+        terminated = terminated | bad
         if rows is not None:  # back to the full batch: the rows not computed stay put, terminated
             next_obs = s_all.index_copy(0, rows, next_obs)
             signals = signals.new_zeros(B_all, 3).index_copy_(0, rows, signals)

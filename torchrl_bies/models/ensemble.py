@@ -19,12 +19,53 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["EnsembleLinear", "GaussianEnsemble", "EnsembleConfig"]
+__all__ = ["EnsembleLinear", "GaussianEnsemble", "EnsembleConfig", "Workspace"]
+
+
+class Workspace:
+    """Buffers reused from call to call, for computations without autograd (a simulator's step).
+
+    ``buffer(name, shape, like)`` is a contiguous tensor of ``shape`` (``like``'s device and dtype) over a
+    flat buffer that is kept and grown as needed, so that a step allocates no large tensor: on CPU each
+    large allocation is fresh pages from the OS, and their page faults cost more than the arithmetic of
+    the elementwise ops that fill them. A buffer is valid until the next request of its name, so never
+    return one to a caller. Each thread has its own buffers (two threads may step one model at once);
+    a pickled or copied workspace starts empty.
+
+    >>> work = Workspace()
+    >>> a = work.buffer("x", (2, 3), torch.zeros(1))
+    >>> b = work.buffer("x", (3,), torch.zeros(1))  # the same memory, another shape
+    >>> a.data_ptr() == b.data_ptr(), a.is_contiguous()
+    (True, True)
+    """
+
+    def __init__(self):
+        self._local = threading.local()
+
+    def buffer(self, name: str, shape: tuple[int, ...], like: torch.Tensor) -> torch.Tensor:
+        key = (name, like.device, like.dtype)
+        buffers = self._local.__dict__.setdefault("buffers", {})  # key -> (flat buffer, last shape, its view)
+        flat, last, view = buffers.get(key, (None, None, None))
+        if last == shape:  # a step of the size before: no op at all
+            return view
+        n = math.prod(shape)
+        if flat is None or flat.numel() < n:
+            flat = torch.empty(n, device=like.device, dtype=like.dtype)
+        view = flat[:n].view(shape)
+        buffers[key] = (flat, tuple(shape), view)
+        return view
+
+    def __getstate__(self) -> dict:
+        return {}
+
+    def __setstate__(self, state: dict) -> None:
+        self._local = threading.local()
 
 
 @dataclasses.dataclass
@@ -67,10 +108,11 @@ class EnsembleLinear(nn.Module):
         # truncated-normal init with std 1 / (2 sqrt(in)), as PETS/MBPO
         nn.init.trunc_normal_(self.weight, std=1 / (2 * math.sqrt(in_features)))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """``x @ W + b``, into ``out`` (``[E, B, out]``; without autograd) when given."""
         # bmm then an in-place bias add: faster on CPU than baddbmm, which first copies the broadcast
         # bias into the output (benchmarks/rollout.py; bmm's backward does not need its output)
-        return torch.bmm(x, self.weight).add_(self.bias)
+        return torch.bmm(x, self.weight, out=out).add_(self.bias)
 
 
 class GaussianEnsemble(nn.Module):
@@ -138,14 +180,43 @@ class GaussianEnsemble(nn.Module):
         return self._trunk((x - self.input_mean) / self.input_std)
 
     def _trunk(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.split_output(self._head_output(h))
+
+    def _head_output(self, h: torch.Tensor, out: torch.Tensor | None = None,
+                     work: Workspace | None = None) -> torch.Tensor:
         # without autograd the activations are overwritten in place: one [E, B, 200] buffer less per layer
         inplace = not torch.is_grad_enabled()
-        for layer in self.layers:
-            h = F.silu(layer(h), inplace=inplace)
-        mean, logvar = self.head(h).chunk(2, dim=-1)
-        logvar = self.max_logvar - F.softplus(self.max_logvar - logvar)
-        logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
-        return mean, logvar
+        for i, layer in enumerate(self.layers):  # a workspace: two buffers in turn, nothing allocated
+            buf = None if work is None else work.buffer(f"hidden{i % 2}", (*h.shape[:-1], layer.weight.shape[-1]), h)
+            h = F.silu(layer(h, out=buf), inplace=inplace)
+        return self.head(h, out=out)
+
+    def split_output(self, out: torch.Tensor, work: Workspace | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(mean, logvar)`` from the head's output ``[..., 2 (obs_dim + 1)]``: the log-variance softly
+        bounded by ``max_logvar`` / ``min_logvar``. With ``work`` (no autograd) the log-variance is
+        computed in its buffers, the same ops on the same values (the same bits)."""
+        mean, logvar = out.chunk(2, dim=-1)
+        if work is None:
+            logvar = self.max_logvar - F.softplus(self.max_logvar - logvar)
+            return mean, self.min_logvar + F.softplus(logvar - self.min_logvar)
+        a, b = (work.buffer(name, logvar.shape, logvar) for name in ("logvar0", "logvar1"))
+        torch.sub(self.max_logvar, logvar, out=a)
+        torch.ops.aten.softplus.out(a, 1, 20, out=b)  # F.softplus's defaults: beta 1, threshold 20
+        torch.sub(self.max_logvar, b, out=a)
+        torch.sub(a, self.min_logvar, out=b)
+        torch.ops.aten.softplus.out(b, 1, 20, out=a)
+        return mean, torch.add(self.min_logvar, a, out=b)
+
+    def head_output(self, obs: torch.Tensor, action: torch.Tensor, out: torch.Tensor | None = None,
+                    work: Workspace | None = None) -> torch.Tensor:
+        """The head's output ``[E, B, 2 (obs_dim + 1)]`` (means, then unbounded log-variances: see
+        :meth:`split_output`) for rows ``obs`` ``[B, obs_dim]`` shared by the members (or ``[E, B, obs_dim]``).
+        Without autograd it may be written into ``out`` and the activations into ``work``'s buffers."""
+        x = torch.cat([obs, action], dim=-1)
+        if x.dim() == 2:  # shared rows: standardise once, then view them E times (no copy)
+            h = (x - self.input_mean) / self.input_std
+            return self._head_output(h.unsqueeze(0).expand(self.num_members, *h.shape), out, work)
+        return self._head_output((x - self.input_mean) / self.input_std, out, work)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Predicts ``[Δs, r]`` for every member.
@@ -157,11 +228,7 @@ class GaussianEnsemble(nn.Module):
         Returns:
             ``(mean, logvar)``, each ``[E, B, obs_dim + 1]``.
         """
-        x = torch.cat([obs, action], dim=-1)
-        if x.dim() == 2:  # shared rows: standardise once, then view them E times (no copy)
-            h = (x - self.input_mean) / self.input_std
-            return self._trunk(h.unsqueeze(0).expand(self.num_members, *h.shape))
-        return self.forward_normalized(x)
+        return self.split_output(self.head_output(obs, action))
 
     def weight_decay_loss(self) -> torch.Tensor:
         """Σ_l decay_l · ||W_l||² / 2 over all members (MOPO's per-layer L2)."""
