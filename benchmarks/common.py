@@ -8,22 +8,37 @@ import time
 
 import torch
 
-__all__ = ["median_time", "bmm_peak_gflops", "machine_info"]
+__all__ = ["median_time", "alternating_medians", "bmm_peak_gflops", "machine_info"]
+
+
+def _call_time(fn, device: torch.device) -> float:
+    """Wall time of one ``fn()`` (CUDA-synchronised)."""
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    t = time.perf_counter()
+    fn()
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return time.perf_counter() - t
 
 
 def median_time(fn, repeats: int, device: torch.device) -> float:
     """Median wall time of ``fn()`` over ``repeats`` calls after one warm-up (CUDA-synchronised)."""
     fn()
-    times = []
-    for _ in range(repeats):
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        t = time.perf_counter()
+    return statistics.median(_call_time(fn, device) for _ in range(repeats))
+
+
+def alternating_medians(fns: dict, rounds: int, steps: int, device: torch.device) -> dict[str, float]:
+    """For each ``name: fn``, the median over ``rounds`` of the per-round median wall time of ``steps`` calls,
+    the cells alternating round by round (so that a shared machine's load falls on all of them alike);
+    one warm-up call each first."""
+    for fn in fns.values():
         fn()
-        if device.type == "cuda":
-            torch.cuda.synchronize()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    per_round = {name: [] for name in fns}
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            per_round[name].append(statistics.median(_call_time(fn, device) for _ in range(steps)))
+    return {name: statistics.median(v) for name, v in per_round.items()}
 
 
 @torch.inference_mode()

@@ -57,12 +57,35 @@ def _targets(roll, peer, e2e) -> list[str]:
     return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
 
 
+def _targets_45(train, peer) -> list[str]:
+    """Issue #45's targets on the training step and the rollout step, old and new side by side (one run each)."""
+    rows = []
+    if train and train.get("train_step_fused"):
+        old, new = train["train_step"]["256"], train["train_step_fused"]["256"]
+        rows.append(f"| S-MDP training step at batch 256, fraction of the bmm peak (torch threads {train['threads']}) "
+                    f"| ≥ 70 % | {100 * old['fraction_of_peak']:.0f} % → {100 * new['fraction_of_peak']:.0f} % "
+                    f"| `step: autograd` {old['ms_per_step']:.2f} ms → `step: fused` {new['ms_per_step']:.2f} ms "
+                    f"({new['ms_per_step'] / old['ms_per_step']:.2f}×) |")
+    if peer and any("floor_noalloc_ms" in v for v in peer["rows"].values()):
+        for k, v in peer["rows"].items():
+            if k in ("512", "4096") and "floor_noalloc_ms" in v:
+                rows.append(f"| ours / floor at {k} rows (`benchmarks/peer.py`) | ≤ 1.15× | "
+                            f"{v['allocating_over_floor']:.2f}× → {v['ours_over_floor']:.2f}× | the floor without "
+                            f"allocation: {v['ours_over_floor_noalloc']:.2f}×; OfflineRL-Kit / ours "
+                            f"{v['ratio']:.2f}× |")
+    if not rows:
+        return []
+    return ["## Targets of issue #45", "", "| target | asked | before → after | note |", "|---|---|---|---|",
+            *rows, ""]
+
+
 def main() -> None:
     lines = ["# Performance", "", "Produced by `python benchmarks/report.py` from `benchmarks/results/*.json` "
              "(do not edit by hand). Medians over repeats; the machine is shared, so compare ratios measured "
              "in one run.", ""]
     roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
     lines += _targets(roll, peer, e2e)
+    lines += _targets_45(_load("train"), peer)
     if roll:
         peak = max(roll["bmm_gflops"].values())
         lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",
@@ -99,21 +122,35 @@ def main() -> None:
         lines += ["## Ensemble training (`benchmarks/train.py`)", "",
                   f"Machine: {train['machine']}, {train['cpus']} CPUs, torch threads {train['threads']}, "
                   f"device {train['device']}; bmm peak {peak:.1f} GFLOP/s.", ""]
-        lines += _table(["batch", "samples/s (rows x members)", "GFLOP/s", "fraction of peak", "epoch on 1M rows"],
-                        [[b, f"{r['samples_per_s']:,.0f}", f"{r['gflops']:.1f}", f"{100 * r['fraction_of_peak']:.0f} %",
-                          f"{r['epoch_s_1M']:.0f} s"] for b, r in train["train_step"].items()])
+        if train.get("train_step_fused"):
+            lines += [f"Both training steps of `fit_ensemble` (`model.train.step`), timed alternately in one run"
+                      + (f" ({train['label']}; " if train.get("label") else " (")
+                      + f"load average {train.get('loadavg', float('nan')):.1f}): `autograd` (the original, "
+                      "PyTorch's default Adam) and `fused` (hand-written gradients, fused Adam).", ""]
+            lines += _table(["batch", "autograd ms/step", "fused ms/step", "fused / autograd", "autograd of peak",
+                             "fused of peak", "fused: epoch on 1M rows"],
+                            [[b, f"{r['ms_per_step']:.2f}", f"{f['ms_per_step']:.2f}",
+                              f"{f['ms_per_step'] / r['ms_per_step']:.2f}", f"{100 * r['fraction_of_peak']:.0f} %",
+                              f"{100 * f['fraction_of_peak']:.0f} %", f"{f['epoch_s_1M']:.0f} s"]
+                             for (b, r), f in zip(train["train_step"].items(), train["train_step_fused"].values())])
+        else:
+            lines += _table(["batch", "samples/s (rows x members)", "GFLOP/s", "fraction of peak", "epoch on 1M rows"],
+                            [[b, f"{r['samples_per_s']:,.0f}", f"{r['gflops']:.1f}",
+                              f"{100 * r['fraction_of_peak']:.0f} %", f"{r['epoch_s_1M']:.0f} s"]
+                             for b, r in train["train_step"].items()])
         if train.get("trained"):
             lines += ["", "The table above uses a fresh ensemble. Continuing the trained hopper-medium S-MDP "
                       "(batch 256), whose weights include denormal floats:", ""]
             lines += _table(["setting", "ms per step", "epoch on 1M rows"],
                             [[label, f"{ms:.1f}", f"{train.get('train_rows_1M', 800_000) / 256 * ms / 1e3:.0f} s"]
                              for label, ms in train["trained"].items()])
-        fe = train.get("fit_ensemble_epoch")
-        if fe:
-            lines += ["", f"One epoch of `fit_ensemble` itself (the whole loop: shuffling, gathers from the full "
-                      f"tensor, progress bar, holdout evaluation) on {fe['rows']:,} synthetic rows: "
-                      f"{fe['ms_per_batch']:.1f} ms per batch-256 step, **{fe['epoch_s_1M']:.0f} s per epoch on 1M "
-                      f"transitions**."]
+        for key in ("fit_ensemble_epoch", "fit_ensemble_epoch_fused"):
+            fe = train.get(key)
+            if fe:
+                lines += ["", f"One epoch of `fit_ensemble` itself (`step: {fe.get('step', 'autograd')}`; the whole "
+                          f"loop: shuffling, gathers from the full tensor, progress bar, holdout evaluation) on "
+                          f"{fe['rows']:,} synthetic rows: {fe['ms_per_batch']:.1f} ms per batch-256 step, "
+                          f"**{fe['epoch_s_1M']:.0f} s per epoch on 1M transitions**."]
         lines.append("")
     levers = _load("train_levers")
     if levers:
@@ -121,12 +158,14 @@ def main() -> None:
                   f"{levers['machine']}, {levers['cpus']} CPUs, torch threads {levers['threads']}, load average "
                   f"{levers['loadavg']:.1f}; a fresh hopper-sized ensemble per cell, cells alternating, median over "
                   f"{levers['rounds']} rounds of the per-round median of {levers['steps']} steps.", "",
-                  "| lever | ms per step | × default | µs per sample (rows × members) | × default |",
-                  "|---|---:|---:|---:|---:|"]
+                  "| lever | ms per step | × default | µs per sample (rows × members) | × default | CPU ms "
+                  "| × default |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
         for name, c in levers["cells"].items():
             per_sample = (f"{c['us_per_sample']:.2f} | {c['sample_ratio']:.2f}" if "us_per_sample" in c
                           else "— | —")
-            lines.append(f"| {name} | {c['ms_per_step']:.2f} | {c['step_ratio']:.2f} | {per_sample} |")
+            cpu = (f"{c['cpu_ms_per_step']:.2f} | {c['cpu_step_ratio']:.2f}" if "cpu_ms_per_step" in c else "— | —")
+            lines.append(f"| {name} | {c['ms_per_step']:.2f} | {c['step_ratio']:.2f} | {per_sample} | {cpu} |")
         lines += ["", "The holdout evaluation runs once per epoch (~3,900 default steps on 1M rows): a negligible "
                   "share. What the levers buy, at most ~1.5× per sample, cannot turn the 40-epoch budget into the "
                   "issue's target by itself; shorter trainings are a model change: `docs/smdp_budget.md`.", ""]
@@ -169,11 +208,19 @@ def main() -> None:
                   "reach at that size on this machine." if any("floor_ms" in v for v in peer["rows"].values()) else "",
                   "",
                   *_table(["rows", "ours [ms]", "OfflineRL-Kit [ms]", "OfflineRL-Kit / ours", "shared floor [ms]",
-                           "OfflineRL-Kit / floor"],
+                           "OfflineRL-Kit / floor", "ours / floor", "ours, allocating / floor",
+                           "ours / floor without allocation"],
                           [[k, f"{v['ours_ms']:.2f}", f"{v['peer_ms']:.2f}", f"{v['ratio']:.2f}×",
                             f"{v['floor_ms']:.2f}" if "floor_ms" in v else "–",
-                            f"{v['peer_over_floor']:.2f}×" if "peer_over_floor" in v else "–"]
-                           for k, v in peer["rows"].items()]), ""]
+                            f"{v['peer_over_floor']:.2f}×" if "peer_over_floor" in v else "–",
+                            f"{v['ours_ms'] / v['floor_ms']:.2f}×" if "floor_ms" in v else "–",
+                            f"{v['allocating_over_floor']:.2f}×" if "allocating_over_floor" in v else "–",
+                            f"{v['ours_over_floor_noalloc']:.2f}×" if "ours_over_floor_noalloc" in v else "–"]
+                           for k, v in peer["rows"].items()]), "",
+                  "ours, allocating: our step before the world model kept its buffers between steps (the same "
+                  "bits); the floor without allocation: the shared floor writing into buffers allocated once "
+                  "(see `benchmarks/peer.py`)." if any("allocating_ms" in v for v in peer["rows"].values()) else "",
+                  ""]
         bounds = [v["peer_over_floor"] for v in peer["rows"].values() if "peer_over_floor" in v]
         if bounds:
             lines += [f"OfflineRL-Kit / floor is {min(bounds):.2f}–{max(bounds):.2f}× here: a ratio of 2.5× "

@@ -136,6 +136,7 @@ RULES: dict[str, tuple[Callable, str]] = {
     "model.train.lr_schedule": _one_of("constant", "cosine"),
     "model.train.lr_min": (_nonneg, "must be ≥ 0"),
     "model.train.fused_adam": (_bool, "must be true or false"),
+    "model.train.step": _one_of("autograd", "fused"),
     "model.train.max_holdout": (_positive_int, "must be a positive integer"),
     "model.train.patience": (_positive_int, "must be a positive integer"),
     "model.train.improvement": (lambda x: _num(x) and 0 <= x < 1, "must be in [0, 1)"),

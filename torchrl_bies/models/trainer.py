@@ -11,6 +11,9 @@
   ``lr_min`` over the run's ``max_epochs`` (a closed form of the step, so a resumed run is exact);
 - Adam as PyTorch's default for-loop kernel, or ``fused_adam=True`` (one fused kernel per
   parameter group: the same update, ~10 % of a CPU step less);
+- the step: ``step="autograd"`` (the loss through autograd, the original) or ``"fused"`` (the same
+  loss and update with hand-written gradients over one flat buffer: fewer, larger kernels and no
+  allocation per step, :mod:`torchrl_bies.models.fused_step`; the same model up to float rounding);
 - early stopping: stop after ``patience`` epochs in which no member improved its
   holdout MSE by more than ``improvement`` (relative); each member keeps the
   weights of its best epoch; the elites are the members of lowest holdout MSE.
@@ -40,19 +43,25 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.fused_step import FusedTrainStep
 from torchrl_bies.runtime import module_device, show_bars
 
-__all__ = ["TrainConfig", "TrainReport", "fit_ensemble", "holdout_unit", "omit_original_values", "thread_pieces"]
+__all__ = ["STEPS", "TrainConfig", "TrainReport", "fit_ensemble", "holdout_unit", "omit_original_values",
+           "thread_pieces"]
 
 log = logging.getLogger(__name__)
 
 
 #: options added to :class:`TrainConfig` after S-MDPs were trained and shipped, at the value every earlier
 #: training had: :func:`omit_original_values` leaves them out of cache and run keys at that value
-ORIGINAL_VALUES = {"holdout_unit": "rows", "lr_schedule": "constant", "lr_min": 0.0, "fused_adam": False}
+ORIGINAL_VALUES = {"holdout_unit": "rows", "lr_schedule": "constant", "lr_min": 0.0, "fused_adam": False,
+                   "step": "autograd"}
 
 #: the learning-rate schedules of :class:`TrainConfig`
 LR_SCHEDULES = ("constant", "cosine")
+
+#: how :func:`fit_ensemble` computes a minibatch step
+STEPS = ("autograd", "fused")
 
 #: how :func:`fit_ensemble` holds rows out (``auto`` is resolved from the data source: :func:`holdout_unit`)
 HOLDOUT_UNITS = ("rows", "episodes")
@@ -76,6 +85,7 @@ class TrainConfig:
     lr_schedule: str = "constant"  # "constant" (MOPO) | "cosine" (lr -> lr_min over max_epochs; needs a cap)
     lr_min: float = 0.0  # the cosine schedule's last learning rate
     fused_adam: bool = False  # torch.optim.Adam(fused=True): the same update in one kernel per group
+    step: str = "autograd"  # "autograd" (the original) | "fused" (hand-written gradients, fewer kernels)
     seed: int = 0
 
     def __post_init__(self):
@@ -85,6 +95,8 @@ class TrainConfig:
             raise ValueError("lr_schedule='cosine' decays over the run's length: set max_epochs or max_gradient_steps")
         if self.bootstrap not in ("bootstrap", "permutation"):
             raise ValueError(f"unknown bootstrap mode {self.bootstrap!r}; valid choices: bootstrap, permutation")
+        if self.step not in STEPS:
+            raise ValueError(f"unknown step {self.step!r}; valid choices: {', '.join(STEPS)}")
         if self.holdout_unit not in HOLDOUT_UNITS:
             raise ValueError(f"unknown holdout_unit {self.holdout_unit!r}; valid choices: {', '.join(HOLDOUT_UNITS)}")
 
@@ -242,7 +254,12 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     else:
         member_rows = torch.stack([torch.randperm(n_train, generator=gen) for _ in range(E)])
     member_rows = member_rows.to(device)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, **({"fused": True} if cfg.fused_adam else {}))
+    if cfg.step == "fused":  # the model's parameters become views into the step's flat buffer until the end
+        fused = FusedTrainStep(model, cfg.lr, fused_adam=cfg.fused_adam)
+        opt, table = fused.optimizer, fused.table(x_train, y_train)
+    else:
+        fused = None
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, **({"fused": True} if cfg.fused_adam else {}))
 
     per_member = [p for p in model.parameters() if p.dim() >= 1 and p.shape[0] == E]
     best_state = [p.detach().clone() for p in per_member]
@@ -274,10 +291,13 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
                 for group in opt.param_groups:
                     group["lr"] = cfg.lr_at(epoch * batches + i, budget)
             ib = idx[:, b:b + cfg.batch_size]
-            loss, _ = model.nll_loss(x_train[ib], y_train[ib])
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
+            if fused is not None:
+                loss = fused(table, ib)
+            else:
+                loss, _ = model.nll_loss(x_train[ib], y_train[ib])
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
             losses.append(loss.detach())
             bar.update(1)
         epoch += 1
@@ -320,6 +340,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     with torch.no_grad():  # every member ends with the weights of its best epoch
         for p, b in zip(per_member, best_state):
             p.copy_(b)
+    if fused is not None:
+        fused.release()
     final = model.mse(x_hold, y_hold)
     elites = torch.argsort(final)[: model.config.num_elites]
     model.elites.copy_(elites.sort().values.to(model.elites.device))

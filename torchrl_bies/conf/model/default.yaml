@@ -23,6 +23,8 @@ train:
   lr_schedule: constant # constant (MOPO) | cosine (lr -> lr_min over the epoch budget)
   lr_min: 0.0           # the cosine schedule's last learning rate
   fused_adam: false     # torch.optim.Adam(fused=True): the same update, fewer kernels
+  step: autograd        # autograd (the original) | fused (hand-written gradients, fewer kernels: the same model
+                        # up to float rounding, a new cache key; see torchrl_bies/models/fused_step.py)
 next_state: sample      # sample (a random elite's Gaussian, MOPO) | mean (elite mean)
 uncertainty_members: all  # members behind r-hat, q and u: all (the paper's ensemble, MOPO's u) | elites
 cache: true             # reuse the trained S-MDP for the same dataset, seed and config

@@ -1,0 +1,113 @@
+"""The fused training step (``TrainConfig.step="fused"``) is the autograd step up to float rounding."""
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_bies.models.ensemble import GaussianEnsemble
+from torchrl_bies.models.fused_step import FusedTrainStep
+from torchrl_bies.models.trainer import TrainConfig, fit_ensemble
+
+
+def _model(seed=0, **kw):
+    torch.manual_seed(seed)
+    kw = {"num_members": 3, "num_elites": 2, "hidden": (16, 16), "weight_decay": (1e-2, 2e-2, 3e-2), **kw}
+    return GaussianEnsemble(4, 2, **kw)
+
+
+def _rows(n=600, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(n, 4, generator=g)
+    act = torch.rand(n, 2, generator=g) * 2 - 1
+    nxt = obs + 0.1 * torch.cat([act, obs[:, :1] * act[:, :1], -obs[:, 3:]], -1)
+    return TensorDict({"observation": obs, "action": act,
+                       "next": {"observation": nxt, "reward": obs[:, :1] - act[:, :1] ** 2}}, [n])
+
+
+@pytest.mark.parametrize("decay", [(1e-2, 2e-2, 3e-2), (0.0, 0.0, 0.0)])
+def test_gradients_and_loss_are_autograds(decay):
+    """Every parameter's gradient (weight decay included, as Adam adds it) and the loss match autograd's."""
+    reference, model = _model(weight_decay=decay), _model(weight_decay=decay)
+    x, y = torch.randn(200, 6) * 2 + 1, torch.randn(200, 5)
+    for m in (reference, model):
+        m.set_input_stats(x)
+        with torch.no_grad():  # logvars near their bounds, so that both softplus branches carry gradient
+            m.max_logvar.fill_(0.1)
+            m.min_logvar.fill_(-0.5)
+            for i, lin in enumerate([*m.layers, m.head]):  # biases off zero: weight decay must not reach them
+                lin.bias.copy_(torch.linspace(-1, 1, lin.bias.numel()).view_as(lin.bias) * (i + 1))
+    step = FusedTrainStep(model, lr=1e-3)
+    rows = torch.randint(200, (3, 32))
+    loss, _ = reference.nll_loss(x[rows], y[rows])
+    loss.backward()
+    fused_loss = step.gradients(step.table(x, y), rows)
+    torch.testing.assert_close(fused_loss, loss.detach(), rtol=1e-5, atol=1e-6)
+    for lin, ref, block, d in zip(step.linears, [*reference.layers, reference.head], step.grad_blocks, decay):
+        # Adam adds decay · θ to the whole block: the weights' decay gradient, and the bias row's share back
+        torch.testing.assert_close(block[:, :-1] + d * lin.weight, ref.weight.grad, rtol=1e-4, atol=1e-6)
+        torch.testing.assert_close(block[:, -1:] + d * lin.bias, ref.bias.grad, rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(step.grad_max, reference.max_logvar.grad, rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(step.grad_min, reference.min_logvar.grad, rtol=1e-4, atol=1e-6)
+    assert reference.max_logvar.grad.abs().min() > 1e-3  # the bound terms were exercised, not just ±c
+
+
+def test_a_short_training_ends_at_the_autograd_trainings_model():
+    """A few epochs of ``fit_ensemble`` with either step: the same weights up to float rounding, the same
+    holdout MSE per member within 0.1 %, the same elites; the fused model owns contiguous parameters."""
+    models, reports = [], []
+    for step in ("autograd", "fused"):
+        models.append(_model())
+        reports.append(fit_ensemble(models[-1], _rows(), TrainConfig(max_epochs=3, max_holdout=100, batch_size=64,
+                                                                     step=step), progress=False))
+    (a, b), (ra, rb) = models, reports
+    for (k, v), (_, w) in zip(a.state_dict().items(), b.state_dict().items()):
+        torch.testing.assert_close(w, v, rtol=1e-3, atol=1e-5, msg=k)
+    torch.testing.assert_close(torch.tensor(rb.holdout_mse), torch.tensor(ra.holdout_mse), rtol=1e-3, atol=0)
+    assert ra.elites == rb.elites
+    assert [h["train_loss"] for h in rb.history] == pytest.approx([h["train_loss"] for h in ra.history], rel=1e-4)
+    assert all(p.is_contiguous() and p.untyped_storage().nbytes() == p.numel() * 4 for p in b.parameters())
+
+
+def test_the_fused_step_is_a_real_optimisation_step():
+    """A step moves every parameter (so the gradients reach Adam) and a run of steps lowers the loss."""
+    model = _model()
+    x, y = torch.randn(300, 6), torch.randn(300, 5) * 0.1
+    model.set_input_stats(x)
+    step = FusedTrainStep(model, lr=1e-2)
+    table, before = step.table(x, y), [p.detach().clone() for p in model.parameters()]
+    g = torch.Generator().manual_seed(0)
+    losses = [float(step(table, torch.randint(300, (3, 64), generator=g))) for _ in range(60)]
+    assert all((p != q).any() for p, q in zip(model.parameters(), before))
+    assert sum(losses[-10:]) < sum(losses[:10]) - 1.0, losses
+
+
+def test_a_killed_fused_training_resumes_to_the_same_model(tmp_path, monkeypatch):
+    """The fused step's checkpoint (its optimiser over the flat blocks) resumes bit for bit."""
+    rows, cfg, ckpt = _rows(), TrainConfig(max_epochs=4, max_holdout=100, batch_size=64, step="fused"), \
+        tmp_path / "partial.pt"
+    full = _model()
+    fit_ensemble(full, rows, cfg, progress=False)
+    killed, calls = _model(), {"n": 0}
+    real_mse = killed.mse
+
+    def dying_mse(x, y, chunk=8192):
+        calls["n"] += 1
+        if calls["n"] == 4:  # the initial evaluation and 2 epochs done; the third epoch's evaluation dies
+            raise KeyboardInterrupt
+        return real_mse(x, y, chunk)
+
+    monkeypatch.setattr(killed, "mse", dying_mse)
+    with pytest.raises(KeyboardInterrupt):
+        fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt)
+    resumed = _model()
+    fit_ensemble(resumed, rows, cfg, progress=False, checkpoint=ckpt)
+    for (k, v), (_, w) in zip(full.state_dict().items(), resumed.state_dict().items()):
+        assert torch.equal(v, w), k
+
+
+def test_the_step_choice_is_validated_and_keyed():
+    from torchrl_bies.models.trainer import omit_original_values
+
+    with pytest.raises(ValueError, match="valid choices: autograd, fused"):
+        TrainConfig(step="compiled")
+    assert "step" not in omit_original_values({"step": "autograd", "lr": 1e-3})  # the shipped S-MDPs' keys hold
+    assert omit_original_values({"step": "fused"}) == {"step": "fused"}  # another model: another key
