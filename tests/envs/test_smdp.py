@@ -365,8 +365,9 @@ def test_the_workspace_step_is_the_allocating_step_bit_for_bit(kw):
     allocating = copy.deepcopy(world)  # a copied workspace starts empty
     allocating._work = None
     g = torch.Generator().manual_seed(1)
-    with torch.no_grad():
-        for rows_n, subset in ((200, None), (64, None), (30, None), (200, 150), (500, 77)):
+    modes = iter([torch.inference_mode, torch.no_grad] * 3)  # buffers made in inference mode serve no_grad steps
+    for rows_n, subset in ((200, None), (64, None), (30, None), (200, 150), (500, 77)):
+        with next(modes)():
             s, a = torch.randn(rows_n, OBS, generator=g), torch.rand(rows_n, ACT, generator=g) * 2 - 1
             s[:, 0] += 1.25
             rows = None if subset is None else torch.randperm(rows_n, generator=g)[:subset].sort().values

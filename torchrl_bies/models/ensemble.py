@@ -36,7 +36,8 @@ class Workspace:
     large allocation is fresh pages from the OS, and their page faults cost more than the arithmetic of
     the elementwise ops that fill them. A buffer is valid until the next request of its name, so never
     return one to a caller. Each thread has its own buffers (two threads may step one model at once);
-    a pickled or copied workspace starts empty.
+    a pickled or copied workspace starts empty. The buffers are normal tensors, not inference tensors,
+    so that steps inside and outside ``torch.inference_mode`` may share them.
 
     >>> work = Workspace()
     >>> a = work.buffer("x", (2, 3), torch.zeros(1))
@@ -55,9 +56,10 @@ class Workspace:
         if last == shape:  # a step of the size before: no op at all
             return view
         n = math.prod(shape)
-        if flat is None or flat.numel() < n:
-            flat = torch.empty(n, device=like.device, dtype=like.dtype)
-        view = flat[:n].view(shape)
+        with torch.inference_mode(False):  # normal tensors: a step in inference mode may be followed by one outside
+            if flat is None or flat.numel() < n:
+                flat = torch.empty(n, device=like.device, dtype=like.dtype)
+            view = flat[:n].view(shape)
         buffers[key] = (flat, tuple(shape), view)
         return view
 
