@@ -24,10 +24,27 @@ def _run(args, root, cwd, threads="1"):
 
 def test_generate_datasets_script(root, tmp_path):
     proc = _run([str(REPO / "examples" / "generate_datasets.py"), "--env", "hopper", "--level", "random",
-                 "--num-steps", "2000"], root, tmp_path)
+                 "--num-steps", "2000", "--workers", "1"], root, tmp_path)
     # whole episodes (v1): at least the budget, at most one episode (≤ 1000 steps) past it
     found = re.search(r"hopper-random: (\d+) transitions, (\d+) episodes", proc.stdout)
     assert found and 2000 <= int(found[1]) < 3000 and int(found[2]) >= 1, proc.stdout
+
+
+def test_dataset_card_script(root, tmp_path):
+    """A small medium-replay card: its row, the cut count, and the BC scores of both editions' archived runs."""
+    for edition, score in ((0, 9.0), (1, 20.0)):
+        run = tmp_path / f"runs_v{edition}" / "hopper-medium-replay" / "bc" / "seed0"
+        run.mkdir(parents=True)
+        (run / "summary.json").write_text(json.dumps({"dataset": f"torchrl_bies/hopper/medium-replay-v{edition}",
+                                                      "final_score": score, "dataset_score": 4.9}))
+    out = tmp_path / "card.md"
+    _run([str(REPO / "examples" / "dataset_card.py"), "--env", "hopper", "--levels", "medium-replay",
+          "--num-steps", "2000", "--out", str(out), "--runs-v0", str(tmp_path / "runs_v0"),
+          "--runs", str(tmp_path / "runs_v1")], root, tmp_path)
+    card = out.read_text()
+    assert re.search(r"^\| hopper \| medium-replay \| [\d,]+ \|", card, re.M), card
+    assert "Episodes cut: none." in card and "Levels on this card: medium-replay only" in card
+    assert re.search(r"^\| hopper \| 4\.9 \| [\d.]+ \| 9\.0 ± 0\.0 \(1\) \| 20\.0 ± 0\.0 \(1\) \|$", card, re.M), card
 
 
 def test_generate_datasets_bad_level(root, tmp_path):
@@ -148,7 +165,11 @@ def test_bies_resume_matches_uninterrupted_run(root, tmp_path):
     b = torch.load(part / "checkpoint.pt", weights_only=True)
     assert b["searcher"]["iteration"] == 4
     assert torch.equal(a["searcher"]["theta"], b["searcher"]["theta"])
-    assert [h["J_r_mean"] for h in a["history"]] == [h["J_r_mean"] for h in b["history"]]
+    assert a["rows"] == b["rows"] == 4 and "history" not in a  # the rows are in history.jsonl, not re-saved
+    assert (full / "history.jsonl").read_text().splitlines() != []
+    strip = lambda d: [{k: v for k, v in json.loads(x).items() if k != "wall_time_s"}  # noqa: E731
+                       for x in (d / "history.jsonl").read_text().splitlines()]
+    assert strip(full) == strip(part)
 
 
 def test_bies_multirun_two_jobs(root, tmp_path):
