@@ -3,6 +3,11 @@
     python examples/dataset_card.py                       # every env with shipped snapshots, six levels
     python examples/dataset_card.py --env hopper --out docs/datasets.md
     python examples/dataset_card.py --levels medium-replay       # some levels only (the card says which)
+    python examples/dataset_card.py --check --env hopper --levels medium   # on another CPU: the same bits?
+
+``--check`` regenerates (or loads) the datasets chosen, compares their digests with the card's, records the
+result in ``docs/datasets_checks.csv`` and rewrites only the card's "Checked on other machines" section; it
+exits with 1 when a digest differs.
 
 The medium-replay BC scores come from the archived ``bc`` runs: ``docs/results_runs`` (the first edition)
 and ``docs/results_runs_v1`` (this one); a run archived later shows once the card is generated again.
@@ -13,17 +18,30 @@ import argparse
 import datetime
 import json
 import platform
+import sys
 from pathlib import Path
 
 from torchrl_bies.behavior.snapshots import package_snapshot_dir
 from torchrl_bies.data import ENVS, LEVELS
-from torchrl_bies.data.card import card_row, edition_comparison, render_card
+from torchrl_bies.data.card import (PROTOCOL_HEADING, card_digests, card_row, card_with_checks, check_digests,
+                                    checks_section, edition_comparison, read_checks, record_checks, render_card)
 from torchrl_bies.data.generate import DATASET_VERSION, DEFAULT_STEPS
+from torchrl_bies.runtime import machine_name
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+def check(args, envs: list[str], levels: list[str]) -> int:
+    """--check: the local datasets' digests against the card's; the card's checks section rewritten."""
+    card = Path(args.out).read_text()
+    checks = check_digests(card_digests(card), [(e, lv) for e in envs for lv in levels], machine_name(),
+                           args.seed, args.num_steps, args.root)
+    for c in checks:
+        print(f"{c.env}-{c.level}: {c.digest} " + ("= the card's" if c.match else f"!= the card's {c.card_digest}"))
+    checks_csv = Path(args.checks)
+    Path(args.out).write_text(card_with_checks(card, record_checks(checks_csv, checks), checks_csv.name))
+    return 0 if all(c.match for c in checks) else 1
 
 PROTOCOL = [
-    "## Protocol: D4RL's, and where ours differs",
+    PROTOCOL_HEADING,
     "",
     "- **D4RL v2** (MuJoCo v3 envs) trained SAC per env; `medium` is 1M steps of a policy stopped at about a "
     "third of the expert's return, `expert` 1M steps of the trained policy, `random` 1M steps of a randomly "
@@ -49,7 +67,8 @@ PROTOCOL = [
     "rounding (`torchrl_bies/behavior/exact.py`) and each episode draws its noise from its own generator, "
     "so neither the CPU's instruction set, the thread count nor the worker count changes a dataset "
     "(`tests/data/test_same_bits.py`, which forces other torch, MKL, OpenBLAS and numpy kernels and thread "
-    "counts). A dataset regenerated on another CPU model should show the digest above: compare it.",
+    "counts). A dataset regenerated on another CPU model shows the digest above: `python "
+    "examples/dataset_card.py --check` compares them and records the result below.",
     "- The first edition's card (`-v0`): [datasets_v0.md](datasets_v0.md).",
 ]
 
@@ -65,10 +84,15 @@ def main() -> None:
     parser.add_argument("--runs-v0", default=str(DOCS / "results_runs"), help="archived runs of the first edition")
     parser.add_argument("--runs", default=str(DOCS / f"results_runs_v{DATASET_VERSION}"),
                         help="archived runs of this edition")
+    parser.add_argument("--check", action="store_true",
+                        help="compare the chosen datasets' digests with the card's (--out) instead of writing it")
+    parser.add_argument("--checks", default=str(DOCS / "datasets_checks.csv"), help="where the checks are recorded")
     args = parser.parse_args()
     envs = [e for e in ENVS if (package_snapshot_dir(e) / "index.json").is_file()] if args.env == "all" \
         else [args.env]
     levels = LEVELS if args.levels == "all" else [lv.strip() for lv in args.levels.split(",")]
+    if args.check:
+        sys.exit(check(args, envs, levels))
     rows = [card_row(env, level, args.seed, args.num_steps, args.root) for env in envs for level in levels]
     behaviour = []
     for env in envs:
@@ -109,14 +133,16 @@ def main() -> None:
         whole,
         *replay,
         "",
+        checks_section(read_checks(args.checks), Path(args.checks).name),
+        "",
         *PROTOCOL,
         "",
         "Behaviour learners:",
         "",
         *behaviour,
         "",
-        f"_Generated {datetime.date.today().isoformat()} on {platform.machine()} "
-        f"({platform.python_version()})._",
+        f"_Generated {datetime.date.today().isoformat()} on {machine_name()} "
+        f"(Python {platform.python_version()})._",
         "",
     ])
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -4,8 +4,11 @@ import json
 import torch
 
 from torchrl_bies.data import load_offline_data
-from torchrl_bies.data.card import (CardRow, archived_scores, card_row, cut_episodes, d4rl_transitions,
-                                    edition_comparison, render_card)
+import pytest
+
+from torchrl_bies.data.card import (CardRow, DigestCheck, archived_scores, card_digests, card_row, card_with_checks,
+                                    check_digests, cut_episodes, d4rl_transitions, edition_comparison, read_checks,
+                                    record_checks, render_card)
 
 
 def test_card_row_reports_whole_episodes_and_d4rl_size(root):
@@ -58,3 +61,28 @@ def test_edition_comparison_reads_each_editions_archived_bc_runs(tmp_path):
     assert lines[0] == "| env | behaviour score `-v0` | behaviour score `-v1` | BC score `-v0` | BC score `-v1` |"
     assert lines[2:] == ["| hopper | 4.9 | 7.6 | 9.0 ± 1.0 (2) | 20.0 ± 0.0 (1) |",
                          "| walker2d | – | 5.4 | – | – |"]  # nothing archived: a dash, not a zero
+
+
+def test_digest_check_reads_the_card_back_and_tells_other_bits(root, tmp_path):
+    """On another CPU the card's digests are read back and compared; other bits are flagged, never hidden."""
+    row = card_row("halfcheetah", "random", num_steps=1500, root=root)
+    card = card_digests(render_card([row]))
+    assert card == {("halfcheetah", "random"): row.digest}
+    same = check_digests(card, [("halfcheetah", "random")], "cpu A", num_steps=1500, root=root)
+    other = check_digests({("halfcheetah", "random"): "0" * 16}, [("halfcheetah", "random")], "cpu B",
+                          num_steps=1500, root=root)
+    assert (same[0].digest, same[0].match, other[0].match) == (row.digest, True, False)
+    with pytest.raises(KeyError, match="lists no hopper-medium; it lists halfcheetah-random"):
+        check_digests(card, [("hopper", "medium")], "cpu A", num_steps=1500, root=root)  # before generating
+    assert not (root / "minari" / "torchrl_bies" / "hopper").exists()
+
+    csv_path = tmp_path / "checks.csv"
+    record_checks(csv_path, same)
+    rows = record_checks(csv_path, same + other)  # the same check twice is one row
+    assert read_checks(csv_path) == rows and len(rows) == 2
+    text = card_with_checks("# Card\n\n## Protocol: D4RL's, and where ours differs\n\n- text\n", rows, "checks.csv")
+    assert "- cpu A (" in text and "halfcheetah-random: every digest as above." in text
+    assert f"- cpu B (" in text and "OTHER BITS: halfcheetah-random (`" + row.digest + "`)" in text
+    assert text.index("## Checked on other machines") < text.index("## Protocol") and text.endswith("- text\n")
+    again = card_with_checks(text, rows[:1], "checks.csv")  # the section is replaced, not added again
+    assert again.count("## Checked on other machines") == 1 and "cpu B" not in again

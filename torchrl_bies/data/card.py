@@ -6,14 +6,21 @@ the behaviour's SAC frames, and D4RL v2's size of that level for reference
 Each row also counts the episodes cut (:func:`cut_episodes`: none, where every episode is whole), and
 :func:`edition_comparison` sets a level's behaviour and archived BC scores next to another edition's.
 
+On another CPU model, :func:`card_digests` reads the digests back from the card and :func:`check_digests`
+compares the local datasets' with them; the checks are kept in a CSV (:func:`record_checks`) that the card
+shows (:func:`render_checks`): ``python examples/dataset_card.py --check``.
+
 Example:
     >>> rows = [card_row("hopper", "random", num_steps=1000, root="/tmp/tb_doc")]  # doctest: +SKIP
     >>> print(render_card(rows))  # doctest: +SKIP
 """
 from __future__ import annotations
 
+import csv
 import dataclasses
+import datetime
 import json
+import re
 from pathlib import Path
 
 import torch
@@ -24,7 +31,8 @@ from torchrl_bies.data.offline import load_offline_data
 from torchrl_bies.tasks import COMPOSITE_LEVELS, EPISODE_STEPS
 
 __all__ = ["CardRow", "card_row", "render_card", "behavior_steps", "cut_episodes", "archived_scores",
-           "edition_comparison", "D4RL_TRANSITIONS"]
+           "edition_comparison", "D4RL_TRANSITIONS", "DigestCheck", "card_digests", "check_digests",
+           "record_checks", "read_checks", "render_checks", "checks_section", "card_with_checks"]
 
 #: transitions of D4RL v2's MuJoCo datasets, per level (medium-replay per env), for reference
 D4RL_TRANSITIONS = {
@@ -151,3 +159,114 @@ def edition_comparison(rows: list[CardRow], old_archive: str | Path, new_archive
         lines.append(f"| {r.env} | {old_behaviour} | {r.score_mean:.1f} | {_mean_std([x['final_score'] for x in old])} "
                      f"| {_mean_std([x['final_score'] for x in new])} |")
     return "\n".join(lines)
+
+
+#: a card table row: ``| env | level | ... | `digest` |``
+_CARD_ROW = re.compile(r"^\| (?P<env>[a-z0-9]+) \| (?P<level>[a-z-]+) \|.*\| `(?P<digest>[0-9a-f]{16})` \|$")
+
+#: the card's sections that :func:`card_with_checks` finds
+CHECKS_HEADING = "## Checked on other machines"
+PROTOCOL_HEADING = "## Protocol: D4RL's, and where ours differs"
+
+#: the columns of the digest checks' CSV
+CHECK_FIELDS = ("date", "machine", "env", "level", "digest", "card_digest", "match")
+
+
+@dataclasses.dataclass
+class DigestCheck:
+    """One dataset regenerated on ``machine``: its digest and the card's."""
+
+    date: str
+    machine: str
+    env: str
+    level: str
+    digest: str
+    card_digest: str
+
+    @property
+    def match(self) -> bool:
+        return self.digest == self.card_digest
+
+
+def card_digests(text: str) -> dict[tuple[str, str], str]:
+    """``{(env, level): digest}`` from a card's table (the Markdown :func:`render_card` writes).
+
+    >>> card_digests("| hopper | medium | 1,000 | 2 | x | y | z | - | 1,000,000 | `385ee5add17ef9c9` |")
+    {('hopper', 'medium'): '385ee5add17ef9c9'}
+    """
+    return {(m["env"], m["level"]): m["digest"] for m in map(_CARD_ROW.match, text.splitlines()) if m}
+
+
+def check_digests(card: dict[tuple[str, str], str], pairs, machine: str, seed: int = 0,
+                  num_steps: int = DEFAULT_STEPS, root=None) -> list[DigestCheck]:
+    """Loads (generating where missing) each ``(env, level)`` of ``pairs`` and compares its digest with the
+    card's; a pair the card does not list is refused before any generation."""
+    missing = [f"{e}-{lv}" for e, lv in pairs if (e, lv) not in card]
+    if missing:
+        raise KeyError(f"the card lists no {', '.join(missing)}; it lists "
+                       f"{', '.join(f'{e}-{lv}' for e, lv in card)}")
+    today = datetime.date.today().isoformat()
+    return [DigestCheck(today, machine, env, level,
+                        load_offline_data(env, level, seed=seed, num_steps=num_steps, root=root,
+                                          progress=False).digest, card[env, level])
+            for env, level in pairs]
+
+
+def read_checks(path: str | Path) -> list[DigestCheck]:
+    """The checks recorded in ``path`` (none when it does not exist)."""
+    if not Path(path).is_file():
+        return []
+    with open(path, newline="") as f:
+        return [DigestCheck(*(r[k] for k in CHECK_FIELDS[:-1])) for r in csv.DictReader(f)]
+
+
+def record_checks(path: str | Path, checks: list[DigestCheck]) -> list[DigestCheck]:
+    """Adds ``checks`` to the CSV at ``path``: one row per machine, dataset and digest (the latest date);
+    returns every recorded check."""
+    kept = {(c.machine, c.env, c.level, c.digest, c.card_digest): c for c in read_checks(path) + checks}
+    rows = sorted(kept.values(), key=lambda c: (c.machine, c.env, c.level, c.date))
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(CHECK_FIELDS)
+        writer.writerows([c.date, c.machine, c.env, c.level, c.digest, c.card_digest, int(c.match)] for c in rows)
+    return rows
+
+
+def render_checks(checks: list[DigestCheck]) -> str:
+    """One line per machine: the datasets regenerated there, and which (if any) drew other bits."""
+    by_machine: dict[str, list[DigestCheck]] = {}
+    for c in checks:
+        by_machine.setdefault(c.machine, []).append(c)
+    lines = []
+    for machine, cs in sorted(by_machine.items()):
+        names = ", ".join(f"{c.env}-{c.level}" for c in cs)
+        bad = [f"{c.env}-{c.level} (`{c.digest}`)" for c in cs if not c.match]
+        verdict = "every digest as above" if not bad else f"OTHER BITS: {', '.join(bad)}"
+        lines.append(f"- {machine} ({max(c.date for c in cs)}): {names}: {verdict}.")
+    return "\n".join(lines)
+
+
+def checks_section(checks: list[DigestCheck], checks_name: str) -> str:
+    """The card's section of the checks (recorded in the CSV named ``checks_name``)."""
+    return "\n".join([CHECKS_HEADING, "", "Datasets regenerated on other machines (`python examples/dataset_card.py "
+                      f"--check`, recorded in `{checks_name}`), their digests against the table's:", "",
+                      render_checks(checks) or "- none yet."])
+
+
+def card_with_checks(card: str, checks: list[DigestCheck], checks_name: str) -> str:
+    """``card`` with its checks section replaced by one of ``checks`` (placed before the protocol where the card
+    has no such section yet); the rest of the card unchanged.
+
+    >>> card = "# Card\\n\\n## Checked on other machines\\n\\nold\\n\\n## Protocol\\n\\ntext\\n"
+    >>> out = card_with_checks(card, [], "c.csv")
+    >>> "old" in out, out.index("none yet") < out.index("## Protocol") < out.index("text")
+    (False, True)
+    """
+    section = checks_section(checks, checks_name) + "\n\n"
+    head, sep, rest = card.partition(CHECKS_HEADING)
+    if sep:  # the old section runs to the next heading
+        nxt = rest.find("\n## ")
+        return head + section + (rest[nxt + 1:] if nxt >= 0 else "")
+    head, sep, rest = card.partition(PROTOCOL_HEADING)
+    return head + section + sep + rest if sep else card.rstrip("\n") + "\n\n" + section
