@@ -34,3 +34,27 @@ def test_recorded_episodes_replay_the_evaluation():
         with torch.no_grad():
             assert torch.allclose(policy(torch.as_tensor(obs)), torch.as_tensor(act), atol=1e-6)
     env.close()
+
+
+def test_the_policy_runs_at_one_thread_whatever_the_runs_threads():
+    """A multi-threaded matmul may round otherwise (an AMD EPYC gave another return at threads=2, which the
+    simulator amplifies): the evaluation's policy calls run at one torch thread, and the thread count is
+    restored after."""
+    torch.manual_seed(0)
+    policy = MLPPolicy(11, 3, hidden=(8,))
+    seen = []
+
+    class Recording(torch.nn.Module):
+        def forward(self, obs):
+            seen.append(torch.get_num_threads())
+            return policy(obs)
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        out = real_env.evaluate_policy("hopper", Recording(), episodes=2, seed=1, max_steps=20)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+    assert seen and set(seen) == {1}
+    assert out == real_env.evaluate_policy("hopper", policy, episodes=2, seed=1, max_steps=20)

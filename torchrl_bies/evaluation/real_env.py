@@ -2,7 +2,10 @@
 
 ``n`` episodes run side by side (one simulator each, one batched policy call
 per step); episode ``i`` is reset with seed ``seed + i``, so an evaluation is
-reproducible and independent of any training RNG.
+reproducible and independent of any training RNG. The policy runs at one torch thread whatever the
+run's thread count: its matmuls on a few rows gain nothing from more, and a multi-threaded kernel may
+round differently (seen on an AMD EPYC: another return at ``threads=2``), which the simulator then
+amplifies, so a run's scores are the same at any thread count.
 
 Example:
     >>> import torch
@@ -20,7 +23,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from torchrl_bies.runtime import module_device, show_bars
+from torchrl_bies.runtime import intra_op_threads, module_device, show_bars
 from torchrl_bies.tasks import gym_make, normalized_score
 
 __all__ = ["evaluate_policy"]
@@ -50,7 +53,8 @@ def evaluate_policy(env: str, policy: torch.nn.Module, episodes: int = 10, seed:
                disable=not show_bars(progress), smoothing=0.1)
     while running.any():
         live = np.flatnonzero(running)
-        actions = policy(torch.as_tensor(obs[live], device=device)).cpu().numpy()
+        with intra_op_threads(1):  # the same actions at any thread count (see the module's docstring)
+            actions = policy(torch.as_tensor(obs[live], device=device)).cpu().numpy()
         for k, i in enumerate(live):
             if record:
                 visited[i].append(obs[i].copy())
