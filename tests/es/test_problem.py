@@ -1,4 +1,6 @@
 """Population evaluation in the S-MDP: fused path == SMDPEnv.rollout path, shared starts, J definitions."""
+import threading
+
 import pytest
 import torch
 
@@ -123,6 +125,22 @@ def test_the_objectives_are_the_same_bits_on_any_number_of_workers(crn, next_sta
         for k in ("J_r", "J_q", "J_pen", "length", "diverged"):
             assert torch.equal(outs[0][k], out[k]), k
         assert str(out["rng"]) == str(outs[0]["rng"])  # the generators end in the same state
+
+
+def test_every_block_runs_at_one_torch_thread_on_its_own_thread(monkeypatch):
+    """A pool thread's OpenMP/BLAS thread count starts at the process default, not at the caller's: each
+    block's thread sets its own to 1 (without it, two blocks on two cores each spread their ops over both)."""
+    problem, theta = _setup(horizon=8)
+    problem.workers = 3
+    calls = []
+    real = torch.set_num_threads
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: (calls.append((threading.current_thread().name, n)),
+                                                             real(n))[1])
+    before = torch.get_num_threads()
+    problem.evaluate(theta)
+    pool = {name for name, n in calls if name.startswith("smdp-block") and n == 1}
+    assert len(pool) == 2, calls  # the two pool threads, each setting its own count
+    assert torch.get_num_threads() == before
 
 
 def test_workers_must_be_a_positive_integer():

@@ -371,13 +371,21 @@ class SMDPProblem:
             mine = None if pre is None else tuple(x[:, b * M:e * M] for x in pre)
             return self._fused_block(theta[b:e], starts[b:e], mine)
 
+        def pool_block(span):
+            # a pool thread's OpenMP/BLAS thread count is its own and starts at the process default
+            # (OMP_NUM_THREADS, else every core), not at the caller's 1: set it here, or each of its ops
+            # spreads over the cores the other blocks run on (2 blocks on 2 cores: 1.93 s against 1.42 s
+            # per population on an AMD EPYC with OMP_NUM_THREADS=2; the same bits either way)
+            torch.set_num_threads(1)
+            return block(span)
+
         if len(blocks) == 1:
             parts = [block(blocks[0])]
         else:
             with intra_op_threads(1):  # one core per block: the blocks are the parallelism
                 if self._pool is None:
                     self._pool = ThreadPoolExecutor(self.workers - 1, thread_name_prefix="smdp-block")
-                rest = [self._pool.submit(block, span) for span in blocks[1:]]
+                rest = [self._pool.submit(pool_block, span) for span in blocks[1:]]
                 parts = [block(blocks[0])] + [f.result() for f in rest]
         return tuple(torch.cat(x, 0) for x in zip(*parts))
 
