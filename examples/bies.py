@@ -24,7 +24,7 @@ from omegaconf import DictConfig
 
 from torchrl_bies.builders import make_evaluator, make_experiment_env, make_initial_policy
 from torchrl_bies.data import make_offline_data
-from torchrl_bies.es.from_config import make_problem, make_searcher, search_iterations
+from torchrl_bies.es.from_config import make_problem, make_searcher, rollout_workers, search_iterations
 from torchrl_bies.loggers import (log_config, log_summary, logger_callback, make_logger, replay_history,
                                   restart_logger_files, run_hparams, wandb_run_id)
 from torchrl_bies.run_identity import group_config_key, method_name, register_resolvers, run_config_key
@@ -74,7 +74,7 @@ def main(cfg: DictConfig) -> dict:
 
     # Create the searcher, the problem and the loop
     searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
-    problem = make_problem(cfg.algo, env, policy, seed=cfg.seed, workers=threads)  # the rollouts on every thread
+    problem = make_problem(cfg.algo, env, policy, seed=cfg.seed, workers=rollout_workers(cfg.parallel, threads))
     exp_name = f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}"
     restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
     logger = make_logger(cfg.logger, run_dir, exp_name=exp_name,  # resume=false: a new W&B run too

@@ -75,6 +75,7 @@ MAX_STEP, MIN_SIGMA, MAX_PENALTY = 1e3, 1e-6, 1e6
 RULES: dict[str, tuple[Callable, str]] = {
     "seed": (_nonneg_int, "must be a non-negative integer"),
     "threads": (lambda x: x == "auto" or _positive_int(x), "must be 'auto' or a positive integer"),
+    "parallel": _one_of("blocks", "intra_op"),
     "data.num_steps": (_positive_int, "must be a positive integer"),
     "data.seed": (_nonneg_int, "must be a non-negative integer"),
     "algo.iterations": (_nonneg_int, "must be a non-negative integer"),

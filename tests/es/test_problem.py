@@ -288,3 +288,18 @@ def test_without_termination_horizon_and_alive_are_the_same_objective():
     assert torch.equal(out["horizon"]["length"], torch.full((6,), 20.0))
     for key in ("J_r", "J_q", "J_pen"):
         assert torch.equal(out["horizon"][key], out["alive"][key]), key
+
+
+def test_parallel_picks_the_rollout_workers_and_is_checked():
+    """``parallel=blocks`` splits the population over the threads; ``intra_op`` leaves one block to torch's
+    own threads; another value is refused by the config check, naming the choices."""
+    from torchrl_bies.config import experiment_config
+    from torchrl_bies.es.from_config import rollout_workers
+    from torchrl_bies.validation import ConfigError, validate_run_config
+
+    assert [rollout_workers(p, 2) for p in ("blocks", "intra_op")] == [2, 1]
+    with pytest.raises(ValueError, match="valid choices: blocks, intra_op"):
+        rollout_workers("processes", 2)
+    assert experiment_config("hopper", "medium").parallel == "blocks"
+    with pytest.raises(ConfigError, match="parallel"):
+        validate_run_config(experiment_config("hopper", "medium", overrides=["parallel=processes"]))

@@ -11,6 +11,9 @@ seed: 0          # seeds the S-MDP training, behaviour cloning and the search
 device: cpu      # cpu | cuda: the same code on both
 progress: true   # tqdm bars
 threads: auto    # torch threads: auto = the CPUs this process may use / the launcher's n_jobs; or an int
+parallel: blocks # how the ES rollouts use the threads: blocks (the population split over them: the same results
+                 # at any thread count) | intra_op (torch's threads inside each op: faster on some CPUs, results
+                 # that depend on the thread count; docs/performance.md)
 resume: true     # continue from checkpoint.pt in the run directory if there is one
 
 hydra:
@@ -25,4 +28,4 @@ hydra:
   job:
     config:
       override_dirname:
-        exclude_keys: [progress, device, threads, hydra.launcher.n_jobs]
+        exclude_keys: [progress, device, threads, parallel, hydra.launcher.n_jobs]

@@ -11,7 +11,7 @@ from torchrl_bies.es.core import BiES, BiESConfig
 from torchrl_bies.es.problem import SMDPProblem
 from torchrl_bies.policies import PolicyPopulation
 
-__all__ = ["OBJECTIVES", "make_searcher", "search_iterations", "make_problem"]
+__all__ = ["PARALLEL", "rollout_workers", "OBJECTIVES", "make_searcher", "search_iterations", "make_problem"]
 
 
 #: ``algo.objective`` -> the evaluation entries BiES is told (bi: BiES; penalized: ES w/p, Eq. 2; lcb: BiES on the
@@ -35,6 +35,24 @@ def make_searcher(cfg: DictConfig, theta0, seed: int):
 def search_iterations(cfg: DictConfig) -> int:
     """The ES iterations a run of ``cfg.algo`` makes: ``algo.iterations``, or 0 for ``searcher: bc``."""
     return 0 if cfg.searcher == "bc" else int(cfg.iterations)
+
+
+#: how a run's rollouts use its threads (the top-level ``parallel``)
+PARALLEL = ("blocks", "intra_op")
+
+
+def rollout_workers(parallel: str, threads: int) -> int:
+    """The :class:`SMDPProblem` workers for ``threads`` torch threads: ``blocks`` splits the population over
+    them, one torch thread each (the same results at any thread count); ``intra_op`` runs it as one block on
+    torch's own intra-op threads (the split inside each op: faster on some CPUs, with results that depend on
+    the thread count through float rounding; ``docs/performance.md``).
+
+    >>> rollout_workers("blocks", 2), rollout_workers("intra_op", 2)
+    (2, 1)
+    """
+    if parallel not in PARALLEL:
+        raise ValueError(f"unknown parallel {parallel!r}; valid choices: {', '.join(PARALLEL)}")
+    return threads if parallel == "blocks" else 1
 
 
 def make_problem(cfg: DictConfig, env, policy, seed: int = 0, workers: int = 1):
