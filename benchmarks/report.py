@@ -57,10 +57,23 @@ def _targets(roll, peer, e2e) -> list[str]:
     return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
 
 
-def _targets_45(train, peer) -> list[str]:
-    """Issue #45's targets on the training step and the rollout step, old and new side by side (one run each)."""
+def _targets_45(train, peer, levers=None, stage=None) -> list[str]:
+    """Issue #45's targets on the training step, the rollout step and the ES stage, old and new side by side
+    (one run each)."""
     rows = []
-    if train and train.get("train_step_fused"):
+    cells = (levers or {}).get("cells", {})
+    old, new, floor = (cells.get(k) for k in ("default (batch 256)", "fused step (batch 256)",
+                                              "matmuls alone (batch 256)"))
+    if old and new and "fraction_of_peak" in new:  # train_levers.py: both steps and their matmuls in one run
+        rows.append(f"| S-MDP training step at batch 256, fraction of the bmm peak (`benchmarks/train_levers.py`, "
+                    f"{levers['machine']}, torch threads {levers['threads']}) | ≥ 70 % | "
+                    f"{100 * old['fraction_of_peak']:.0f} % → {100 * new['fraction_of_peak']:.0f} % | `step: autograd` "
+                    f"{old['ms_per_step']:.2f} ms → `step: fused` {new['ms_per_step']:.2f} ms "
+                    f"({new['ms_per_step'] / old['ms_per_step']:.2f}×); its 14 matmuls alone "
+                    + (f"{floor['ms_per_step']:.2f} ms ({100 * floor['fraction_of_peak']:.0f} % of the peak), so the "
+                       f"rest of the fused step costs {new['ms_per_step'] - floor['ms_per_step']:.2f} ms |" if floor
+                       else "not measured |"))
+    elif train and train.get("train_step_fused"):
         old, new = train["train_step"]["256"], train["train_step_fused"]["256"]
         rows.append(f"| S-MDP training step at batch 256, fraction of the bmm peak (torch threads {train['threads']}) "
                     f"| ≥ 70 % | {100 * old['fraction_of_peak']:.0f} % → {100 * new['fraction_of_peak']:.0f} % "
@@ -73,6 +86,13 @@ def _targets_45(train, peer) -> list[str]:
                             f"{v['allocating_over_floor']:.2f}× → {v['ours_over_floor']:.2f}× | the floor without "
                             f"allocation: {v['ours_over_floor_noalloc']:.2f}×; OfflineRL-Kit / ours "
                             f"{v['ratio']:.2f}× |")
+    if stage:
+        sp = stage["s_per_iteration"]
+        rows.append(f"| ES stage at 2 threads / today's code (`benchmarks/es_stage.py`, {stage['machine']}) | ≤ 0.55× | "
+                    f"{sp['baseline@2']:.2f} → {sp['this@2']:.2f} s/it ({sp['this@2'] / sp['baseline@2']:.2f}×) | "
+                    f"at 1 thread {sp['baseline@1']:.2f} → {sp['this@1']:.2f} s/it; metrics.csv the same at 1 and 2 "
+                    f"threads: baseline {stage['same_metrics_at_every_thread_count']['baseline']}, this "
+                    f"{stage['same_metrics_at_every_thread_count']['this']} |")
     if not rows:
         return []
     return ["## Targets of issue #45", "", "| target | asked | before → after | note |", "|---|---|---|---|",
@@ -85,7 +105,7 @@ def main() -> None:
              "in one run.", ""]
     roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
     lines += _targets(roll, peer, e2e)
-    lines += _targets_45(_load("train"), peer)
+    lines += _targets_45(_load("train"), peer, _load("train_levers"), _load("es_stage"))
     if roll:
         peak = max(roll["bmm_gflops"].values())
         lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",
@@ -255,10 +275,10 @@ def main() -> None:
                               [[str(t), f"{by[f'baseline@{t}']:.2f}", f"{by[f'this@{t}']:.2f}",
                                 f"{by[f'this@{t}'] / by[f'baseline@{t}']:.2f}"] for t in threads]), "",
                   f"metrics.csv the same at every thread count: baseline {same['baseline']}, this {same['this']}. "
-                  "The blocks do not make the stage faster on this machine: at 256 rows an S-MDP step is bound by "
-                  "the per-op overhead (half the population alone takes ~80 % of the whole population's time), "
-                  "which holds the GIL, so two blocks on two threads run no faster than one thread with torch's "
-                  "intra-op threads; what they buy is the same result at any thread count.", ""]
+                  + (f"At {threads[-1]} threads against 1: baseline {by[f'baseline@{threads[-1]}'] / by['baseline@1']:.2f}×, "
+                     f"this {by[f'this@{threads[-1]}'] / by['this@1']:.2f}×. " if len(threads) > 1 and 1 in threads else "")
+                  + "The baseline's way, one block on torch's intra-op threads, is `parallel=intra_op` in this checkout "
+                  "(its results then depend on the thread count); `parallel=blocks` is the default.", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))
