@@ -53,7 +53,11 @@ env, _ = make_experiment_env(cfg, data, "cpu", progress=False)
 policy = make_policy(cfg.algo.policy, data)
 policy.load_state_dict(torch.load(theta0, weights_only=True))
 searcher = make_searcher(cfg.algo, policy.flat_parameters(), seeds.searcher)
-kwargs = {"workers": threads} if "workers" in inspect.signature(make_problem).parameters else {}
+try:  # the run's own choice of workers (parallel=blocks|intra_op), where the checkout has one
+    from torchrl_bies.es.from_config import rollout_workers
+    kwargs = {"workers": rollout_workers(cfg.parallel, threads)}
+except ImportError:
+    kwargs = {"workers": threads} if "workers" in inspect.signature(make_problem).parameters else {}
 problem = make_problem(cfg.algo, env, policy, seed=cfg.seed, **kwargs)
 evaluate = make_evaluator(cfg.algo.eval, cfg.env.name, seeds.eval, data.stats.ref_scores, progress=False)
 ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
@@ -130,7 +134,11 @@ def main() -> None:
         shutil.rmtree(scratch, ignore_errors=True)
     median = {c: statistics.median(v) for c, v in times.items()}
     lo, hi = min(args.threads), max(args.threads)
-    result = {"machine": machine_name(), "cpus": os.cpu_count(), "baseline": args.baseline,
+    parallel = next((o.split("=", 1)[1] for o in args.overrides if o.lstrip("+").startswith("parallel=")), None)
+    if parallel is None:  # this checkout's default
+        from torchrl_bies.config import experiment_config
+        parallel = experiment_config("hopper", "medium").get("parallel", "blocks")
+    result = {"machine": machine_name(), "cpus": os.cpu_count(), "baseline": args.baseline, "parallel": parallel,
               "iterations": args.iterations, "rounds": args.rounds, "overrides": args.overrides,
               "loadavg_1min": load, "date": time.strftime("%Y-%m-%d %H:%M"),
               "s_per_iteration": {f"{n}@{t}": median[(n, t)] for n, t in cells},

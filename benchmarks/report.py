@@ -270,15 +270,16 @@ def main() -> None:
                   f"{stage['loadavg_1min'][1]:.1f}, {stage['date']}; hopper-medium, the main job's ES stage from its "
                   f"behaviour clone, {stage['iterations']} iterations × {stage['rounds']} rounds per cell, cells "
                   f"alternating; median seconds per iteration. Baseline: commit `{stage['baseline']}` (torch's "
-                  "intra-op threads); this checkout: the population in one block per thread, one torch thread each.",
+                  f"intra-op threads, rows not tiled); this checkout: `parallel={stage.get('parallel', 'blocks')}`"
+                  " (`blocks`: the population in one block per thread, one torch thread each; `intra_op`: one "
+                  "block on torch's intra-op threads, rows in whole tiles).",
                   "", *_table(["threads", "baseline [s/it]", "this [s/it]", "this / baseline"],
                               [[str(t), f"{by[f'baseline@{t}']:.2f}", f"{by[f'this@{t}']:.2f}",
                                 f"{by[f'this@{t}'] / by[f'baseline@{t}']:.2f}"] for t in threads]), "",
                   f"metrics.csv the same at every thread count: baseline {same['baseline']}, this {same['this']}. "
                   + (f"At {threads[-1]} threads against 1: baseline {by[f'baseline@{threads[-1]}'] / by['baseline@1']:.2f}×, "
                      f"this {by[f'this@{threads[-1]}'] / by['this@1']:.2f}×. " if len(threads) > 1 and 1 in threads else "")
-                  + "The baseline's way, one block on torch's intra-op threads, is `parallel=intra_op` in this checkout "
-                  "(its results then depend on the thread count); `parallel=blocks` is the default.", ""]
+                  + "", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))

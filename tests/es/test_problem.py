@@ -143,6 +143,28 @@ def test_every_block_runs_at_one_torch_thread_on_its_own_thread(monkeypatch):
     assert torch.get_num_threads() == before
 
 
+@pytest.mark.parametrize("crn,next_state,lcb_k", [("none", "sample", None), ("pairs", "sample", None),
+                                                  ("none", "mean", None), ("pairs", "sample", 1.0)])
+def test_one_block_is_the_same_bits_on_any_number_of_torch_threads(crn, next_state, lcb_k):
+    """``parallel=intra_op``: one block on torch's intra-op threads gives the objectives of one thread (rows
+    computed in whole tiles, so each op's split over the threads falls on tile bounds; checked, not assumed:
+    a kernel that split a row's reduction over threads would fail this)."""
+    problem, theta = _setup(next_state=next_state, horizon=40, crn=crn, lcb_k=lcb_k)
+    problem.workers = 1
+    state, before = problem.state_dict(), torch.get_num_threads()
+    outs = []
+    try:
+        for threads in (1, 2, 3):
+            torch.set_num_threads(threads)
+            problem.load_state_dict(state)
+            outs.append(problem.evaluate(theta))
+    finally:
+        torch.set_num_threads(before)
+    for out in outs[1:]:
+        for k in ("J_r", "J_q", "J_pen", "length", "diverged"):
+            assert torch.equal(outs[0][k], out[k]), k
+
+
 def test_workers_must_be_a_positive_integer():
     problem, _ = _setup()
     for bad in (0, -1, 1.5, True):
@@ -300,6 +322,6 @@ def test_parallel_picks_the_rollout_workers_and_is_checked():
     assert [rollout_workers(p, 2) for p in ("blocks", "intra_op")] == [2, 1]
     with pytest.raises(ValueError, match="valid choices: blocks, intra_op"):
         rollout_workers("processes", 2)
-    assert experiment_config("hopper", "medium").parallel == "blocks"
+    assert experiment_config("hopper", "medium").parallel == "intra_op"  # the default: the faster one measured
     with pytest.raises(ConfigError, match="parallel"):
         validate_run_config(experiment_config("hopper", "medium", overrides=["parallel=processes"]))

@@ -11,9 +11,9 @@ seed: 0          # seeds the S-MDP training, behaviour cloning and the search
 device: cpu      # cpu | cuda: the same code on both
 progress: true   # tqdm bars
 threads: auto    # torch threads: auto = the CPUs this process may use / the launcher's n_jobs; or an int
-parallel: blocks # how the ES rollouts use the threads: blocks (the population split over them: the same results
-                 # at any thread count) | intra_op (torch's threads inside each op: faster on some CPUs, results
-                 # that depend on the thread count; docs/performance.md)
+parallel: intra_op  # how the ES rollouts use the threads: intra_op (one block, torch's threads inside each op) |
+                   # blocks (the population split over the threads, one torch thread each); both give the
+                   # results of one thread (rows in whole tiles); intra_op ran faster (docs/performance.md)
 resume: true     # continue from checkpoint.pt in the run directory if there is one
 
 hydra:

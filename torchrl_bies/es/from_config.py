@@ -42,10 +42,11 @@ PARALLEL = ("blocks", "intra_op")
 
 
 def rollout_workers(parallel: str, threads: int) -> int:
-    """The :class:`SMDPProblem` workers for ``threads`` torch threads: ``blocks`` splits the population over
-    them, one torch thread each (the same results at any thread count); ``intra_op`` runs it as one block on
-    torch's own intra-op threads (the split inside each op: faster on some CPUs, with results that depend on
-    the thread count through float rounding; ``docs/performance.md``).
+    """The :class:`SMDPProblem` workers for ``threads`` torch threads: ``intra_op`` (the default) runs the
+    population as one block on torch's own intra-op threads, the split inside each op; ``blocks`` splits the
+    population over the threads, one torch thread each. Both give the results of one thread, since rows are
+    computed in whole tiles (``tests/es/test_problem.py`` checks both); ``intra_op`` ran faster at 2 threads
+    on a 2-core AMD EPYC and as fast on an Intel Xeon (``docs/performance.md``).
 
     >>> rollout_workers("blocks", 2), rollout_workers("intra_op", 2)
     (2, 1)
