@@ -46,6 +46,23 @@ def test_dataset_card_script(root, tmp_path):
     assert "Episodes cut: none." in card and "Levels on this card: medium-replay only" in card
     assert re.search(r"^\| hopper \| 4\.9 \| [\d.]+ \| 9\.0 ± 0\.0 \(1\) \| 20\.0 ± 0\.0 \(1\) \|$", card, re.M), card
 
+    # --check on the same data: the card's digest again; then a card with another digest: exit 1, flagged
+    checks = tmp_path / "checks.csv"
+    check = [str(REPO / "examples" / "dataset_card.py"), "--check", "--env", "hopper", "--levels", "medium-replay",
+             "--num-steps", "2000", "--out", str(out), "--checks", str(checks)]
+    proc = _run(check, root, tmp_path)
+    assert "hopper-medium-replay: " in proc.stdout and "= the card's" in proc.stdout, proc.stdout
+    checked = out.read_text()
+    assert checked.count("## Checked on other machines") == 1 and "every digest as above" in checked
+    assert checked.replace(checked[checked.index("## Checked"):checked.index("## Protocol")], "") == \
+        card.replace(card[card.index("## Checked"):card.index("## Protocol")], "")  # the rest unchanged
+    digest = re.search(r"`([0-9a-f]{16})` \|$", card, re.M)[1]
+    out.write_text(checked.replace(digest, "0" * 16))
+    env = {**os.environ, "TORCHRL_BIES_DATA": str(root), "OMP_NUM_THREADS": "1"}
+    bad = subprocess.run([sys.executable, *check], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 1 and f"!= the card's {'0' * 16}" in bad.stdout, bad.stdout + bad.stderr[-2000:]
+    assert "OTHER BITS: hopper-medium-replay" in out.read_text()
+
 
 def test_generate_datasets_bad_level(root, tmp_path):
     env = {**os.environ, "TORCHRL_BIES_DATA": str(root)}
