@@ -374,8 +374,8 @@ class SMDPProblem:
         def pool_block(span):
             # a pool thread's OpenMP/BLAS thread count is its own and starts at the process default
             # (OMP_NUM_THREADS, else every core), not at the caller's 1: set it here, or each of its ops
-            # spreads over the cores the other blocks run on (2 blocks on 2 cores: 1.93 s against 1.42 s
-            # per population on an AMD EPYC with OMP_NUM_THREADS=2; the same bits either way)
+            # spreads over the cores the other blocks run on (2 blocks on 2 cores: 1.78 s against 1.48 s
+            # per population, medians of 4 rounds, on an AMD EPYC with OMP_NUM_THREADS=2; the same bits)
             torch.set_num_threads(1)
             return block(span)
 
