@@ -4,7 +4,10 @@
     python examples/dataset_card.py --env hopper --out docs/datasets.md
     python examples/dataset_card.py --levels medium-replay       # some levels only (the card says which)
     python examples/dataset_card.py --check --env hopper --levels medium   # on another CPU: the same bits?
+    python examples/dataset_card.py --replay-scores     # after a medium-replay BC run is archived
 
+``--replay-scores`` rewrites only the medium-replay section (behaviour and archived BC scores of both
+editions) from the card's own table, without the data: run it when a BC run is archived.
 ``--check`` regenerates (or loads) the datasets chosen, compares their digests with the card's, records the
 result in ``docs/datasets_checks.csv`` and rewrites only the card's "Checked on other machines" section; it
 exits with 1 when a digest differs.
@@ -23,12 +26,26 @@ from pathlib import Path
 
 from torchrl_bies.behavior.snapshots import package_snapshot_dir
 from torchrl_bies.data import ENVS, LEVELS
-from torchrl_bies.data.card import (PROTOCOL_HEADING, card_digests, card_row, card_with_checks, check_digests,
-                                    checks_section, edition_comparison, read_checks, record_checks, render_card)
+from torchrl_bies.data.card import (CHECKS_HEADING, PROTOCOL_HEADING, REPLAY_HEADING, card_digests, card_row,
+                                    card_rows, card_with_checks, check_digests, checks_section, edition_comparison,
+                                    read_checks, record_checks, render_card, replace_section)
 from torchrl_bies.data.generate import DATASET_VERSION, DEFAULT_STEPS
 from torchrl_bies.runtime import machine_name
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
+def replay_section(rows, runs_v0, runs) -> str:
+    """The card's section setting medium-replay's behaviour and BC scores next to the first edition's."""
+    return "\n".join([
+        REPLAY_HEADING, "",
+        "Behaviour score: the dataset's mean normalised episode return. BC score: the final score of "
+        "`python examples/bies.py env=<env> data=medium-replay algo=bc` (the behaviour clone in the real "
+        "environment), mean ± std over seeds (seeds), from the archived runs (`docs/results_runs` for `-v0`, "
+        f"`docs/results_runs_v{DATASET_VERSION}` for `-v{DATASET_VERSION}`); `–`: no such run archived yet. The "
+        "first edition's episodes stopped at about 156 steps, so its behaviour scores are returns of at most about "
+        "156 steps.",
+        "", edition_comparison(rows, runs_v0, runs, 0, DATASET_VERSION)])
+
+
 def check(args, envs: list[str], levels: list[str]) -> int:
     """--check: the local datasets' digests against the card's; the card's checks section rewritten."""
     card = Path(args.out).read_text()
@@ -87,12 +104,20 @@ def main() -> None:
     parser.add_argument("--check", action="store_true",
                         help="compare the chosen datasets' digests with the card's (--out) instead of writing it")
     parser.add_argument("--checks", default=str(DOCS / "datasets_checks.csv"), help="where the checks are recorded")
+    parser.add_argument("--replay-scores", action="store_true",
+                        help="rewrite only the card's medium-replay section (--out) from its table and the archives")
     args = parser.parse_args()
     envs = [e for e in ENVS if (package_snapshot_dir(e) / "index.json").is_file()] if args.env == "all" \
         else [args.env]
     levels = LEVELS if args.levels == "all" else [lv.strip() for lv in args.levels.split(",")]
     if args.check:
         sys.exit(check(args, envs, levels))
+    if args.replay_scores:  # the archives gained runs: no data needed, the card's own table gives the rows
+        card = Path(args.out).read_text()
+        section = replay_section(card_rows(card), args.runs_v0, args.runs)
+        Path(args.out).write_text(replace_section(card, REPLAY_HEADING, section, before=CHECKS_HEADING))
+        print(section)
+        return
     rows = [card_row(env, level, args.seed, args.num_steps, args.root) for env in envs for level in levels]
     behaviour = []
     for env in envs:
@@ -107,15 +132,7 @@ def main() -> None:
     whole = ("Episodes cut: none. On every level above, every episode ends by termination or at step 1000, where "
              "`truncations` is set and nowhere else (counted on the data by `torchrl_bies.data.card.cut_episodes`)."
              if not cut else f"Episodes cut (ending neither by termination nor at step 1000): {', '.join(cut)}.")
-    replay = [] if "medium-replay" not in levels else [
-        "", "## medium-replay: the first edition and this one", "",
-        "Behaviour score: the dataset's mean normalised episode return. BC score: the final score of "
-        "`python examples/bies.py env=<env> data=medium-replay algo=bc` (the behaviour clone in the real "
-        "environment), mean ± std over seeds (seeds), from the archived runs (`docs/results_runs` for `-v0`, "
-        f"`docs/results_runs_v{DATASET_VERSION}` for `-v{DATASET_VERSION}`); `–`: no such run archived yet. The "
-        "first edition's episodes stopped at about 156 steps, so its behaviour scores are returns of at most about "
-        "156 steps.",
-        "", edition_comparison(rows, args.runs_v0, args.runs, 0, DATASET_VERSION)]
+    replay = [] if "medium-replay" not in levels else ["", replay_section(rows, args.runs_v0, args.runs)]
     text = "\n".join([
         "# Generated datasets",
         "",

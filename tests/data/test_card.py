@@ -6,7 +6,8 @@ import torch
 from torchrl_bies.data import load_offline_data
 import pytest
 
-from torchrl_bies.data.card import (CardRow, DigestCheck, archived_scores, card_digests, card_row, card_with_checks,
+from torchrl_bies.data.card import (CardRow, DigestCheck, archived_scores, card_digests, card_row, card_rows,
+                                    card_with_checks,
                                     check_digests, cut_episodes, d4rl_transitions, edition_comparison, read_checks,
                                     record_checks, render_card)
 
@@ -66,6 +67,7 @@ def test_edition_comparison_reads_each_editions_archived_bc_runs(tmp_path):
 def test_digest_check_reads_the_card_back_and_tells_other_bits(root, tmp_path):
     """On another CPU the card's digests are read back and compared; other bits are flagged, never hidden."""
     row = card_row("halfcheetah", "random", num_steps=1500, root=root)
+    assert render_card(card_rows(render_card([row]))) == render_card([row])  # the table reads back as it was
     card = card_digests(render_card([row]))
     assert card == {("halfcheetah", "random"): row.digest}
     same = check_digests(card, [("halfcheetah", "random")], "cpu A", num_steps=1500, root=root)

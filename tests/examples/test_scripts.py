@@ -46,6 +46,17 @@ def test_dataset_card_script(root, tmp_path):
     assert "Episodes cut: none." in card and "Levels on this card: medium-replay only" in card
     assert re.search(r"^\| hopper \| 4\.9 \| [\d.]+ \| 9\.0 ± 0\.0 \(1\) \| 20\.0 ± 0\.0 \(1\) \|$", card, re.M), card
 
+    # a BC run archived later: --replay-scores rewrites only that section, from the card's own table
+    later = tmp_path / "runs_v1" / "hopper-medium-replay" / "bc" / "seed1"
+    later.mkdir(parents=True)
+    (later / "summary.json").write_text(json.dumps({"dataset": "torchrl_bies/hopper/medium-replay-v1",
+                                                    "final_score": 30.0, "dataset_score": 4.9}))
+    _run([str(REPO / "examples" / "dataset_card.py"), "--replay-scores", "--out", str(out), "--runs-v0",
+          str(tmp_path / "runs_v0"), "--runs", str(tmp_path / "runs_v1")], root, tmp_path)
+    rescored = out.read_text()
+    assert re.search(r"^\| hopper \| 4\.9 \| [\d.]+ \| 9\.0 ± 0\.0 \(1\) \| 25\.0 ± 5\.0 \(2\) \|$", rescored, re.M)
+    assert rescored.replace("25.0 ± 5.0 (2)", "20.0 ± 0.0 (1)") == card
+    card = rescored
     # --check on the same data: the card's digest again; then a card with another digest: exit 1, flagged
     checks = tmp_path / "checks.csv"
     check = [str(REPO / "examples" / "dataset_card.py"), "--check", "--env", "hopper", "--levels", "medium-replay",

@@ -32,7 +32,8 @@ from torchrl_bies.tasks import COMPOSITE_LEVELS, EPISODE_STEPS
 
 __all__ = ["CardRow", "card_row", "render_card", "behavior_steps", "cut_episodes", "archived_scores",
            "edition_comparison", "D4RL_TRANSITIONS", "DigestCheck", "card_digests", "check_digests",
-           "record_checks", "read_checks", "render_checks", "checks_section", "card_with_checks"]
+           "record_checks", "read_checks", "render_checks", "checks_section", "card_with_checks", "replace_section",
+           "card_rows", "REPLAY_HEADING"]
 
 #: transitions of D4RL v2's MuJoCo datasets, per level (medium-replay per env), for reference
 D4RL_TRANSITIONS = {
@@ -166,6 +167,7 @@ _CARD_ROW = re.compile(r"^\| (?P<env>[a-z0-9]+) \| (?P<level>[a-z-]+) \|.*\| `(?
 
 #: the card's sections that :func:`card_with_checks` finds
 CHECKS_HEADING = "## Checked on other machines"
+REPLAY_HEADING = "## medium-replay: the first edition and this one"
 PROTOCOL_HEADING = "## Protocol: D4RL's, and where ours differs"
 
 #: the columns of the digest checks' CSV
@@ -254,19 +256,44 @@ def checks_section(checks: list[DigestCheck], checks_name: str) -> str:
                       render_checks(checks) or "- none yet."])
 
 
-def card_with_checks(card: str, checks: list[DigestCheck], checks_name: str) -> str:
-    """``card`` with its checks section replaced by one of ``checks`` (placed before the protocol where the card
-    has no such section yet); the rest of the card unchanged.
+def replace_section(card: str, heading: str, section: str, before: str = PROTOCOL_HEADING) -> str:
+    """``card`` with the section under ``heading`` (up to the next ``## `` heading) replaced by ``section``
+    (which starts with ``heading``), or, where the card has no such section, ``section`` placed before the
+    ``before`` heading (at the end if there is none); the rest of the card unchanged.
 
-    >>> card = "# Card\\n\\n## Checked on other machines\\n\\nold\\n\\n## Protocol\\n\\ntext\\n"
-    >>> out = card_with_checks(card, [], "c.csv")
-    >>> "old" in out, out.index("none yet") < out.index("## Protocol") < out.index("text")
+    >>> card = "# Card\\n\\n## A\\n\\nold\\n\\n## Protocol\\n\\ntext\\n"
+    >>> out = replace_section(card, "## A", "## A\\n\\nnew")
+    >>> "old" in out, out.index("new") < out.index("## Protocol") < out.index("text")
     (False, True)
     """
-    section = checks_section(checks, checks_name) + "\n\n"
-    head, sep, rest = card.partition(CHECKS_HEADING)
-    if sep:  # the old section runs to the next heading
+    head, sep, rest = card.partition(heading)
+    if sep:
         nxt = rest.find("\n## ")
-        return head + section + (rest[nxt + 1:] if nxt >= 0 else "")
-    head, sep, rest = card.partition(PROTOCOL_HEADING)
-    return head + section + sep + rest if sep else card.rstrip("\n") + "\n\n" + section
+        return head + section + "\n\n" + (rest[nxt + 1:] if nxt >= 0 else "")
+    head, sep, rest = card.partition(before)
+    return head + section + "\n\n" + sep + rest if sep else card.rstrip("\n") + "\n\n" + section + "\n"
+
+
+def card_with_checks(card: str, checks: list[DigestCheck], checks_name: str) -> str:
+    """``card`` with its checks section replaced by one of ``checks`` (:func:`replace_section`)."""
+    return replace_section(card, CHECKS_HEADING, checks_section(checks, checks_name))
+
+
+def card_rows(text: str) -> list[CardRow]:
+    """The rows of a card's table (the Markdown :func:`render_card` writes) back as :class:`CardRow`\\ s, so
+    that a section computed from them can be rewritten without regenerating the data (``cut`` is not in the
+    table: 0)."""
+    def num(x: str) -> float:
+        return float(x.replace(",", "").replace("−", "-"))
+
+    rows = []
+    for line in text.splitlines():
+        if not _CARD_ROW.match(line):
+            continue
+        env, level, n, eps, lengths, ret, score, frames, d4rl, digest = (c.strip() for c in line.strip("|").split("|"))
+        mean_len, max_len = lengths.split(" / ")
+        (rm, rs), (sm, ss) = (x.split(" ± ") for x in (ret, score))
+        rows.append(CardRow(env, level, int(num(n)), int(num(eps)), num(mean_len), int(num(max_len)), num(rm),
+                            num(rs), num(sm), num(ss), frames, None if d4rl == "–" else int(num(d4rl)),
+                            digest.strip("`")))
+    return rows
