@@ -1,6 +1,6 @@
 hydra:
   run:
-    dir: /work/sweeps/tradeoff_v1/runs/hopper-medium-replay/es_wp_sgd_decay/seed0
+    dir: /work/sweeps/tradeoff_v1/runs/walker2d-medium-replay/es_wp_adam_crn/seed0
   sweep:
     dir: multirun/${hydra.job.name}
     subdir: ${hydra:job.override_dirname}
@@ -110,17 +110,17 @@ hydra:
   output_subdir: .hydra
   overrides:
     hydra:
-    - hydra.run.dir=/work/sweeps/tradeoff_v1/runs/hopper-medium-replay/es_wp_sgd_decay/seed0
+    - hydra.run.dir=/work/sweeps/tradeoff_v1/runs/walker2d-medium-replay/es_wp_adam_crn/seed0
     - hydra.mode=RUN
     task:
-    - env=hopper
+    - env=walker2d
     - data=medium-replay
-    - algo=es_wp_sgd_decay
+    - algo=es_wp_adam_crn
     - seed=0
   job:
     name: bies
     chdir: null
-    override_dirname: algo=es_wp_sgd_decay,data=medium-replay,env=hopper,seed=0
+    override_dirname: algo=es_wp_adam_crn,data=medium-replay,env=walker2d,seed=0
     id: ???
     num: ???
     config_name: config
@@ -149,16 +149,16 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/sweeps/tradeoff_v1/runs/hopper-medium-replay/es_wp_sgd_decay/seed0
+    output_dir: /work/sweeps/tradeoff_v1/runs/walker2d-medium-replay/es_wp_adam_crn/seed0
     choices:
       logger: csv
-      algo: es_wp_sgd_decay
+      algo: es_wp_adam_crn
       algo/eval: default
       algo/bc: default
       algo/policy: mlp
       model: default
       data: medium-replay
-      env: hopper
+      env: walker2d
       hydra/env: default
       hydra/callbacks: null
       hydra/job_logging: default

@@ -1,5 +1,5 @@
 env:
-  name: hopper
+  name: walker2d
 data:
   level: medium-replay
   source: generated
@@ -60,24 +60,24 @@ algo:
   eval:
     every: 10
     episodes: 10
-  name: es_wp_sgd_decay
+  name: es_wp_adam_crn
   searcher: bies
   objective: penalized
   iterations: 100
   num_pairs: 32
   num_elites: 16
   sigma: 0.02
-  lr: 0.01
-  optimizer: sgd
+  lr: 0.005
+  optimizer: adam
   alpha: null
-  grad_normalization: ars
+  grad_normalization: none
   scale_ema: 0.05
   weighting: mgda
   constraint_delta: 1.0
   dual_lr: 0.5
   multiplier_init: 1.0
   cagrad_c: 0.5
-  lr_decay: 0.985
+  lr_decay: 1.0
   sigma_decay: 1.0
   crn: pairs
   lcb_k: null

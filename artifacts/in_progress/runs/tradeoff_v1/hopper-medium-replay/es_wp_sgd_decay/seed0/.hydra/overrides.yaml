@@ -1,4 +1,0 @@
-- env=hopper
-- data=medium-replay
-- algo=es_wp_sgd_decay
-- seed=0
