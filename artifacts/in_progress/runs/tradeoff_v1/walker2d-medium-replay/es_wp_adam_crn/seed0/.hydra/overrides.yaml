@@ -1,4 +1,0 @@
-- env=walker2d
-- data=medium-replay
-- algo=es_wp_adam_crn
-- seed=0
