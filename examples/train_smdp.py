@@ -2,6 +2,7 @@
 
     python examples/train_smdp.py env=hopper data=medium
     python examples/train_smdp.py env=hopper data=medium model.train.max_time_s=3600
+    python examples/train_smdp.py env=hopper data=medium 'model.snapshots=[38870,77740]'  # + 10- and 20-epoch S-MDPs
 
 Writes ``smdp_report.json`` in the Hydra run directory: training wall time
 (summed over kills and resumes), epochs, the thread count of each piece of the
@@ -83,7 +84,8 @@ def main(cfg: DictConfig) -> None:
               "stopped_by": info["stopped_by"], "holdout_mse": info["holdout_mse"], "elites": info["elites"],
               "open_loop": quality, "open_loop_data": heldout_from, "threads": threads,  # this process's
               "train_pieces": thread_pieces(info.get("history") or []),  # every piece's, if resumed
-              "model": Path(info["path"]).parent.name}  # its name in any cache or store (cache.stored_ensemble)
+              "model": Path(info["path"]).parent.name,  # its name in any cache or store (cache.stored_ensemble)
+              "snapshots": info.get("snapshots", [])}  # shorter budgets' S-MDPs saved while it trained (model.snapshots)
     out = Path(HydraConfig.get().runtime.output_dir) / "smdp_report.json"
     write_json(report, out)
     print(json.dumps(report, indent=1))

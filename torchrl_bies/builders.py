@@ -32,10 +32,11 @@ def ensemble_configs(cfg: DictConfig, seed: int, source: str = "generated") -> t
 def make_smdp_model(cfg: DictConfig, data: OfflineData, seed: int, device: str = "cpu",
                     progress: bool = True, train: str = "auto") -> tuple[GaussianEnsemble, dict]:
     """The S-MDP ensemble of ``data`` from ``cfg`` (a ``model`` config): loaded from the cache or a model store,
-    else trained (``train="auto"``, announced by a warning) or refused (``train="never"``)."""
+    else trained (``train="auto"``, announced by a warning) or refused (``train="never"``); a training also saves
+    the shorter budgets ``cfg.snapshots`` names (:func:`~torchrl_bies.models.cache.fit_or_load_ensemble`)."""
     model_cfg, train_cfg = ensemble_configs(cfg, seed, data.source)
     return fit_or_load_ensemble(data, train_cfg, model_cfg, device=device, progress=progress, cache=cfg.cache,
-                                train=train)
+                                train=train, snapshots=list(cfg.get("snapshots") or ()))
 
 
 def make_experiment_env(cfg: DictConfig, data: OfflineData, device: str = "cpu", progress: bool = True,

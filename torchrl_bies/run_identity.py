@@ -22,7 +22,8 @@ __all__ = ["RESULT_NEUTRAL", "RESUMABLE_CHANGES", "RUN_DIR_NAMED", "RUN_DIR_IGNO
            "register_resolvers", "run_config_key", "group_config_key", "method_name"]
 
 #: config entries that change no result of a run (dotted keys, their sub-keys too): the one list of them
-RESULT_NEUTRAL = ("progress", "resume", "device", "logger", "threads", "parallel")  # device, threads, parallel: float rounding only
+#: (``device``, ``threads``, ``parallel``: float rounding only; ``model.snapshots``: other budgets' S-MDPs saved beside)
+RESULT_NEUTRAL = ("progress", "resume", "device", "logger", "threads", "parallel", "model.snapshots")
 
 #: config entries that may change between a run and its resumption: those changing no result, and its budget
 RESUMABLE_CHANGES = RESULT_NEUTRAL + ("algo.iterations", "mopo.epochs")

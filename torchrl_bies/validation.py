@@ -133,6 +133,8 @@ RULES: dict[str, tuple[Callable, str]] = {
     "model.next_state": _one_of("sample", "mean"),
     "model.uncertainty_members": _one_of("all", "elites"),
     "model.cache": (_bool, "must be true or false"),
+    "model.snapshots": (lambda x: isinstance(x, list) and all(_positive_int(b) for b in x),
+                        "must be a list of positive integers (gradient-step budgets)"),
     "model.train.bootstrap": _one_of("bootstrap", "permutation"),
     "model.train.lr_schedule": _one_of("constant", "cosine"),
     "model.train.lr_min": (_nonneg, "must be ≥ 0"),
@@ -219,6 +221,15 @@ def validate_run_config(cfg: DictConfig) -> None:
     if hidden is not _MISSING and decay is not _MISSING and len(decay) != len(hidden) + 1:
         raise ConfigError(f"model.ensemble.weight_decay={decay!r}: needs one entry per layer ({len(hidden) + 1} for "
                           f"model.ensemble.hidden={hidden!r})")
+    snapshots, budget = _get(cfg, "model.snapshots"), _get(cfg, "model.train.max_gradient_steps")
+    if snapshots not in (_MISSING, None, []):
+        if budget in (_MISSING, None) or any(b >= budget for b in snapshots):
+            raise ConfigError(f"model.snapshots={snapshots!r}: each budget must be below model.train.max_gradient_steps"
+                              f"={None if budget is _MISSING else budget}")
+        if _get(cfg, "model.train.lr_schedule") not in (_MISSING, "constant") or \
+                _get(cfg, "model.train.max_time_s") not in (_MISSING, None) or _get(cfg, "model.cache") is False:
+            raise ConfigError(f"model.snapshots={snapshots!r}: needs model.train.lr_schedule=constant, no "
+                              f"model.train.max_time_s and model.cache=true")
     device = _get(cfg, "device")
     if isinstance(device, str) and device.startswith("cuda"):
         import torch

@@ -85,3 +85,36 @@ def test_a_model_store_serves_a_trained_ensemble_without_training(root, tmp_path
     monkeypatch.setattr(cache, "fit_ensemble", lambda *a, **k: pytest.fail("trained although the store has it"))
     _, again = fit_or_load_ensemble(data, TrainConfig(max_epochs=1), TINY, root=root, progress=False)
     assert again["cache_hit"] and again["path"].startswith(str(store))
+
+
+def test_snapshots_cache_the_shorter_budgets_ensembles_under_their_own_keys(root, tmp_path, monkeypatch, caplog):
+    """``snapshots`` saves, while the S-MDP trains, the ensembles of shorter gradient-step budgets; a later
+    run at such a budget loads one instead of training, and gets what training at that budget gives."""
+    import shutil
+
+    data = load_offline_data("hopper", "random", num_steps=1500, root=root, progress=False)
+    batches = -(-TrainConfig().split(len(data))[0] // 256)
+    full = TrainConfig(max_gradient_steps=4 * batches, patience=99)
+    short = TrainConfig(max_gradient_steps=2 * batches, patience=99)
+    _, info = fit_or_load_ensemble(data, full, TINY, root=root, progress=False, snapshots=[2 * batches])
+    short_path = cache.ensemble_cache_path(data, TINY, short, root)
+    assert info["epochs"] == 4 and info["snapshots"] == [short_path.parent.name] and short_path.is_file()
+    other = tmp_path / "other"  # the same dataset trained at the short budget from scratch, elsewhere
+    shutil.copytree(root / "minari", other / "minari")
+    fresh, fresh_info = fit_or_load_ensemble(load_offline_data("hopper", "random", num_steps=1500, root=other,
+                                                               progress=False), short, TINY, root=other, progress=False)
+    monkeypatch.setattr(cache, "fit_ensemble", lambda *a, **k: pytest.fail("trained although a snapshot exists"))
+    snap, snap_info = fit_or_load_ensemble(data, short, TINY, root=root, progress=False)
+    assert snap_info["cache_hit"] and snap_info["snapshot_of"] == cache.ensemble_cache_path(
+        data, TINY, full, root).parent.name
+    assert snap_info["epochs"] == fresh_info["epochs"] == 2 and snap_info["holdout_mse"] == fresh_info["holdout_mse"]
+    for (k, v), (_, w) in zip(fresh.state_dict().items(), snap.state_dict().items()):
+        assert torch.equal(v, w), k
+    with caplog.at_level("WARNING", logger="torchrl_bies.models.cache"):  # trained already: no snapshot to take
+        fit_or_load_ensemble(data, full, TINY, root=root, progress=False, snapshots=[3 * batches])
+    assert f"no snapshot for budgets [{3 * batches}]" in caplog.text
+    with pytest.raises(ValueError, match="not fewer than the training's 4"):
+        fit_or_load_ensemble(data, full, TINY, root=root, progress=False, snapshots=[4 * batches])
+    with pytest.raises(ValueError, match="constant learning rate"):
+        fit_or_load_ensemble(data, TrainConfig(max_gradient_steps=4 * batches, lr_schedule="cosine"), TINY,
+                             root=root, progress=False, snapshots=[batches])

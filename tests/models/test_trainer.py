@@ -239,3 +239,66 @@ def test_bad_schedule_is_refused_with_the_valid_choices():
         TrainConfig(lr_schedule="linear")
     with pytest.raises(ValueError, match="set max_epochs or max_gradient_steps"):
         TrainConfig(lr_schedule="cosine")
+
+
+@pytest.mark.parametrize("step", ["autograd", "fused"])
+def test_a_snapshot_is_the_shorter_run_bit_for_bit(step):
+    """The ensemble a snapshot at epoch 2 of a 5-epoch training hands over is the one a 2-epoch training
+    returns: the same weights, elites and holdout MSE, exactly (issue #45, item 3: a shorter recipe costs no
+    training of its own)."""
+    rows = _toy_rows(800)
+    cfg = TrainConfig(max_epochs=2, max_holdout=100, patience=99, step=step)
+    torch.manual_seed(0)
+    short = _small()
+    short_report = fit_ensemble(short, rows, cfg, progress=False)
+    torch.manual_seed(0)
+    long, snaps = _small(), {}
+    long_report = fit_ensemble(long, rows, TrainConfig(max_epochs=5, max_holdout=100, patience=99, step=step),
+                               progress=False, snapshot_epochs=[2, 4],
+                               on_snapshot=lambda m, r: snaps.update({r.epochs: (m, r)}))
+    assert sorted(snaps) == [2, 4] and long_report.epochs == 5
+    snap, report = snaps[2]
+    for (k, v), (k2, w) in zip(short.state_dict().items(), snap.state_dict().items()):
+        assert k == k2 and torch.equal(v, w), k
+    assert report.holdout_mse == short_report.holdout_mse and report.elites == short_report.elites
+    assert report.stopped_by == "max_epochs" and len(report.history) == 2
+    assert not torch.equal(snaps[4][0].layers[0].weight, long.layers[0].weight)  # a copy, not the live model
+    assert [h["holdout_mse"] for h in report.history] == [h["holdout_mse"] for h in short_report.history]
+
+
+def test_snapshots_at_or_after_an_early_stop_are_the_final_ensemble_and_bad_caps_are_refused(monkeypatch):
+    torch.manual_seed(0)
+    model = _small()
+    flat = iter([torch.tensor([1.0] * 4)] + [torch.tensor([0.5] * 4)] + [torch.tensor([0.9] * 4)] * 20)
+    monkeypatch.setattr(model, "mse", lambda x, y, chunk=8192: next(flat))
+    snaps = {}
+    report = fit_ensemble(model, _toy_rows(600), TrainConfig(max_epochs=20, max_holdout=100, patience=2),
+                          progress=False, snapshot_epochs=[3, 10],
+                          on_snapshot=lambda m, r: snaps.setdefault(3, []).append(r))
+    assert report.stopped_by == "early_stopping" and report.epochs == 3  # improved at 1, then 2 epochs without
+    assert [r.stopped_by for r in snaps[3]] == ["early_stopping"] * 2  # epoch 3 and epoch 10: both stop at 3
+    rows = _toy_rows(600)
+    with pytest.raises(ValueError, match="shorter than the training's 4 epochs"):
+        fit_ensemble(_small(), rows, TrainConfig(max_epochs=4, max_holdout=100), progress=False,
+                     snapshot_epochs=[4], on_snapshot=print)
+    with pytest.raises(ValueError, match="lr_schedule='constant'"):
+        fit_ensemble(_small(), rows, TrainConfig(max_epochs=4, max_holdout=100, lr_schedule="cosine"),
+                     progress=False, snapshot_epochs=[2], on_snapshot=print)
+    with pytest.raises(ValueError, match="needs on_snapshot"):
+        fit_ensemble(_small(), rows, TrainConfig(max_epochs=4, max_holdout=100), progress=False, snapshot_epochs=[2])
+
+
+def test_a_resumed_training_takes_the_snapshots_after_its_checkpoint_and_says_which_it_missed(tmp_path, monkeypatch,
+                                                                                               caplog):
+    rows, ckpt = _toy_rows(800), tmp_path / "partial.pt"
+    cfg = TrainConfig(max_epochs=5, max_holdout=100, patience=99)
+    killed = _small()
+    _dies_after_epochs(killed, monkeypatch, 3)
+    with pytest.raises(KeyboardInterrupt):
+        fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt, snapshot_epochs=[2, 4],
+                     on_snapshot=lambda m, r: None)
+    snaps = []
+    with caplog.at_level("WARNING", logger="torchrl_bies.models.trainer"):
+        fit_ensemble(_small(), rows, cfg, progress=False, checkpoint=ckpt, snapshot_epochs=[2, 4],
+                     on_snapshot=lambda m, r: snaps.append(r.epochs))
+    assert snaps == [4] and "no snapshot at epoch 2: the training resumed after epoch 3" in caplog.text

@@ -41,6 +41,9 @@ BAD = [
     ("threads=0", "threads=0: must be 'auto' or a positive integer"),
     ("data.path=/tmp/x.hdf5", "data.path='/tmp/x.hdf5' is read only with data.source=d4rl"),
     ("model.ensemble.num_members=1", "model.ensemble.num_members=1: must be an integer ≥ 2"),
+    ("model.snapshots=[0]", "model.snapshots=[0]: must be a list of positive integers"),
+    ("model.snapshots=[155480]", "model.snapshots=[155480]: each budget must be below "
+                                 "model.train.max_gradient_steps=155480"),
 ]
 
 
@@ -148,3 +151,14 @@ def test_choices_match_the_modules_that_read_them():
         check, _ = RULES[key]
         assert all(check(c) for c in choices) and not check("not-a-choice"), key
         assert RULES[key][1] == "must be one of " + ", ".join(choices), key
+
+
+def test_snapshots_need_a_constant_rate_and_are_result_neutral():
+    """Snapshots of shorter budgets are refused where a longer run's first epochs are not the shorter run, and
+    change nothing about the run itself (its key, so its directory and group, stay the same)."""
+    from torchrl_bies.run_identity import run_config_key
+
+    with pytest.raises(ConfigError, match=r"^model.snapshots=\[40000\]: needs model.train.lr_schedule=constant"):
+        validate_run_config(_cfg("model.snapshots=[40000]", "model.train.lr_schedule=cosine"))
+    validate_run_config(_cfg("model.snapshots=[38870,77740]"))
+    assert run_config_key(_cfg("model.snapshots=[38870]")) == run_config_key(_cfg())

@@ -35,7 +35,7 @@ from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, omit_original
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
            "EnsembleFileError", "SMDPTrainingError", "SMDPNotTrainedError", "SMDPTrainingWarning", "TRAIN_CHOICES",
-           "smdp_problem"]
+           "smdp_problem", "snapshot_budgets"]
 
 log = logging.getLogger(__name__)
 
@@ -204,14 +204,54 @@ def check_train_choice(train: str) -> None:
         raise ValueError(f"train={train!r}: valid choices: {', '.join(TRAIN_CHOICES)}")
 
 
+def snapshot_budgets(data: OfflineData, train_cfg: TrainConfig, snapshots) -> dict[int, TrainConfig]:
+    """``{epoch cap: training config}`` of the shorter recipes ``snapshots`` names (gradient-step budgets,
+    ``max_gradient_steps`` values) on ``data``: each is ``train_cfg`` with that budget, trained for that many
+    whole epochs; validated before any training.
+
+    >>> class Rows:  # a 1M-row dataset: 3,887 batches of 256 per epoch after the 5,000-row holdout
+    ...     def __len__(self): return 1_000_000
+    >>> cfg = TrainConfig(max_gradient_steps=155_480, max_holdout=5000)
+    >>> {e: c.max_gradient_steps for e, c in snapshot_budgets(Rows(), cfg, [38_870, 77_740]).items()}
+    {10: 38870, 20: 77740}
+    >>> snapshot_budgets(Rows(), cfg, [155_480])
+    Traceback (most recent call last):
+    ValueError: model.snapshots=[155480]: a budget of 155480 gradient steps trains 40 epochs on these 1000000 rows, not fewer than the training's 40
+    """
+    budgets = [int(s) for s in snapshots]
+    if not budgets:
+        return {}
+    if any(b < 1 for b in budgets):
+        raise ValueError(f"model.snapshots={budgets}: gradient-step budgets must be >= 1")
+    if train_cfg.lr_schedule != "constant" or train_cfg.max_time_s is not None:
+        raise ValueError(f"model.snapshots={budgets}: snapshots need a constant learning rate and no wall-time cap "
+                         f"(lr_schedule={train_cfg.lr_schedule!r}, max_time_s={train_cfg.max_time_s}): otherwise "
+                         f"a longer run's first epochs are not the shorter run")
+    full = train_cfg.epoch_budget(len(data)).max_epochs
+    caps = {}
+    for b in budgets:
+        short = dataclasses.replace(train_cfg, max_gradient_steps=b)
+        epochs = short.epoch_budget(len(data)).max_epochs
+        if full is not None and epochs >= full:
+            raise ValueError(f"model.snapshots={budgets}: a budget of {b} gradient steps trains {epochs} epochs on "
+                             f"these {len(data)} rows, not fewer than the training's {full}")
+        caps[epochs] = short
+    return caps
+
+
 def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None,
                          model_cfg: EnsembleConfig | None = None, device=None, root=None,
-                         progress: bool = True, cache: bool = True, train: str = "auto"
+                         progress: bool = True, cache: bool = True, train: str = "auto", snapshots=()
                          ) -> tuple[GaussianEnsemble, dict]:
     """The S-MDP ensemble of ``data``: loaded from the cache or a model store, or trained and saved.
 
     A training announces itself with an :class:`SMDPTrainingWarning` (and a log line) before it starts, with
     or without a terminal; ``train="never"`` raises :class:`SMDPNotTrainedError` instead of training.
+
+    ``snapshots`` (gradient-step budgets shorter than ``train_cfg``'s) also saves, while this ensemble trains,
+    the ensemble each shorter budget would have trained, bit for bit (:func:`fit_ensemble`'s snapshots), in
+    the cache under that budget's own key: a later run with ``model.train.max_gradient_steps`` at that budget
+    loads it instead of training. ``info["snapshots"]`` names the ones saved or already there.
 
     Returns:
         ``(model, info)`` with ``info`` holding ``cache_hit``, ``path``, the training report
@@ -220,9 +260,17 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
     check_train_choice(train)
     train_cfg = train_cfg or TrainConfig()
     model_cfg = model_cfg or EnsembleConfig()
+    caps = snapshot_budgets(data, train_cfg, snapshots)
+    if caps and not cache:
+        raise ValueError("model.snapshots saves shorter recipes' ensembles in the cache: it needs model.cache=true")
     path = ensemble_cache_path(data, model_cfg, train_cfg, root)
     found = stored_ensemble(path) if cache else None
     if found is not None and (loaded := _load_found(found, path, device)) is not None:
+        missing = [c.max_gradient_steps for c in caps.values()
+                   if stored_ensemble(ensemble_cache_path(data, model_cfg, c, root)) is None]
+        if missing:
+            log.warning("no snapshot for budgets %s: the S-MDP %s is already trained (snapshots are taken while it "
+                        "trains; delete its folder to train it again)", missing, path.parent.name)
         return loaded
     if not cache:
         return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train)
@@ -231,7 +279,8 @@ def fit_or_load_ensemble(data: OfflineData, train_cfg: TrainConfig | None = None
             return _load_found(path, path, device)
         # the lock's holder is gone: what a killed training left (partial.pt.tmp-<pid>-…) is debris
         remove_abandoned_builds(path.parent, held=True)
-        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train)
+        return _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train,
+                             {e: (c, ensemble_cache_path(data, model_cfg, c, root)) for e, c in caps.items()})
 
 
 def _announce_training(data: OfflineData, train_cfg: TrainConfig, path: Path, train: str) -> None:
@@ -264,27 +313,58 @@ def _load_found(found: Path, path: Path, device):
     return model, {**info, "cache_hit": True, "path": str(found)}
 
 
-def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train):
-    _announce_training(data, train_cfg, path, train)
-    obs_dim = data.data["observation"].shape[-1]
-    act_dim = data.data["action"].shape[-1]
-    with torch.random.fork_rng(devices=[]):  # training leaves the caller's global RNG as it found it
-        torch.manual_seed(train_cfg.seed)
-        model = GaussianEnsemble(obs_dim, act_dim, **{k: v for k, v in dataclasses.asdict(model_cfg).items()})
-        model.to(device or "cpu")
-        # a killed training resumes from its per-epoch checkpoint next to the final file
-        report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress,
-                              checkpoint=path.with_name("partial.pt") if cache else None)
+def _report_info(report, data: OfflineData, train_cfg: TrainConfig) -> dict:
+    """The ``info`` saved with an ensemble: its training report, the per-epoch history in short, its
+    dataset and training config."""
     info = {k: v for k, v in dataclasses.asdict(report).items() if k != "history"}
     info["history"] = [{"epoch": h["epoch"], "train_loss": h["train_loss"],
                         "holdout_mse_mean": float(sum(h["holdout_mse"]) / len(h["holdout_mse"])),
                         "time_s": h["time_s"], "threads": h.get("threads")}  # threads: not in older checkpoints
                        for h in report.history]
     info.update(dataset_id=data.dataset_id, train_config=_config_dict(train_cfg))
+    return info
+
+
+def _broken(model: GaussianEnsemble, info: dict, data: OfflineData) -> str | None:
     _, targets = GaussianEnsemble.inputs_targets(data.data[:])
-    if problem := smdp_problem(model, info["holdout_mse"], float(targets.double().var(0).mean())):
+    return smdp_problem(model, info["holdout_mse"], float(targets.double().var(0).mean()))
+
+
+def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, train, snapshots=None):
+    _announce_training(data, train_cfg, path, train)
+    obs_dim = data.data["observation"].shape[-1]
+    act_dim = data.data["action"].shape[-1]
+    snapshots = snapshots or {}
+    saved = []
+
+    def save_snapshot(model, report):  # the ensemble of each shorter budget this one is, under that budget's key
+        for cap, (short_cfg, short_path) in snapshots.items():
+            if not (cap == report.epochs or report.stopped_by == "early_stopping" and cap >= report.epochs):
+                continue
+            if stored_ensemble(short_path) is None:
+                info = {**_report_info(report, data, short_cfg), "snapshot_of": path.parent.name}
+                if problem := _broken(model, info, data):
+                    log.warning("snapshot %s not saved: it is broken (%s)", short_path.parent.name, problem)
+                    continue
+                with file_lock(short_path):
+                    if not short_path.is_file():
+                        save_ensemble(short_path, model, info)
+                log.info("S-MDP snapshot saved (max_gradient_steps=%d, %d epochs): %s", short_cfg.max_gradient_steps,
+                         report.epochs, short_path)
+            saved.append(short_path.parent.name)
+
+    with torch.random.fork_rng(devices=[]):  # training leaves the caller's global RNG as it found it
+        torch.manual_seed(train_cfg.seed)
+        model = GaussianEnsemble(obs_dim, act_dim, **{k: v for k, v in dataclasses.asdict(model_cfg).items()})
+        model.to(device or "cpu")
+        # a killed training resumes from its per-epoch checkpoint next to the final file
+        report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress,
+                              checkpoint=path.with_name("partial.pt") if cache else None,
+                              snapshot_epochs=list(snapshots), on_snapshot=save_snapshot if snapshots else None)
+    info = _report_info(report, data, train_cfg)
+    if problem := _broken(model, info, data):
         raise SMDPTrainingError(f"the S-MDP trained on {data.dataset_id} is broken ({problem}): it was not cached; "
                                 f"a smaller learning rate (model.train.lr={train_cfg.lr:g}) or more epochs may help")
     if cache:
         save_ensemble(path, model, info)
-    return model.eval(), {**info, "cache_hit": False, "path": str(path)}
+    return model.eval(), {**info, "cache_hit": False, "path": str(path), "snapshots": sorted(set(saved))}

@@ -16,7 +16,10 @@
   allocation per step, :mod:`torchrl_bies.models.fused_step`; the same model up to float rounding);
 - early stopping: stop after ``patience`` epochs in which no member improved its
   holdout MSE by more than ``improvement`` (relative); each member keeps the
-  weights of its best epoch; the elites are the members of lowest holdout MSE.
+  weights of its best epoch; the elites are the members of lowest holdout MSE;
+- snapshots: ``snapshot_epochs`` hands ``on_snapshot`` the ensemble a run capped at each of those
+  epochs would have returned (its members' best weights so far, its elites), bit for bit: at a
+  constant learning rate the first epochs of a longer run are that shorter run.
 
 Example:
     >>> import torch
@@ -35,6 +38,7 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import torch
@@ -207,9 +211,39 @@ def thread_pieces(history: list[dict]) -> list[dict]:
     return pieces
 
 
+def _elect(model: GaussianEnsemble, x_hold: torch.Tensor, y_hold: torch.Tensor) -> torch.Tensor:
+    """The elites of a trained ``model`` (set in place): its members of lowest holdout MSE; returns that MSE
+    per member."""
+    final = model.mse(x_hold, y_hold)
+    elites = torch.argsort(final)[: model.config.num_elites]
+    model.elites.copy_(elites.sort().values.to(model.elites.device))
+    return final
+
+
+def _members_of(model: GaussianEnsemble) -> list[torch.nn.Parameter]:
+    """The parameters with one slice per member (those each member's best epoch is kept for)."""
+    E = model.num_members
+    return [p for p in model.parameters() if p.dim() >= 1 and p.shape[0] == E]
+
+
+def _snapshot(model: GaussianEnsemble, best_state: list[torch.Tensor], x_hold, y_hold, report: dict
+              ) -> tuple[GaussianEnsemble, "TrainReport"]:
+    """A copy of ``model`` ended as a training stopped now would end it, with its report."""
+    with torch.random.fork_rng(devices=[]):  # building the copy draws an initialisation: not from the run's stream
+        copy = GaussianEnsemble(model.obs_dim, model.act_dim, **dataclasses.asdict(model.config))
+    copy.load_state_dict({k: v.detach().clone() for k, v in model.state_dict().items()})
+    copy.to(module_device(model)).eval()
+    with torch.no_grad():  # every member with the weights of its best epoch so far
+        for p, b in zip(_members_of(copy), best_state):
+            p.copy_(b)
+    final = _elect(copy, x_hold, y_hold)
+    return copy, TrainReport(holdout_mse=final.tolist(), elites=copy.elites.tolist(), **report)
+
+
 def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | None = None,
                  device: str | torch.device | None = None, progress: bool = True,
-                 checkpoint: str | Path | None = None) -> TrainReport:
+                 checkpoint: str | Path | None = None, snapshot_epochs: Iterable[int] = (),
+                 on_snapshot: Callable[[GaussianEnsemble, "TrainReport"], None] | None = None) -> TrainReport:
     """Trains ``model`` in place on ``rows``; returns a :class:`TrainReport`.
 
     Args:
@@ -221,7 +255,32 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         progress: show a tqdm bar (minibatches) with the epoch, train loss and holdout MSE.
         checkpoint: a file written after every epoch (atomically); if it exists, training resumes
             from it and ends as an uninterrupted run would. Removed when training ends.
+        snapshot_epochs: epoch caps shorter than this training's; after each, ``on_snapshot(ensemble,
+            report)`` receives a copy of the ensemble that a run of ``cfg`` with ``max_epochs`` at that cap
+            would have returned, with that run's report (the same bits: the runs agree up to there). A cap
+            the training stops at or before by early stopping gets the final ensemble (the shorter run stops
+            there too); one a resumed training has passed, or a wall-time cap skips, is logged and skipped.
+            Needs a constant learning rate (a schedule's steps depend on the run's length).
+
+    Example:
+        >>> n = 512
+        >>> rows = TensorDict({"observation": torch.randn(n, 3), "action": torch.randn(n, 1),
+        ...                    "next": {"observation": torch.randn(n, 3), "reward": torch.randn(n, 1)}}, [n])
+        >>> model = GaussianEnsemble(3, 1, num_members=3, num_elites=2, hidden=(16,), weight_decay=(0., 0.))
+        >>> snaps = {}
+        >>> report = fit_ensemble(model, rows, TrainConfig(max_epochs=3, patience=99), progress=False,
+        ...                       snapshot_epochs=[1, 2], on_snapshot=lambda m, r: snaps.update({r.epochs: m}))
+        >>> sorted(snaps), report.epochs
+        ([1, 2], 3)
     """
+    snapshot_epochs = sorted(set(int(e) for e in snapshot_epochs))
+    if snapshot_epochs and on_snapshot is None:
+        raise ValueError("snapshot_epochs needs on_snapshot, the function that receives each snapshot")
+    if snapshot_epochs and (cfg or TrainConfig()).lr_schedule != "constant":
+        raise ValueError("snapshots need lr_schedule='constant': a schedule's rate depends on the run's length, "
+                         "so a longer run's first epochs are not a shorter run")
+    if any(e < 1 for e in snapshot_epochs):
+        raise ValueError(f"snapshot epochs must be >= 1, got {snapshot_epochs}")
     cfg = cfg or TrainConfig()
     device = torch.device(device) if device is not None else module_device(model)
     model.to(device)
@@ -229,6 +288,9 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     x, y = model.inputs_targets(rows)
     n = x.shape[0]
     cfg = cfg.epoch_budget(n)
+    if cfg.max_epochs is not None and any(e >= cfg.max_epochs for e in snapshot_epochs):
+        raise ValueError(f"snapshot epochs {snapshot_epochs} must be shorter than the training's "
+                         f"{cfg.max_epochs} epochs")
     n_hold = cfg.split(n)[1]
     if n_hold < 1:
         raise ValueError(f"the holdout is empty ({n} rows, holdout_ratio={cfg.holdout_ratio}, "
@@ -261,7 +323,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         fused = None
         opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, **({"fused": True} if cfg.fused_adam else {}))
 
-    per_member = [p for p in model.parameters() if p.dim() >= 1 and p.shape[0] == E]
+    per_member = _members_of(model)
     best_state = [p.detach().clone() for p in per_member]
     best_mse = model.mse(x_hold, y_hold)
     history, epoch, since_update, stopped_by = [], 0, 0, "early_stopping"
@@ -276,6 +338,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             state["elapsed"]
         gen.set_state(state["generator"])
         log.info("S-MDP training resumes after epoch %d from %s", epoch, checkpoint)
+    resumed_after = epoch
     t0 = time.perf_counter() - elapsed
     batches = -(-n_train // cfg.batch_size)
     budget = cfg.max_epochs * batches if cfg.max_epochs is not None else None  # a total (and an ETA) when capped
@@ -328,6 +391,10 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
                          "elapsed": time.perf_counter() - t0, "generator": gen.get_state()}, checkpoint)
         if since_update >= cfg.patience:
             break
+        if epoch in snapshot_epochs:  # the run goes on: what a run capped here would have returned
+            on_snapshot(*_snapshot(model, best_state, x_hold, y_hold, dict(
+                epochs=epoch, wall_time_s=time.perf_counter() - t0, stopped_by="max_epochs", history=list(history),
+                num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
         if cfg.max_epochs is not None and epoch >= cfg.max_epochs:
             stopped_by = "max_epochs"
             break
@@ -342,12 +409,20 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             p.copy_(b)
     if fused is not None:
         fused.release()
-    final = model.mse(x_hold, y_hold)
-    elites = torch.argsort(final)[: model.config.num_elites]
-    model.elites.copy_(elites.sort().values.to(model.elites.device))
-    return TrainReport(holdout_mse=final.tolist(), elites=model.elites.tolist(), epochs=epoch,
-                       wall_time_s=time.perf_counter() - t0, stopped_by=stopped_by, history=history,
-                       num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)
+    final = _elect(model, x_hold, y_hold)
+    report = TrainReport(holdout_mse=final.tolist(), elites=model.elites.tolist(), epochs=epoch,
+                         wall_time_s=time.perf_counter() - t0, stopped_by=stopped_by, history=history,
+                         num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)
+    for cap in snapshot_epochs:
+        if cap >= epoch and stopped_by == "early_stopping":  # a run capped there stops where this one did
+            on_snapshot(*_snapshot(model, best_state, x_hold, y_hold, dict(
+                epochs=epoch, wall_time_s=report.wall_time_s, stopped_by=stopped_by, history=list(history),
+                num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
+        elif cap > epoch:
+            log.warning("no snapshot at epoch %d: the training stopped at epoch %d (%s)", cap, epoch, stopped_by)
+        elif cap <= resumed_after:
+            log.warning("no snapshot at epoch %d: the training resumed after epoch %d", cap, resumed_after)
+    return report
 
 
 def _episode_holdout(rows: TensorDict, n_hold: int, gen: torch.Generator) -> tuple[torch.Tensor, int, list[int]]:

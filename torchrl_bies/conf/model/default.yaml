@@ -28,3 +28,5 @@ train:
 next_state: sample      # sample (a random elite's Gaussian, MOPO) | mean (elite mean)
 uncertainty_members: all  # members behind r-hat, q and u: all (the paper's ensemble, MOPO's u) | elites
 cache: true             # reuse the trained S-MDP for the same dataset, seed and config
+snapshots: []           # gradient-step budgets below train.max_gradient_steps: while training, also cache the S-MDP
+                        # each would train (the same bits), under its own key (train.max_gradient_steps=<budget>)
