@@ -85,7 +85,9 @@ def main(cfg: DictConfig) -> None:
               "open_loop": quality, "open_loop_data": heldout_from, "threads": threads,  # this process's
               "train_pieces": thread_pieces(info.get("history") or []),  # every piece's, if resumed
               "model": Path(info["path"]).parent.name,  # its name in any cache or store (cache.stored_ensemble)
-              "snapshots": info.get("snapshots", [])}  # shorter budgets' S-MDPs saved while it trained (model.snapshots)
+              "snapshots": info.get("snapshots", []),  # shorter budgets' S-MDPs saved while it trained (model.snapshots)
+              "snapshot_of": info.get("snapshot_of"),  # a snapshot's: the longer training it was taken from
+              "max_gradient_steps": cfg.model.train.max_gradient_steps}
     out = Path(HydraConfig.get().runtime.output_dir) / "smdp_report.json"
     write_json(report, out)
     print(json.dumps(report, indent=1))

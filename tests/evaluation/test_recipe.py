@@ -1,0 +1,65 @@
+"""Round 3 of docs/smdp_budget.md: the declared rule for a shorter S-MDP recipe, and its script."""
+import json
+import math
+import runpy
+import sys
+from pathlib import Path
+
+from torchrl_bies.evaluation.recipe import ENVS, EnvRecord, judge, judge_env
+from torchrl_bies.evaluation.summary import RunSummary
+
+REPO = Path(__file__).resolve().parents[2]
+REF = EnvRecord([0.09, 0.10, 0.11], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0])
+
+
+def test_each_of_the_three_tests_can_fail_alone():
+    assert judge_env(REF, EnvRecord([0.09, 0.10, 0.11], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))["passes"]
+    worse_model = judge_env(REF, EnvRecord([0.3, 0.3, 0.31], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))
+    assert not worse_model["open_loop_ok"] and worse_model["final_ok"] and not worse_model["passes"]
+    worse_score = judge_env(REF, EnvRecord([0.09, 0.10, 0.11], [70.0, 72.0, 71.0], [38.0, 55.0, 38.0]))
+    assert worse_score["open_loop_ok"] and not worse_score["final_ok"] and not worse_score["passes"]
+    below_bc = judge_env(REF, EnvRecord([0.09, 0.10, 0.11], [99.0, 50.0, 99.0], [38.0, 55.0, 38.0]))
+    assert below_bc["final_ok"] and not below_bc["above_bc"] and not below_bc["passes"]
+
+
+def test_a_non_finite_number_fails_and_missing_seeds_give_no_verdict():
+    assert judge_env(REF, EnvRecord([0.1, math.nan, 0.1], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))["passes"] is False
+    assert judge_env(REF, EnvRecord([0.1, 0.1], [90.0, 92.0], [38.0, 55.0]))["passes"] is None
+
+
+def test_candidates_are_judged_in_order_and_an_undecided_one_blocks_the_next():
+    good, bad = REF, EnvRecord([0.5, 0.5, 0.6], [10.0, 12.0, 11.0], [38.0, 55.0, 38.0])
+    ref = {e: REF for e in ENVS}
+    out = judge({"reference": ref, "S10": {**{e: good for e in ENVS}, "walker2d": bad}, "S20": ref})
+    assert out["passes"] == {"S10": False, "S20": True} and out["adopted"] == "S20" and out["decided"]
+    out = judge({"reference": ref, "S10": {e: bad for e in ENVS}, "S20": {e: bad for e in ENVS}})
+    assert out["adopted"] is None and out["decided"]
+    out = judge({"reference": ref, "S10": {e: bad for e in ENVS}, "S20": {"hopper": good}})
+    assert out["passes"]["S20"] is None and not out["decided"]
+
+
+def _script(monkeypatch, *args):
+    monkeypatch.setattr(sys, "argv", ["recipe_study.py", *map(str, args)])
+    runpy.run_path(str(REPO / "scripts" / "recipe_study.py"), run_name="__main__")
+
+
+def test_the_script_reads_reports_and_runs_and_rewrites_only_its_section(tmp_path, monkeypatch):
+    reports, runs = tmp_path / "smdp_v1", tmp_path / "runs"
+    for name, mse, final in (("reference", 0.1, 90.0), ("S10", 0.11, 91.0)):
+        folder = reports if name == "reference" else tmp_path / f"smdp_v1_{name}"
+        folder.mkdir(exist_ok=True)
+        for env in ENVS:
+            for seed in range(3):
+                (folder / f"{env}-medium-seed{seed}.json").write_text(
+                    json.dumps({"open_loop": {"mse": {"100": mse + 0.01 * seed}}}))
+                RunSummary(env=env, level="medium", algo="bies", seed=seed, final_score=final + seed,
+                           initial_score=40.0).write(runs / name / f"{env}-medium" / "bies" / f"seed{seed}" /
+                                                     "summary.json")
+    doc = tmp_path / "budget.md"
+    doc.write_text("# Budget\n\n## Round 3\n\nprotocol\n")
+    _script(monkeypatch, "--reports", reports, "--runs", runs, "--out", doc)
+    text = doc.read_text()
+    assert text.startswith("# Budget\n\n## Round 3\n\nprotocol\n") and "**S10 passes** and is adopted" in text
+    assert "| hopper | S10 (38,870 steps) | 0.12 ± 0.01 (3) | 92.0 ± 1.0 (3) | 40.0 ± 0.0 (3) | yes" in text
+    _script(monkeypatch, "--reports", reports, "--runs", runs, "--out", doc)
+    assert doc.read_text() == text  # rewritten in place, not appended twice
