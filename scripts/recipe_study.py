@@ -25,24 +25,42 @@ from torchrl_bies.evaluation.recipe import CANDIDATES, ENVS, SEEDS, EnvRecord, j
 from torchrl_bies.evaluation.results import collect_runs  # noqa: E402
 
 HEADING = "## Results, round 3"
+#: the reference recipe's budget (``model/default.yaml``)
+REFERENCE_STEPS = 155_480
 
 
-def _open_loop(reports: Path, env: str) -> list[float]:
+def _open_loop(reports: Path, env: str, budget: int | None) -> list[float]:
+    """The 100-step open-loop MSE of each declared seed's S-MDP report, in seed order (missing ones left out);
+    a report of another budget than the recipe's is refused."""
     out = []
     for seed in SEEDS:
         path = reports / f"{env}-medium-seed{seed}.json"
-        if path.is_file():
-            mse = (json.loads(path.read_text()).get("open_loop") or {}).get("mse", {}).get("100")
-            if mse is not None:
-                out.append(float(mse))
+        if not path.is_file():
+            continue
+        report = json.loads(path.read_text())
+        if budget is not None and report.get("max_gradient_steps") not in (None, budget):
+            raise SystemExit(f"error: {path} is an S-MDP of max_gradient_steps={report['max_gradient_steps']}, "
+                             f"not the recipe's {budget}")
+        mse = (report.get("open_loop") or {}).get("mse", {}).get("100")
+        if mse is not None:
+            out.append(float(mse))
     return out
 
 
 def _runs(folder: Path, env: str) -> tuple[list[float], list[float]]:
+    """``(final scores, BC starts)`` of the ``algo=bies`` runs on ``<env>-medium``, one per declared seed."""
     if not folder.is_dir() or not any(folder.rglob("summary.json")):
         return [], []
-    runs = sorted((r for r in collect_runs([folder]) if r["env"] == env and r["level"] == "medium"
-                   and r["algo"] == "bies"), key=lambda r: int(r["seed"]))
+    runs = [r for r in collect_runs([folder]) if r["env"] == env and r["level"] == "medium" and r["algo"] == "bies"
+            and int(r["seed"]) in SEEDS]
+    seeds = [int(r["seed"]) for r in runs]
+    if len(set(seeds)) != len(seeds) or len({r.get("config_key") for r in runs}) > 1:
+        raise SystemExit(f"error: {folder} holds runs of more than one config for {env}-medium "
+                         f"({', '.join(r['path'] for r in runs)}): keep one per seed")
+    runs.sort(key=lambda r: int(r["seed"]))
+    if any(r.get("initial_score") is None for r in runs):
+        raise SystemExit(f"error: a run under {folder} records no BC start (initial_score): the rule's test (c) "
+                         f"needs it")
     return [float(r["final_score"]) for r in runs], [float(r["initial_score"]) for r in runs]
 
 
@@ -97,7 +115,8 @@ def main() -> None:
         records[name] = {}
         for env in ENVS:
             final, bc = _runs(args.runs / name, env)
-            records[name][env] = EnvRecord(open_loop=_open_loop(reports, env), final=final, bc=bc)
+            budget = CANDIDATES.get(name, REFERENCE_STEPS)
+            records[name][env] = EnvRecord(open_loop=_open_loop(reports, env, budget), final=final, bc=bc)
     text = render(judge(records), records)
     print(text)
     if args.out is not None:

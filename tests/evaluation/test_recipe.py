@@ -63,3 +63,20 @@ def test_the_script_reads_reports_and_runs_and_rewrites_only_its_section(tmp_pat
     assert "| hopper | S10 (38,870 steps) | 0.12 ± 0.01 (3) | 92.0 ± 1.0 (3) | 40.0 ± 0.0 (3) | yes" in text
     _script(monkeypatch, "--reports", reports, "--runs", runs, "--out", doc)
     assert doc.read_text() == text  # rewritten in place, not appended twice
+
+
+def test_a_second_config_for_a_seed_or_a_report_of_another_budget_is_refused(tmp_path, monkeypatch):
+    import pytest
+
+    reports, runs = tmp_path / "smdp_v1", tmp_path / "runs"
+    (tmp_path / "smdp_v1_S10").mkdir(parents=True)
+    reports.mkdir()
+    (tmp_path / "smdp_v1_S10" / "hopper-medium-seed0.json").write_text(json.dumps({"max_gradient_steps": 77740}))
+    with pytest.raises(SystemExit, match="max_gradient_steps=77740, not the recipe's 38870"):
+        _script(monkeypatch, "--reports", reports, "--runs", runs)
+    (tmp_path / "smdp_v1_S10" / "hopper-medium-seed0.json").unlink()
+    for key in ("a", "b"):
+        RunSummary(env="hopper", level="medium", algo="bies", seed=0, final_score=90.0, initial_score=40.0,
+                   config_key=key).write(runs / "S10" / key / "summary.json")
+    with pytest.raises(SystemExit, match="more than one config"):
+        _script(monkeypatch, "--reports", reports, "--runs", runs)

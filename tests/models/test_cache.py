@@ -113,8 +113,7 @@ def test_snapshots_cache_the_shorter_budgets_ensembles_under_their_own_keys(root
     with caplog.at_level("WARNING", logger="torchrl_bies.models.cache"):  # trained already: no snapshot to take
         fit_or_load_ensemble(data, full, TINY, root=root, progress=False, snapshots=[3 * batches])
     assert f"no snapshot for budgets [{3 * batches}]" in caplog.text
-    with pytest.raises(ValueError, match="not fewer than the training's 4"):
-        fit_or_load_ensemble(data, full, TINY, root=root, progress=False, snapshots=[4 * batches])
+    assert cache.snapshot_budgets(data, full, [4 * batches, 5 * batches]) == {}  # the training itself
     with pytest.raises(ValueError, match="constant learning rate"):
         fit_or_load_ensemble(data, TrainConfig(max_gradient_steps=4 * batches, lr_schedule="cosine"), TINY,
                              root=root, progress=False, snapshots=[batches])

@@ -298,7 +298,22 @@ def test_a_resumed_training_takes_the_snapshots_after_its_checkpoint_and_says_wh
         fit_ensemble(killed, rows, cfg, progress=False, checkpoint=ckpt, snapshot_epochs=[2, 4],
                      on_snapshot=lambda m, r: None)
     snaps = []
-    with caplog.at_level("WARNING", logger="torchrl_bies.models.trainer"):
+    with caplog.at_level("INFO", logger="torchrl_bies.models.trainer"):
         fit_ensemble(_small(), rows, cfg, progress=False, checkpoint=ckpt, snapshot_epochs=[2, 4],
                      on_snapshot=lambda m, r: snaps.append(r.epochs))
-    assert snaps == [4] and "no snapshot at epoch 2: the training resumed after epoch 3" in caplog.text
+    assert snaps == [4] and "no snapshot at epoch 2 in this process: the training resumed after epoch 3" in caplog.text
+
+
+def test_a_kill_while_a_snapshot_is_handed_over_redoes_that_epoch_and_hands_it_over_again(tmp_path):
+    rows, ckpt = _toy_rows(800), tmp_path / "partial.pt"
+    cfg = TrainConfig(max_epochs=4, max_holdout=100, patience=99)
+
+    def dies(model, report):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        fit_ensemble(_small(), rows, cfg, progress=False, checkpoint=ckpt, snapshot_epochs=[2], on_snapshot=dies)
+    snaps = []
+    report = fit_ensemble(_small(), rows, cfg, progress=False, checkpoint=ckpt, snapshot_epochs=[2],
+                          on_snapshot=lambda m, r: snaps.append(r.epochs))
+    assert snaps == [2] and report.epochs == 4  # the checkpoint was epoch 1's, so epoch 2 ran again

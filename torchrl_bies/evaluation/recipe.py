@@ -56,15 +56,17 @@ def _mean_std(xs: list[float]) -> tuple[float, float]:
 
 
 def judge_env(ref: EnvRecord, cand: EnvRecord, seeds: int = len(SEEDS)) -> dict:
-    """The rule's three tests on one env; ``passes`` is ``None`` while either side has fewer than ``seeds``
-    seeds of either measure. A non-finite open-loop MSE or score fails its test."""
+    """The rule's three tests on one env; ``passes`` is ``None`` while either side has other than ``seeds``
+    seeds of a measure. A candidate's non-finite open-loop MSE or score fails; a non-finite reference value
+    raises (the reference itself is broken, which is no verdict on the candidate)."""
     out = {"ref": ref, "cand": cand, "open_loop_ok": None, "final_ok": None, "above_bc": None, "passes": None,
            "open_loop_tol": None, "final_tol": None}
-    complete = all(len(x) >= seeds for x in (ref.open_loop, cand.open_loop, ref.final, cand.final, cand.bc))
+    complete = all(len(x) == seeds for x in (ref.open_loop, cand.open_loop, ref.final, cand.final, cand.bc))
     if not complete:
         return out
-    finite = all(math.isfinite(v) for x in (ref.open_loop, cand.open_loop, ref.final, cand.final) for v in x)
-    if not finite:
+    if not all(math.isfinite(v) for x in (ref.open_loop, ref.final) for v in x):
+        raise ValueError(f"the reference has a non-finite open-loop MSE or score ({ref}): no verdict")
+    if not all(math.isfinite(v) for x in (cand.open_loop, cand.final) for v in x):
         return {**out, "open_loop_ok": False, "final_ok": False, "above_bc": False, "passes": False}
     out["open_loop_tol"] = tolerance(ref.open_loop, cand.open_loop)
     out["final_tol"] = tolerance(ref.final, cand.final)

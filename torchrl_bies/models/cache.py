@@ -214,9 +214,8 @@ def snapshot_budgets(data: OfflineData, train_cfg: TrainConfig, snapshots) -> di
     >>> cfg = TrainConfig(max_gradient_steps=155_480, max_holdout=5000)
     >>> {e: c.max_gradient_steps for e, c in snapshot_budgets(Rows(), cfg, [38_870, 77_740]).items()}
     {10: 38870, 20: 77740}
-    >>> snapshot_budgets(Rows(), cfg, [155_480])
-    Traceback (most recent call last):
-    ValueError: model.snapshots=[155480]: a budget of 155480 gradient steps trains 40 epochs on these 1000000 rows, not fewer than the training's 40
+    >>> snapshot_budgets(Rows(), cfg, [155_480])  # the training itself: nothing to snapshot
+    {}
     """
     budgets = [int(s) for s in snapshots]
     if not budgets:
@@ -232,9 +231,10 @@ def snapshot_budgets(data: OfflineData, train_cfg: TrainConfig, snapshots) -> di
     for b in budgets:
         short = dataclasses.replace(train_cfg, max_gradient_steps=b)
         epochs = short.epoch_budget(len(data)).max_epochs
-        if full is not None and epochs >= full:
-            raise ValueError(f"model.snapshots={budgets}: a budget of {b} gradient steps trains {epochs} epochs on "
-                             f"these {len(data)} rows, not fewer than the training's {full}")
+        if full is not None and epochs >= full:  # its key is this training's own: the S-MDP is that snapshot
+            log.info("model.snapshots: a budget of %d gradient steps trains %d epochs on these %d rows, as many as "
+                     "the training itself (%d): no snapshot needed", b, epochs, len(data), full)
+            continue
         caps[epochs] = short
     return caps
 
@@ -346,9 +346,8 @@ def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, tra
                 if problem := _broken(model, info, data):
                     log.warning("snapshot %s not saved: it is broken (%s)", short_path.parent.name, problem)
                     continue
-                with file_lock(short_path):
-                    if not short_path.is_file():
-                        save_ensemble(short_path, model, info)
+                # no lock: a process training this budget on its own holds it for hours, and makes the same bits
+                save_ensemble(short_path, model, info)  # atomic: a reader sees the whole file or none
                 log.info("S-MDP snapshot saved (max_gradient_steps=%d, %d epochs): %s", short_cfg.max_gradient_steps,
                          report.epochs, short_path)
             saved.append(short_path.parent.name)
@@ -361,6 +360,12 @@ def _fit_and_save(data, train_cfg, model_cfg, device, progress, cache, path, tra
         report = fit_ensemble(model, data.data[:], train_cfg, device=device, progress=progress,
                               checkpoint=path.with_name("partial.pt") if cache else None,
                               snapshot_epochs=list(snapshots), on_snapshot=save_snapshot if snapshots else None)
+    for cap, (short_cfg, short_path) in snapshots.items():  # a resumed training's caps before its checkpoint
+        if short_path.parent.name not in saved and stored_ensemble(short_path) is not None:
+            saved.append(short_path.parent.name)  # handed over before the kill
+        elif short_path.parent.name not in saved:
+            log.warning("no snapshot for max_gradient_steps=%d (epoch %d): the training resumed after it or stopped "
+                        "before it", short_cfg.max_gradient_steps, cap)
     info = _report_info(report, data, train_cfg)
     if problem := _broken(model, info, data):
         raise SMDPTrainingError(f"the S-MDP trained on {data.dataset_id} is broken ({problem}): it was not cached; "

@@ -232,7 +232,7 @@ def _snapshot(model: GaussianEnsemble, best_state: list[torch.Tensor], x_hold, y
     with torch.random.fork_rng(devices=[]):  # building the copy draws an initialisation: not from the run's stream
         copy = GaussianEnsemble(model.obs_dim, model.act_dim, **dataclasses.asdict(model.config))
     copy.load_state_dict({k: v.detach().clone() for k, v in model.state_dict().items()})
-    copy.to(module_device(model)).eval()
+    copy.to(device=module_device(model), dtype=next(model.parameters()).dtype).eval()
     with torch.no_grad():  # every member with the weights of its best epoch so far
         for p, b in zip(_members_of(copy), best_state):
             p.copy_(b)
@@ -259,7 +259,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             report)`` receives a copy of the ensemble that a run of ``cfg`` with ``max_epochs`` at that cap
             would have returned, with that run's report (the same bits: the runs agree up to there). A cap
             the training stops at or before by early stopping gets the final ensemble (the shorter run stops
-            there too); one a resumed training has passed, or a wall-time cap skips, is logged and skipped.
+            there too); one a resumed training had passed (handed over before the kill, if at all) or a wall-time
+            cap skips is logged and skipped.
             Needs a constant learning rate (a schedule's steps depend on the run's length).
 
     Example:
@@ -385,16 +386,17 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
             log.info("S-MDP epoch %d%s: train loss %.4f, holdout MSE %.5f (%.0f s)", epoch,
                      f"/{cfg.max_epochs}" if cfg.max_epochs else "", train_loss, float(mse.mean()),
                      time.perf_counter() - t0)
+        if epoch in snapshot_epochs and since_update < cfg.patience:  # the run goes on: what a run capped here
+            # would have returned; before the checkpoint, so a kill while it is handed over redoes the epoch
+            on_snapshot(*_snapshot(model, best_state, x_hold, y_hold, dict(
+                epochs=epoch, wall_time_s=time.perf_counter() - t0, stopped_by="max_epochs", history=list(history),
+                num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
         if checkpoint is not None:
             atomic_save({"model": model.state_dict(), "opt": opt.state_dict(), "best_state": best_state,
                          "best_mse": best_mse, "history": history, "epoch": epoch, "since_update": since_update,
                          "elapsed": time.perf_counter() - t0, "generator": gen.get_state()}, checkpoint)
         if since_update >= cfg.patience:
             break
-        if epoch in snapshot_epochs:  # the run goes on: what a run capped here would have returned
-            on_snapshot(*_snapshot(model, best_state, x_hold, y_hold, dict(
-                epochs=epoch, wall_time_s=time.perf_counter() - t0, stopped_by="max_epochs", history=list(history),
-                num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
         if cfg.max_epochs is not None and epoch >= cfg.max_epochs:
             stopped_by = "max_epochs"
             break
@@ -420,8 +422,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
                 num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
         elif cap > epoch:
             log.warning("no snapshot at epoch %d: the training stopped at epoch %d (%s)", cap, epoch, stopped_by)
-        elif cap <= resumed_after:
-            log.warning("no snapshot at epoch %d: the training resumed after epoch %d", cap, resumed_after)
+        elif cap <= resumed_after:  # handed over before the kill, if the process got that far (the caller knows)
+            log.info("no snapshot at epoch %d in this process: the training resumed after epoch %d", cap, resumed_after)
     return report
 
 
