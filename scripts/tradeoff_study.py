@@ -71,7 +71,7 @@ def main() -> None:
             lines.append(f"| `{name}` | {_f(r.get('final_score'))} | {_f(r.get('best_score'))} | "
                          f"{_f(r.get('model_score'))} | {_f(x, '{:+.1f}')} | "
                          f"{_f(t['alpha_first'], '{:.2f}')} → {_f(t['alpha_last'], '{:.2f}')} | "
-                         f"{_f(t['multiplier_first'], '{:.2f}')} → {_f(t['multiplier_last'], '{:.2f}')} | "
+                         f"{_f(t['multiplier_first'], '{:.3g}')} → {_f(t['multiplier_last'], '{:.3g}')} | "
                          f"{'–' if t['trends'] is None else ('yes' if t['trends'] else 'no')} | {_f(dep)} |")
             if "first edition" in name:
                 continue
@@ -91,6 +91,13 @@ def main() -> None:
         elig = "yes" if r["eligible"] else ("no: " + "; ".join(r["why_not"]) if r["why_not"] else "not yet")
         lines.append(f"| `{r['variant']}` | `{r['baseline']}` | {ran}/{len(TASKS)} | {elig} | {r['wins']} | "
                      f"{_f(r['mean'])} | {r['trending']} |")
+    dropped = [r["variant"] for r in out["rows"] if r["why_not"] and r["missing"]]
+    lines += ["", "Trends: α's medians differ by ≥ 0.1, or λ's by a factor ≥ 2 with a zero median counted as 10⁻³ "
+              "(`weight_trend`), so a λ that falls from a few thousandths to 0 while α stays at 1 counts as one."]
+    if dropped:
+        lines += ["", "Ineligible and not run on every task (the run order's amendment of 2026-12-24 leaves out "
+                  "variants rule 1 already excludes, `docs/results_preamble.md`): "
+                  + ", ".join(f"`{v}`" for v in dropped) + "."]
     lines += ["", ("Ranking: " + ", ".join(f"`{v}`" for v in out["ranking"])) if out["complete"] else
               "Partial screening: no winner is declared (rule 5)."]
     text = "\n".join(lines) + "\n"
