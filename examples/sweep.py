@@ -25,9 +25,10 @@ committed archive; ``--smdp-reports DIR`` does the same for each trained S-MDP's
 report (``DIR/<task>-seed<k>.json``, the layout of ``docs/smdp``), and ``--smdp-store DIR`` for the
 S-MDP itself (``DIR/<name>/ensemble.pt``, the layout of a checkout's ``artifacts/smdp``, and its row in the
 store's index ``DIR/README.md``, :func:`torchrl_bies.evaluation.smdp_store_index.list_in_store`, which links its report:
-the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_report.json``); every job
-searches the store after its cache: commit it, and a fresh machine of the same CPU model and library versions,
-whose regenerated dataset matches bit for bit, loads the S-MDP instead of training it for an hour).
+the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_report.json``; with the shorter
+budgets' S-MDPs its training saved, ``model.snapshots``, beside it); every job searches the store after its
+cache: commit it, and a fresh machine with the same library versions, whose regenerated dataset matches bit for
+bit, loads the S-MDP instead of training it for an hour).
 A report already in ``--smdp-reports`` that describes another S-MDP (another machine's) is kept, not
 overwritten. Anything after ``--`` is passed
 to every job (e.g. ``-- model=tiny +experiment=quick``).
@@ -205,6 +206,13 @@ def main() -> None:
             else:
                 print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}", flush=True)
                 add_to_manifest(args.smdp_store, stored)  # the store's loader accepts only what its manifest lists
+        if stored is not None and stored.is_file():  # the shorter budgets' S-MDPs it saved (model.snapshots) beside it
+            for name in json.loads(job.done.read_text()).get("snapshots") or []:
+                target = args.smdp_store / name / "ensemble.pt"
+                found = None if target.is_file() else stored_ensemble(data_root() / "models" / name / "ensemble.pt")
+                if found is not None:
+                    print(f"[sweep] S-MDP snapshot stored: {atomic_copy(found, target)}", flush=True)
+                    add_to_manifest(args.smdp_store, target)
         if stored is not None and stored.is_file():  # its row in the store's index (once; a kill in between: next run)
             report = copy if copy is not None and model_of(copy) == model_of(job.done) else job.done
             if report == job.done:  # no copy of its report to link to: one beside the stored ensemble, in the store

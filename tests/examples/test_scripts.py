@@ -410,7 +410,8 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     cmd = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--methods", "bc",
            "--seeds", "0", "--jobs", "1", "--dir", str(tmp_path / "sweep"), "--smdp-store", str(store),
            "--smdp-reports", str(tmp_path / "reports"), "--",
-           "model=tiny", "+experiment=quick", "data.num_steps=3000", "algo.bc.steps=50"]
+           "model=tiny", "+experiment=quick", "data.num_steps=3000", "algo.bc.steps=50",
+           "model.snapshots=[11]"]  # 2,800 training rows: 11 batches, so a 1-epoch snapshot of the 2-epoch S-MDP
     env = {**os.environ, "TORCHRL_BIES_DATA": str(root), "TORCHRL_BIES_MODEL_STORE": "none"}
     (tmp_path / "reports").mkdir()
     other = tmp_path / "reports" / "hopper-random-seed0.json"  # another machine's S-MDP of this (task, seed)
@@ -425,6 +426,9 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     assert f"S-MDP stored: {stored}" in first.stdout
     assert stored.read_bytes() == (root / "models" / report["model"] / "ensemble.pt").read_bytes()
     load_ensemble(stored)  # a whole, loadable file
+    [snapshot] = report["snapshots"]  # the 1-epoch S-MDP saved while it trained, stored beside it
+    assert f"S-MDP snapshot stored: {store / snapshot / 'ensemble.pt'}" in first.stdout
+    assert load_ensemble(store / snapshot / "ensemble.pt", store=store)[1]["epochs"] == 1  # in the store's manifest
     index = (store / "README.md").read_text()  # the store's index: one row per S-MDP, from its report
     assert index.count(f"`{report['model']}`") == 1 and "| hopper-random | 0 | " in index, index
     assert f"{min(report['holdout_mse']):.3g}–{max(report['holdout_mse']):.3g}" in index
