@@ -220,6 +220,13 @@ def _elect(model: GaussianEnsemble, x_hold: torch.Tensor, y_hold: torch.Tensor) 
     return final
 
 
+def _load_best(per_member: list[torch.Tensor], best_state: list[torch.Tensor]) -> None:
+    """Every member takes the weights of its best epoch so far."""
+    with torch.no_grad():
+        for p, b in zip(per_member, best_state):
+            p.copy_(b)
+
+
 def _members_of(model: GaussianEnsemble) -> list[torch.nn.Parameter]:
     """The parameters with one slice per member (those each member's best epoch is kept for)."""
     E = model.num_members
@@ -233,9 +240,7 @@ def _snapshot(model: GaussianEnsemble, best_state: list[torch.Tensor], x_hold, y
         copy = GaussianEnsemble(model.obs_dim, model.act_dim, **dataclasses.asdict(model.config))
     copy.load_state_dict({k: v.detach().clone() for k, v in model.state_dict().items()})
     copy.to(device=module_device(model), dtype=next(model.parameters()).dtype).eval()
-    with torch.no_grad():  # every member with the weights of its best epoch so far
-        for p, b in zip(_members_of(copy), best_state):
-            p.copy_(b)
+    _load_best(_members_of(copy), best_state)
     final = _elect(copy, x_hold, y_hold)
     return copy, TrainReport(holdout_mse=final.tolist(), elites=copy.elites.tolist(), **report)
 
@@ -341,6 +346,12 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         log.info("S-MDP training resumes after epoch %d from %s", epoch, checkpoint)
     resumed_after = epoch
     t0 = time.perf_counter() - elapsed
+
+    def hand_over(stopped: str) -> None:  # what a run capped at this epoch would have returned, to on_snapshot
+        on_snapshot(*_snapshot(model, best_state, x_hold, y_hold, dict(
+            epochs=epoch, wall_time_s=time.perf_counter() - t0, stopped_by=stopped, history=list(history),
+            num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
+
     batches = -(-n_train // cfg.batch_size)
     budget = cfg.max_epochs * batches if cfg.max_epochs is not None else None  # a total (and an ETA) when capped
     bar = tqdm(total=budget, initial=epoch * batches, disable=not show_bars(progress), unit="batch", smoothing=0.05,
@@ -388,9 +399,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
                      time.perf_counter() - t0)
         if epoch in snapshot_epochs and since_update < cfg.patience:  # the run goes on: what a run capped here
             # would have returned; before the checkpoint, so a kill while it is handed over redoes the epoch
-            on_snapshot(*_snapshot(model, best_state, x_hold, y_hold, dict(
-                epochs=epoch, wall_time_s=time.perf_counter() - t0, stopped_by="max_epochs", history=list(history),
-                num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
+            hand_over("max_epochs")
         if checkpoint is not None:
             atomic_save({"model": model.state_dict(), "opt": opt.state_dict(), "best_state": best_state,
                          "best_mse": best_mse, "history": history, "epoch": epoch, "since_update": since_update,
@@ -406,9 +415,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     bar.close()
     if checkpoint is not None:
         Path(checkpoint).unlink(missing_ok=True)
-    with torch.no_grad():  # every member ends with the weights of its best epoch
-        for p, b in zip(per_member, best_state):
-            p.copy_(b)
+    _load_best(per_member, best_state)  # every member ends with the weights of its best epoch
     if fused is not None:
         fused.release()
     final = _elect(model, x_hold, y_hold)
@@ -417,9 +424,7 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
                          num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)
     for cap in snapshot_epochs:
         if cap >= epoch and stopped_by == "early_stopping":  # a run capped there stops where this one did
-            on_snapshot(*_snapshot(model, best_state, x_hold, y_hold, dict(
-                epochs=epoch, wall_time_s=report.wall_time_s, stopped_by=stopped_by, history=list(history),
-                num_train=n_train, num_holdout=n_hold, holdout_episodes=held_episodes)))
+            hand_over(stopped_by)
         elif cap > epoch:
             log.warning("no snapshot at epoch %d: the training stopped at epoch %d (%s)", cap, epoch, stopped_by)
         elif cap <= resumed_after:  # handed over before the kill, if the process got that far (the caller knows)
