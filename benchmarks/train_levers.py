@@ -16,6 +16,8 @@ default Adam):
 - ``fused step``: ``TrainConfig.step="fused"`` (:mod:`torchrl_bies.models.fused_step`: hand-written
   gradients over one flat buffer, bias folded into the matmuls, no allocation per step), fused Adam, at
   batch 256 and 1024: the old and new steps of issue #45 side by side;
+- ``fused step, bfloat16 matmuls``: the fused step with ``matmul_dtype=torch.bfloat16``
+  (``TrainConfig.matmul_dtype``: mixed precision, float32 weights and Adam), at batch 256;
 - ``matmuls alone``: the batch-256 step's 14 batched matmuls (5 forward, 5 weight gradients, 4 input
   gradients) on the same shapes and nothing else: the floor any implementation of the step pays, so
   ``fused step / matmuls alone`` is what the rest of the step (activations, loss, Adam, the gather) costs;
@@ -45,7 +47,8 @@ from torchrl_bies.models.fused_step import FusedTrainStep  # noqa: E402
 from torchrl_bies.runtime import flush_denormals  # noqa: E402
 
 
-def _cell(batch: int, fused: bool, compiled: bool, x, y, seed: int = 0, step_kind: str = "autograd"):
+def _cell(batch: int, fused: bool, compiled: bool, x, y, seed: int = 0, step_kind: str = "autograd",
+          matmul_dtype: torch.dtype | None = None):
     torch.manual_seed(seed)
     model = GaussianEnsemble(11, 3)
     model.train()
@@ -53,7 +56,7 @@ def _cell(batch: int, fused: bool, compiled: bool, x, y, seed: int = 0, step_kin
     n = x.shape[0]
     if step_kind == "fused":
         model.set_input_stats(x)
-        fused_step = FusedTrainStep(model, lr=1e-3, fused_adam=fused)
+        fused_step = FusedTrainStep(model, lr=1e-3, fused_adam=fused, matmul_dtype=matmul_dtype)
         table = fused_step.table(x, y)
 
         def step():
@@ -114,6 +117,9 @@ def main() -> None:
     cells = {name: _cell(*spec, x, y) for name, spec in specs.items()}
     cells.update({name: _cell(*spec, x, y, step_kind="fused") for name, spec in fused_specs.items()})
     specs.update(fused_specs)
+    cells["fused step, bfloat16 matmuls"] = _cell(256, True, False, x, y, step_kind="fused",
+                                                  matmul_dtype=torch.bfloat16)
+    specs["fused step, bfloat16 matmuls"] = (256, True, False)
     cells["matmuls alone (batch 256)"] = (None, _matmuls(cells["default (batch 256)"][0], 256))
     specs["matmuls alone (batch 256)"] = (256, False, False)
     hold_x, hold_y = x[:5000], y[:5000]

@@ -140,6 +140,7 @@ RULES: dict[str, tuple[Callable, str]] = {
     "model.train.lr_min": (_nonneg, "must be ≥ 0"),
     "model.train.fused_adam": (_bool, "must be true or false"),
     "model.train.step": _one_of("autograd", "fused"),
+    "model.train.matmul_dtype": _one_of("float32", "bfloat16"),
     "model.train.max_holdout": (_positive_int, "must be a positive integer"),
     "model.train.patience": (_positive_int, "must be a positive integer"),
     "model.train.improvement": (lambda x: _num(x) and 0 <= x < 1, "must be in [0, 1)"),
@@ -230,6 +231,10 @@ def validate_run_config(cfg: DictConfig) -> None:
                 _get(cfg, "model.train.max_time_s") not in (_MISSING, None) or _get(cfg, "model.cache") is False:
             raise ConfigError(f"model.snapshots={snapshots!r}: needs model.train.lr_schedule=constant, no "
                               f"model.train.max_time_s and model.cache=true")
+    dtype = _get(cfg, "model.train.matmul_dtype")
+    if dtype not in (_MISSING, "float32") and _get(cfg, "model.train.step") != "fused":
+        raise ConfigError(f"model.train.matmul_dtype={dtype}: needs model.train.step=fused (the autograd step runs "
+                          f"in float32)")
     device = _get(cfg, "device")
     if isinstance(device, str) and device.startswith("cuda"):
         import torch

@@ -111,3 +111,52 @@ def test_the_step_choice_is_validated_and_keyed():
         TrainConfig(step="compiled")
     assert "step" not in omit_original_values({"step": "autograd", "lr": 1e-3})  # the shipped S-MDPs' keys hold
     assert omit_original_values({"step": "fused"}) == {"step": "fused"}  # another model: another key
+
+
+def test_bfloat16_matmuls_give_float32s_gradients_to_bfloat16s_precision():
+    """Mixed precision: the loss and every gradient within bfloat16's rounding (8-bit mantissa) of the float32
+    step's on the same weights; the weights, Adam's state and the gradients stay float32."""
+    steps = []
+    x, y = torch.randn(200, 6) * 2 + 1, torch.randn(200, 5)
+    for dtype in (None, torch.bfloat16):
+        model = _model()
+        model.set_input_stats(x)
+        steps.append(FusedTrainStep(model, lr=1e-3, matmul_dtype=dtype))
+    rows = torch.randint(200, (3, 32))
+    (ref, low) = steps
+    ref_loss, low_loss = (s.gradients(s.table(x, y), rows) for s in steps)
+    torch.testing.assert_close(low_loss, ref_loss, rtol=2e-2, atol=0)
+    assert low.flat_grad.dtype == low.flat.dtype == torch.float32
+    for a, b in zip(ref.grad_blocks, low.grad_blocks):
+        rel = (a - b).norm() / a.norm()
+        assert 1e-5 < rel < 3e-2, rel  # bfloat16's rounding, not float32's, and not a wrong gradient
+    torch.testing.assert_close(low.grad_max, ref.grad_max, rtol=3e-2, atol=1e-3)
+
+
+def test_a_bfloat16_training_learns_like_a_float32_one():
+    """A few epochs with bfloat16 matmuls: holdout MSE per member within 10 % of the float32 fused training's
+    (the full-size comparison is in docs/performance.md), and lower at the end than after its first epoch."""
+    mses = []
+    for dtype in ("float32", "bfloat16"):
+        model = _model()
+        report = fit_ensemble(model, _rows(), TrainConfig(max_epochs=6, max_holdout=100, batch_size=64, step="fused",
+                                                          matmul_dtype=dtype), progress=False)
+        mses.append(torch.tensor(report.holdout_mse))
+        assert all(p.dtype == torch.float32 for p in model.parameters())
+        first, last = (sum(report.history[i]["holdout_mse"]) for i in (0, -1))
+        assert last < 0.95 * first, report.history
+    torch.testing.assert_close(mses[1], mses[0], rtol=0.1, atol=0)
+    assert not torch.equal(mses[1], mses[0])
+
+
+def test_bfloat16_matmuls_are_keyed_and_need_the_fused_step():
+    from torchrl_bies.models.trainer import omit_original_values
+
+    with pytest.raises(ValueError, match="needs step='fused'"):
+        TrainConfig(matmul_dtype="bfloat16")
+    with pytest.raises(ValueError, match="valid choices: float32, bfloat16"):
+        TrainConfig(step="fused", matmul_dtype="float16")
+    with pytest.raises(ValueError, match="valid choices: torch.float32, torch.bfloat16"):
+        FusedTrainStep(_model(), lr=1e-3, matmul_dtype=torch.float16)
+    assert "matmul_dtype" not in omit_original_values({"matmul_dtype": "float32", "step": "fused"})
+    assert omit_original_values({"matmul_dtype": "bfloat16"}) == {"matmul_dtype": "bfloat16"}

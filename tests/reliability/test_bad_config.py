@@ -137,7 +137,7 @@ def test_choices_match_the_modules_that_read_them():
     from torchrl_bies.envs.smdp import MEMBER_SETS, NEXT_STATE_MODES
     from torchrl_bies.es.como import SELECTION_RULES
     from torchrl_bies.es.problem import ROLLOUT_MODES
-    from torchrl_bies.models.trainer import LR_SCHEDULES
+    from torchrl_bies.models.trainer import LR_SCHEDULES, MATMUL_DTYPES, STEPS
     from torchrl_bies.policies.mlp import _ACTIVATIONS
     from torchrl_bies.tasks import ENVS, LEVELS
     from torchrl_bies.validation import RULES
@@ -146,11 +146,18 @@ def test_choices_match_the_modules_that_read_them():
                 "data.actions_out_of_bounds": ACTIONS_OUT_OF_BOUNDS, "model.next_state": NEXT_STATE_MODES,
                 "model.uncertainty_members": MEMBER_SETS, "algo.como.select": SELECTION_RULES,
                 "algo.rollout": ROLLOUT_MODES, "model.train.lr_schedule": LR_SCHEDULES,
+                "model.train.step": STEPS, "model.train.matmul_dtype": MATMUL_DTYPES,
                 "algo.policy.activation": _ACTIVATIONS}
     for key, choices in expected.items():
         check, _ = RULES[key]
         assert all(check(c) for c in choices) and not check("not-a-choice"), key
         assert RULES[key][1] == "must be one of " + ", ".join(choices), key
+
+
+def test_bfloat16_matmuls_need_the_fused_step():
+    with pytest.raises(ConfigError, match=r"^model.train.matmul_dtype=bfloat16: needs model.train.step=fused"):
+        validate_run_config(_cfg("model.train.matmul_dtype=bfloat16"))
+    validate_run_config(_cfg("model.train.matmul_dtype=bfloat16", "model.train.step=fused"))
 
 
 def test_snapshots_need_a_constant_rate_and_are_result_neutral():

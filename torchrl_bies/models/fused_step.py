@@ -12,7 +12,14 @@ allocation per step:
   ``decay · θ`` to the gradient, the gradient of ``decay/2 · ||θ||²``); the bias row's share of that term
   is taken back out of its gradient first, so the biases are not decayed, as in the loss;
 - the activations, their gradients and the batch live in buffers allocated once: a step allocates no
-  large tensor (the autograd step's temporaries cost ~5 % of a CPU step in page faults alone).
+  large tensor (the autograd step's temporaries cost ~5 % of a CPU step in page faults alone);
+- optionally (``matmul_dtype=torch.bfloat16``) the matmuls run in bfloat16, mixed precision in the usual
+  sense: the weights, their Adam state and update, the loss and its gradient at the output stay float32;
+  each step casts the weights, the batch's inputs and the output gradient to bfloat16 for the 14 matmuls
+  (which accumulate in float32 inside the kernel) and the hidden activations are held in bfloat16. On a
+  CPU with AVX512-BF16 or AMX the matmuls run ~4x faster than float32; elsewhere (no bfloat16 units) they
+  are emulated and slower. It is another model than float32's, not a rounding of it: its holdout MSE is
+  compared in ``docs/performance.md``.
 
 The model's parameters are views into the flat buffer while the step is alive (its holdout evaluation,
 checkpoints and best-weight copies work as before); :meth:`FusedTrainStep.release` gives them their own
@@ -49,13 +56,16 @@ class FusedTrainStep:
         lr: Adam's learning rate (``optimizer.param_groups[i]["lr"]`` for a schedule).
         fused_adam: Adam as one fused kernel per block (``torch.optim.Adam(fused=True)``), else PyTorch's
             default kernels.
+        matmul_dtype: the matmuls' dtype: the parameters' own (float32), or ``torch.bfloat16`` (see the
+            module docstring).
 
     Attributes:
         optimizer: the ``torch.optim.Adam`` over the blocks (one parameter group per layer, with the layer's
             weight decay, and one for the log-variance bounds): its ``state_dict`` is the checkpoint's.
     """
 
-    def __init__(self, model: GaussianEnsemble, lr: float, fused_adam: bool = True):
+    def __init__(self, model: GaussianEnsemble, lr: float, fused_adam: bool = True,
+                 matmul_dtype: torch.dtype | None = None):
         self.model = model
         E, D = model.num_members, model.out_dim
         ref = model.head.weight
@@ -86,6 +96,12 @@ class FusedTrainStep:
         groups.append({"params": [self._leaf(off - 2 * D, 2 * D)], "weight_decay": 0.0})
         self.optimizer = torch.optim.Adam(groups, lr=lr, **({"fused": True} if fused_adam else {}))
         self._buffers: dict[int, dict] = {}
+        self.matmul_dtype = matmul_dtype or ref.dtype
+        if self.matmul_dtype not in (ref.dtype, torch.bfloat16):
+            raise ValueError(f"matmul_dtype {self.matmul_dtype} is not supported; valid choices: "
+                             f"{ref.dtype}, torch.bfloat16")
+        self.low = self.matmul_dtype != ref.dtype  # mixed precision: the matmuls' copies of the weights
+        self.mm_blocks = [b.to(self.matmul_dtype) for b in self.blocks] if self.low else self.blocks
 
     def _leaf(self, off: int, n: int) -> torch.nn.Parameter:
         """A parameter over ``flat[off:off + n]`` whose gradient is ``flat_grad[off:off + n]``."""
@@ -107,19 +123,27 @@ class FusedTrainStep:
                 self._buffers.pop(next(k for k in self._buffers if k != self._full))
             E = self.model.num_members
             kw = {"device": self.flat.device, "dtype": self.flat.dtype}
+            mm = {"device": self.flat.device, "dtype": self.matmul_dtype}  # what the matmuls read and write
             outs = [b.shape[2] for b in self.blocks]
             ins = [b.shape[1] for b in self.blocks]
             # a hidden layer's output with a column of ones: the next layer's input
-            acts = [torch.ones(E, batch, o + 1, **kw) for o in outs[:-1]]
+            acts = [torch.ones(E, batch, o + 1, **mm) for o in outs[:-1]]
             self._buffers[batch] = {
                 "rows": torch.empty(E * batch, ins[0] + self.model.out_dim, **kw),
-                "pre": [torch.empty(E, batch, o, **kw) for o in outs[:-1]],
+                "pre": [torch.empty(E, batch, o, **mm) for o in outs[:-1]],
                 "acts": acts,
                 "out": torch.empty(E, batch, outs[-1], **kw),
                 "grad_out": torch.empty(E, batch, outs[-1], **kw),
-                "grad_pre": [torch.empty(E, batch, o, **kw) for o in outs[:-1]],
-                "grad_act": [torch.empty(E, batch, o, **kw) for o in outs[:-1]],
+                "grad_pre": [torch.empty(E, batch, o, **mm) for o in outs[:-1]],
+                "grad_act": [torch.empty(E, batch, o, **mm) for o in outs[:-1]],
             }
+            if self.low:  # the matmuls' bfloat16 copies of the batch's inputs, the output and its gradient
+                self._buffers[batch].update({
+                    "inputs": torch.empty(E, batch, ins[0], **mm),
+                    "out_mm": torch.empty(E, batch, outs[-1], **mm),
+                    "grad_out_mm": torch.empty(E, batch, outs[-1], **mm),
+                    "grad_blocks": [torch.empty(b.shape, **mm) for b in self.blocks],
+                })
             self._full = max(self._buffers)
         return self._buffers[batch]
 
@@ -141,13 +165,21 @@ class FusedTrainStep:
         batch = buf["rows"].view(E, B, -1)
         n_in = self.blocks[0].shape[1]
         h, target = batch[..., :n_in], batch[..., n_in:]
+        if self.low:
+            for block, low in zip(self.blocks, self.mm_blocks):
+                low.copy_(block)
+            h = buf["inputs"].copy_(h)
+        blocks = self.mm_blocks
         inputs = [h]
-        for block, pre, act in zip(self.blocks[:-1], buf["pre"], buf["acts"]):
+        for block, pre, act in zip(blocks[:-1], buf["pre"], buf["acts"]):
             torch.bmm(h, block, out=pre)
             torch.ops.aten.silu.out(pre, out=act[..., :-1])
             h = act
             inputs.append(h)
-        out = torch.bmm(h, self.blocks[-1], out=buf["out"])
+        if self.low:
+            out = buf["out"].copy_(torch.bmm(h, blocks[-1], out=buf["out_mm"]))
+        else:
+            out = torch.bmm(h, blocks[-1], out=buf["out"])
         mean, raw = out[..., :D], out[..., D:]
         max_lv, min_lv = m.max_logvar.detach(), m.min_logvar.detach()
         # the model's soft bounds, as GaussianEnsemble._trunk computes them
@@ -171,16 +203,19 @@ class FusedTrainStep:
         torch.sum(grad_lv - grad_lv_upper, (0, 1), keepdim=True, out=self.grad_min).sub_(c)
         torch.mul(grad_lv_upper, torch.sigmoid(upper), out=grad_out[..., D:])
         torch.sum(grad_lv_upper - grad_out[..., D:], (0, 1), keepdim=True, out=self.grad_max).add_(c)
-        grad = grad_out
+        grad = buf["grad_out_mm"].copy_(grad_out) if self.low else grad_out
         last = len(self.blocks) - 1
         for i in range(last, -1, -1):
             if i < last:
                 grad = torch.ops.aten.silu_backward.grad_input(grad, buf["pre"][i], grad_input=buf["grad_pre"][i])
-            torch.bmm(inputs[i].transpose(1, 2), grad, out=self.grad_blocks[i])
+            if self.low:
+                self.grad_blocks[i].copy_(torch.bmm(inputs[i].transpose(1, 2), grad, out=buf["grad_blocks"][i]))
+            else:
+                torch.bmm(inputs[i].transpose(1, 2), grad, out=self.grad_blocks[i])
             if self.decay[i]:  # Adam adds decay · θ to the whole block: not to the bias row
                 self.grad_blocks[i][:, -1:].sub_(self.blocks[i][:, -1:], alpha=self.decay[i])
             if i > 0:
-                grad = torch.bmm(grad, self.blocks[i][:, :-1].transpose(1, 2), out=buf["grad_act"][i - 1])
+                grad = torch.bmm(grad, blocks[i][:, :-1].transpose(1, 2), out=buf["grad_act"][i - 1])
         return loss
 
     def release(self) -> None:

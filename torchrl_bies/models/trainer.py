@@ -59,13 +59,16 @@ log = logging.getLogger(__name__)
 #: options added to :class:`TrainConfig` after S-MDPs were trained and shipped, at the value every earlier
 #: training had: :func:`omit_original_values` leaves them out of cache and run keys at that value
 ORIGINAL_VALUES = {"holdout_unit": "rows", "lr_schedule": "constant", "lr_min": 0.0, "fused_adam": False,
-                   "step": "autograd"}
+                   "step": "autograd", "matmul_dtype": "float32"}
 
 #: the learning-rate schedules of :class:`TrainConfig`
 LR_SCHEDULES = ("constant", "cosine")
 
 #: how :func:`fit_ensemble` computes a minibatch step
 STEPS = ("autograd", "fused")
+
+#: the dtypes of the fused step's matmuls (``bfloat16``: mixed precision, see :mod:`~torchrl_bies.models.fused_step`)
+MATMUL_DTYPES = ("float32", "bfloat16")
 
 #: how :func:`fit_ensemble` holds rows out (``auto`` is resolved from the data source: :func:`holdout_unit`)
 HOLDOUT_UNITS = ("rows", "episodes")
@@ -90,6 +93,7 @@ class TrainConfig:
     lr_min: float = 0.0  # the cosine schedule's last learning rate
     fused_adam: bool = False  # torch.optim.Adam(fused=True): the same update in one kernel per group
     step: str = "autograd"  # "autograd" (the original) | "fused" (hand-written gradients, fewer kernels)
+    matmul_dtype: str = "float32"  # "float32" | "bfloat16" (the fused step's matmuls in mixed precision)
     seed: int = 0
 
     def __post_init__(self):
@@ -101,6 +105,11 @@ class TrainConfig:
             raise ValueError(f"unknown bootstrap mode {self.bootstrap!r}; valid choices: bootstrap, permutation")
         if self.step not in STEPS:
             raise ValueError(f"unknown step {self.step!r}; valid choices: {', '.join(STEPS)}")
+        if self.matmul_dtype not in MATMUL_DTYPES:
+            raise ValueError(f"unknown matmul_dtype {self.matmul_dtype!r}; valid choices: {', '.join(MATMUL_DTYPES)}")
+        if self.matmul_dtype != "float32" and self.step != "fused":
+            raise ValueError(f"matmul_dtype={self.matmul_dtype!r} needs step='fused' (the autograd step runs in "
+                             f"the parameters' float32)")
         if self.holdout_unit not in HOLDOUT_UNITS:
             raise ValueError(f"unknown holdout_unit {self.holdout_unit!r}; valid choices: {', '.join(HOLDOUT_UNITS)}")
 
@@ -323,7 +332,8 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
         member_rows = torch.stack([torch.randperm(n_train, generator=gen) for _ in range(E)])
     member_rows = member_rows.to(device)
     if cfg.step == "fused":  # the model's parameters become views into the step's flat buffer until the end
-        fused = FusedTrainStep(model, cfg.lr, fused_adam=cfg.fused_adam)
+        fused = FusedTrainStep(model, cfg.lr, fused_adam=cfg.fused_adam,
+                               matmul_dtype=getattr(torch, cfg.matmul_dtype))
         opt, table = fused.optimizer, fused.table(x_train, y_train)
     else:
         fused = None

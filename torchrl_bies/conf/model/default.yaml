@@ -25,6 +25,8 @@ train:
   fused_adam: false     # torch.optim.Adam(fused=True): the same update, fewer kernels
   step: autograd        # autograd (the original) | fused (hand-written gradients, fewer kernels: the same model
                         # up to float rounding, a new cache key; see torchrl_bies/models/fused_step.py)
+  matmul_dtype: float32 # float32 | bfloat16 (step: fused only; mixed precision: ~4x faster matmuls on a CPU
+                        # with AVX512-BF16/AMX, slower without; another model, a new cache key)
 next_state: sample      # sample (a random elite's Gaussian, MOPO) | mean (elite mean)
 uncertainty_members: all  # members behind r-hat, q and u: all (the paper's ensemble, MOPO's u) | elites
 cache: true             # reuse the trained S-MDP for the same dataset, seed and config
