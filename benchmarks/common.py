@@ -43,12 +43,12 @@ def alternating_medians(fns: dict, rounds: int, steps: int, device: torch.device
 
 @torch.inference_mode()
 def bmm_peak_gflops(device: torch.device, rows=(64, 512, 4096), members: int = 7, width: int = 200,
-                    repeats: int = 20) -> dict[int, float]:
-    """GFLOP/s of ``torch.bmm([E, B, w] x [E, w, w])``, the ensemble's hidden-layer shape."""
+                    repeats: int = 20, dtype: torch.dtype = torch.float32) -> dict[int, float]:
+    """GFLOP/s of ``torch.bmm([E, B, w] x [E, w, w])``, the ensemble's hidden-layer shape, in ``dtype``."""
     out = {}
     for b in rows:
-        x = torch.randn(members, b, width, device=device)
-        w = torch.randn(members, width, width, device=device)
+        x = torch.randn(members, b, width, device=device, dtype=dtype)
+        w = torch.randn(members, width, width, device=device, dtype=dtype)
         dt = median_time(lambda: torch.bmm(x, w), repeats, device)
         out[b] = 2 * members * b * width * width / dt / 1e9
     return out

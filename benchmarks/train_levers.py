@@ -157,6 +157,9 @@ def main() -> None:
     if args.peak:
         peak = max(bmm_peak_gflops(torch.device("cpu")).values())
         result["bmm_peak_gflops"] = peak
+        # the bfloat16 cell's fraction is of the float32 peak (the step's float32 FLOPs per second); this is
+        # the ceiling of its own kernels
+        result["bmm_peak_gflops_bfloat16"] = max(bmm_peak_gflops(torch.device("cpu"), dtype=torch.bfloat16).values())
     flops_256 = 3 * ensemble_flops(eval_model, 256)
     print(f"{'lever':<38} {'ms/step':>8} {'x default':>10} {'µs/sample':>10} {'x default':>10} {'CPU ms':>8} "
           f"{'x default':>10}" + ("  of peak" if peak else ""))
