@@ -113,29 +113,51 @@ def test_the_step_choice_is_validated_and_keyed():
     assert omit_original_values({"step": "fused"}) == {"step": "fused"}  # another model: another key
 
 
+def _biased(model):
+    with torch.no_grad():  # biases off zero, so that the bias rows' decay correction is exercised
+        for i, lin in enumerate([*model.layers, model.head]):
+            lin.bias.copy_(torch.linspace(-1, 1, lin.bias.numel()).view_as(lin.bias) * (i + 1))
+    return model
+
+
+def _gradient_errors(low, x, y, rows):
+    """Relative errors of ``low``'s gradients against a float32 step on a copy of its current weights."""
+    import copy
+
+    ref_model = copy.deepcopy(low.model)
+    for p in ref_model.parameters():
+        p.data = p.data.clone()
+    ref = FusedTrainStep(ref_model, lr=1e-3)
+    ref_loss, low_loss = ref.gradients(ref.table(x, y), rows), low.gradients(low.table(x, y), rows)
+    blocks = [float((a - b).norm() / a.norm()) for a, b in zip(ref.grad_blocks, low.grad_blocks)]
+    bounds = [float((a - b).norm() / a.norm()) for a, b in ((ref.grad_max, low.grad_max), (ref.grad_min, low.grad_min))]
+    return float((low_loss - ref_loss).abs() / ref_loss.abs()), blocks, bounds
+
+
 def test_bfloat16_matmuls_give_float32s_gradients_to_bfloat16s_precision():
-    """Mixed precision: the loss and every gradient within bfloat16's rounding (8-bit mantissa) of the float32
-    step's on the same weights; the weights, Adam's state and the gradients stay float32."""
-    steps = []
+    """Mixed precision: the loss and every gradient within bfloat16's rounding (8-bit mantissa) of a float32
+    step's on the same weights, at the first step and after 20 Adam steps (so the bfloat16 copies of the
+    weights follow the float32 ones); the weights, Adam's state and the gradient buffer are float32."""
     x, y = torch.randn(200, 6) * 2 + 1, torch.randn(200, 5)
-    for dtype in (None, torch.bfloat16):
-        model = _model()
-        model.set_input_stats(x)
-        steps.append(FusedTrainStep(model, lr=1e-3, matmul_dtype=dtype))
-    rows = torch.randint(200, (3, 32))
-    (ref, low) = steps
-    ref_loss, low_loss = (s.gradients(s.table(x, y), rows) for s in steps)
-    torch.testing.assert_close(low_loss, ref_loss, rtol=2e-2, atol=0)
+    model = _biased(_model())
+    model.set_input_stats(x)
+    low = FusedTrainStep(model, lr=1e-2, matmul_dtype=torch.bfloat16)
+    g = torch.Generator().manual_seed(0)
+    for steps in (0, 20):
+        for _ in range(steps):
+            low(low.table(x, y), torch.randint(200, (3, 32), generator=g))
+        loss, blocks, bounds = _gradient_errors(low, x, y, torch.randint(200, (3, 32), generator=g))
+        assert loss < 1e-2, loss
+        assert all(1e-5 < e < 3e-2 for e in blocks), blocks  # bfloat16's rounding: not float32's, not stale
+        assert all(e < 3e-2 for e in bounds), bounds
     assert low.flat_grad.dtype == low.flat.dtype == torch.float32
-    for a, b in zip(ref.grad_blocks, low.grad_blocks):
-        rel = (a - b).norm() / a.norm()
-        assert 1e-5 < rel < 3e-2, rel  # bfloat16's rounding, not float32's, and not a wrong gradient
-    torch.testing.assert_close(low.grad_max, ref.grad_max, rtol=3e-2, atol=1e-3)
+    assert all(b.dtype == torch.bfloat16 for b in low.mm_blocks)
 
 
 def test_a_bfloat16_training_learns_like_a_float32_one():
     """A few epochs with bfloat16 matmuls: holdout MSE per member within 10 % of the float32 fused training's
-    (the full-size comparison is in docs/performance.md), and lower at the end than after its first epoch."""
+    (the full-size comparison is in docs/performance.md), and lower at the end than after its first epoch
+    (stale bfloat16 weights are the previous test's to catch: here they would still land within 10 %)."""
     mses = []
     for dtype in ("float32", "bfloat16"):
         model = _model()

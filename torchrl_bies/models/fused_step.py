@@ -14,12 +14,15 @@ allocation per step:
 - the activations, their gradients and the batch live in buffers allocated once: a step allocates no
   large tensor (the autograd step's temporaries cost ~5 % of a CPU step in page faults alone);
 - optionally (``matmul_dtype=torch.bfloat16``) the matmuls run in bfloat16, mixed precision in the usual
-  sense: the weights, their Adam state and update, the loss and its gradient at the output stay float32;
-  each step casts the weights, the batch's inputs and the output gradient to bfloat16 for the 14 matmuls
-  (which accumulate in float32 inside the kernel) and the hidden activations are held in bfloat16. On a
-  CPU with AVX512-BF16 or AMX the matmuls run ~4x faster than float32; elsewhere (no bfloat16 units) they
-  are emulated and slower. It is another model than float32's, not a rounding of it: its holdout MSE is
-  compared in ``docs/performance.md``.
+  sense: the weights, their Adam state and update, the loss, its gradient at the output and the weight
+  gradients are float32 tensors; each step casts the weights, the batch's inputs and the output gradient
+  to bfloat16 for the 14 matmuls, whose results (the hidden activations and their gradients, the head's
+  output, each weight gradient before its float32 copy) are rounded to bfloat16. The CPU kernels
+  accumulate in float32; on CUDA, cuBLAS may reduce in lower precision
+  (``torch.backends.cuda.matmul.allow_bf16_reduced_precision_reduction``). On a CPU with AVX512-BF16 or
+  AMX the matmuls run ~4x faster than float32; elsewhere (no bfloat16 units) they are emulated and
+  slower. It is another model than float32's, not a rounding of it: its holdout MSE is compared in
+  ``docs/performance.md``.
 
 The model's parameters are views into the flat buffer while the step is alive (its holdout evaluation,
 checkpoints and best-weight copies work as before); :meth:`FusedTrainStep.release` gives them their own
@@ -69,6 +72,10 @@ class FusedTrainStep:
         self.model = model
         E, D = model.num_members, model.out_dim
         ref = model.head.weight
+        self.matmul_dtype = matmul_dtype or ref.dtype
+        if self.matmul_dtype not in (ref.dtype, torch.bfloat16):  # before the parameters move into the buffer
+            raise ValueError(f"matmul_dtype {self.matmul_dtype} is not supported; valid choices: "
+                             f"{ref.dtype}, torch.bfloat16")
         self.linears = [*model.layers, model.head]
         self.decay = list(model.config.weight_decay)
         shapes = [(E, lin.weight.shape[1] + 1, lin.weight.shape[2]) for lin in self.linears]
@@ -96,10 +103,6 @@ class FusedTrainStep:
         groups.append({"params": [self._leaf(off - 2 * D, 2 * D)], "weight_decay": 0.0})
         self.optimizer = torch.optim.Adam(groups, lr=lr, **({"fused": True} if fused_adam else {}))
         self._buffers: dict[int, dict] = {}
-        self.matmul_dtype = matmul_dtype or ref.dtype
-        if self.matmul_dtype not in (ref.dtype, torch.bfloat16):
-            raise ValueError(f"matmul_dtype {self.matmul_dtype} is not supported; valid choices: "
-                             f"{ref.dtype}, torch.bfloat16")
         self.low = self.matmul_dtype != ref.dtype  # mixed precision: the matmuls' copies of the weights
         self.mm_blocks = [b.to(self.matmul_dtype) for b in self.blocks] if self.low else self.blocks
 

@@ -50,7 +50,7 @@ from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.models.fused_step import FusedTrainStep
 from torchrl_bies.runtime import module_device, show_bars
 
-__all__ = ["STEPS", "TrainConfig", "TrainReport", "fit_ensemble", "holdout_unit", "omit_original_values",
+__all__ = ["STEPS", "MATMUL_DTYPES", "TrainConfig", "TrainReport", "fit_ensemble", "holdout_unit", "omit_original_values",
            "thread_pieces"]
 
 log = logging.getLogger(__name__)
