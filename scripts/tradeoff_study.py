@@ -27,6 +27,9 @@ TASKS = ["hopper-medium", "walker2d-medium", "hopper-random", "hopper-medium-rep
 VARIANTS = ["bies_smf_sgd", "bies_smf_adam", "bies_con_sgd", "bies_con_adam", "bies_con_adam_lcb",
             "bies_smf_sgd_nocrn", "bies_smf_adam_nocrn", "bies_con_sgd_nocrn", "bies_con_adam_nocrn", "bies_cagrad_adam"]
 BASELINES = ["bc", SGD_BASELINE, ADAM_BASELINE]
+#: left out by the run order's amendment of 2026-12-24 12:50 (docs/results_preamble.md): the Adam twins of variants
+#: rule 1 had already excluded
+LEFT_OUT = ("bies_smf_adam_nocrn", "bies_con_adam_nocrn")
 
 
 def _f(x, fmt="{:.1f}"):
@@ -82,13 +85,14 @@ def main() -> None:
                 exploit.setdefault(r["algo"], {})[task] = x
             trend.setdefault(r["algo"], {})[task] = t["trends"]
         lines.append("")
-    out = select(finals, bc, exploit, trend, TASKS, VARIANTS)
+    out = select(finals, bc, exploit, trend, TASKS, VARIANTS, left_out=LEFT_OUT)
     lines += ["## Selection (rules 1–2)", "",
               "| variant | faces | tasks run | eligible | wins | mean final | trending tasks |",
               "|---|---|---:|---|---:|---:|---:|"]
     for r in out["rows"]:
         ran = len(TASKS) - len(r["missing"])
-        elig = "yes" if r["eligible"] else ("no: " + "; ".join(r["why_not"]) if r["why_not"] else "not yet")
+        elig = "yes" if r["eligible"] else ("no: " + "; ".join(r["why_not"]) if r["why_not"] else
+                                            "left out (run order)" if r["left_out"] else "not yet")
         lines.append(f"| `{r['variant']}` | `{r['baseline']}` | {ran}/{len(TASKS)} | {elig} | {r['wins']} | "
                      f"{_f(r['mean'])} | {r['trending']} |")
     dropped = [r["variant"] for r in out["rows"] if r["why_not"] and r["missing"]]
@@ -97,7 +101,8 @@ def main() -> None:
     if dropped:
         lines += ["", "Ineligible and not run on every task (the run order's amendment of 2026-12-24 leaves out "
                   "variants rule 1 already excludes, `docs/results_preamble.md`): "
-                  + ", ".join(f"`{v}`" for v in dropped) + "."]
+                  + ", ".join(f"`{v}`" for v in dropped) + "; left out with them, never run: their Adam twins "
+                  + ", ".join(f"`{v}`" for v in LEFT_OUT) + "."]
     lines += ["", ("Ranking: " + ", ".join(f"`{v}`" for v in out["ranking"])) if out["complete"] else
               "Partial screening: no winner is declared (rule 5)."]
     text = "\n".join(lines) + "\n"

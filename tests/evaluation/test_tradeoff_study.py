@@ -28,6 +28,11 @@ def test_selection_rule_eligibility_wins_and_ties():
     assert out["ranking"] == ["v1_sgd", "v3_adam"]  # same wins: the higher mean first
     partial = select(finals, bc, exploit, trend, tasks + ["c"], ["v1_sgd"])
     assert not partial["complete"] and partial["ranking"] == []
+    # a variant rule 1 excludes, or one the run order leaves out, is not waited for on the tasks it lacks
+    done = select({**finals, "v4_sgd": {"a": 27.0}}, bc, exploit, trend, tasks,
+                  ["v1_sgd", "v3_adam", "v4_sgd", "v5_adam_nocrn"], left_out=("v5_adam_nocrn",))
+    assert done["complete"] and done["ranking"] == ["v1_sgd", "v3_adam"]
+    assert [r["left_out"] for r in done["rows"]] == [False, False, False, True]
 
 
 def test_weight_trend_without_a_weight_and_with_a_flat_one():

@@ -97,7 +97,8 @@ def same_family_baseline(config: dict | None, algo: str) -> str:
 
 
 def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: dict[str, dict[str, float]],
-           trend: dict[str, dict[str, bool | None]], tasks: list[str], variants: list[str]) -> dict:
+           trend: dict[str, dict[str, bool | None]], tasks: list[str], variants: list[str],
+           left_out: tuple[str, ...] = ()) -> dict:
     """Rule 1 and 2 of the declared selection on seed 0.
 
     Args:
@@ -107,9 +108,12 @@ def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: d
         trend: ``{config: {task: trends}}``.
         tasks: the screening tasks; a variant missing one of them is not ranked (partial).
         variants: the BiES variants to rank.
+        left_out: variants a declared amendment of the run order does not run (not ranked, not awaited).
 
     Returns ``{"complete", "rows", "ranking"}``: per variant its eligibility (and why not), wins, mean final
     score and trend count; ``ranking`` is the eligible variants best first (empty for a partial screening).
+    The screening is complete when every variant still in the running has every task: one that rule 1
+    already excludes (``why_not``) or that the run order leaves out is not waited for.
 
     >>> f = {"v_sgd": {"t": 50.0}, "es_wp_sgd_decay": {"t": 40.0}}
     >>> select(f, {"t": 30.0}, {"v_sgd": {"t": 5.0}}, {"v_sgd": {"t": True}}, ["t"], ["v_sgd"])["ranking"]
@@ -133,8 +137,11 @@ def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: d
         rows.append({"variant": v, "baseline": base, "missing": missing, "eligible": not why and not missing,
                      "why_not": why, "wins": wins, "mean": sum(scores) / len(scores) if scores else None,
                      "trending": sum(1 for t in tasks if trend.get(v, {}).get(t)),
-                     "crn": not v.endswith("_nocrn"), "sgd": base == SGD_BASELINE})
-        complete &= not missing
+                     "crn": not v.endswith("_nocrn"), "sgd": base == SGD_BASELINE,
+                     "left_out": v in left_out})
+        if v in left_out:
+            rows[-1]["eligible"] = False
+        complete &= not missing or bool(why) or v in left_out
     eligible = [r for r in rows if r["eligible"]]
     eligible.sort(key=lambda r: (-r["wins"], -round(r["mean"], 6), -r["trending"], not r["crn"], not r["sgd"]))
     return {"complete": complete, "rows": rows, "ranking": [r["variant"] for r in eligible] if complete else []}
