@@ -43,18 +43,25 @@ def _script(monkeypatch, *args):
     runpy.run_path(str(REPO / "scripts" / "recipe_study.py"), run_name="__main__")
 
 
-def test_the_script_reads_reports_and_runs_and_rewrites_only_its_section(tmp_path, monkeypatch):
+def _recipes(tmp_path, recipes, **report):
+    """Reports and ``algo=bies`` runs of each ``(name, open-loop MSE, final score)`` on the three envs × 3 seeds, in
+    the script's layout; returns ``(reports, runs)``."""
     reports, runs = tmp_path / "smdp_v1", tmp_path / "runs"
-    for name, mse, final in (("reference", 0.1, 90.0), ("S10", 0.11, 91.0)):
+    for name, mse, final in recipes:
         folder = reports if name == "reference" else tmp_path / f"smdp_v1_{name}"
         folder.mkdir(exist_ok=True)
         for env in ENVS:
             for seed in range(3):
                 (folder / f"{env}-medium-seed{seed}.json").write_text(
-                    json.dumps({"open_loop": {"mse": {"100": mse + 0.01 * seed}}}))
+                    json.dumps({"open_loop": {"mse": {"100": mse + 0.01 * seed}}, **report}))
                 RunSummary(env=env, level="medium", algo="bies", seed=seed, final_score=final + seed,
                            initial_score=40.0).write(runs / name / f"{env}-medium" / "bies" / f"seed{seed}" /
                                                      "summary.json")
+    return reports, runs
+
+
+def test_the_script_reads_reports_and_runs_and_rewrites_only_its_section(tmp_path, monkeypatch):
+    reports, runs = _recipes(tmp_path, [("reference", 0.1, 90.0), ("S10", 0.11, 91.0)])
     doc = tmp_path / "budget.md"
     doc.write_text("# Budget\n\n## Round 3\n\nprotocol\n")
     _script(monkeypatch, "--reports", reports, "--runs", runs, "--out", doc)
@@ -80,3 +87,16 @@ def test_a_second_config_for_a_seed_or_a_report_of_another_budget_is_refused(tmp
                    config_key=key).write(runs / "S10" / key / "summary.json")
     with pytest.raises(SystemExit, match="more than one config"):
         _script(monkeypatch, "--reports", reports, "--runs", runs)
+
+
+def test_round_4_judges_b_in_its_own_section(tmp_path, monkeypatch):
+    """``--round 4`` reads the bfloat16 candidate B (``smdp_v1_B``, runs under ``B/``) and writes its own results
+    section after round 3's, leaving round 3's as it was."""
+    reports, runs = _recipes(tmp_path, [("reference", 0.1, 90.0), ("B", 0.3, 60.0)], max_gradient_steps=155480)
+    doc = tmp_path / "budget.md"
+    doc.write_text("# Budget\n\n## Results, round 3\n\nround 3's table\n")
+    _script(monkeypatch, "--round", "4", "--reports", reports, "--runs", runs, "--out", doc)
+    text = doc.read_text()
+    assert text.startswith("# Budget\n\n## Results, round 3\n\nround 3's table\n\n## Results, round 4")
+    assert "| hopper | B (155,480 steps) | 0.31 ± 0.01 (3) | 61.0 ± 1.0 (3) |" in text
+    assert "**No candidate passes; the reference recipe stays.**" in text and "S10" not in text

@@ -24,10 +24,13 @@ import dataclasses
 import math
 import statistics
 
-__all__ = ["CANDIDATES", "ENVS", "SEEDS", "EnvRecord", "tolerance", "judge_env", "judge"]
+__all__ = ["CANDIDATES", "ROUNDS", "ENVS", "SEEDS", "EnvRecord", "tolerance", "judge_env", "judge"]
 
-#: the declared candidates: name -> ``model.train.max_gradient_steps``, judged in this order
-CANDIDATES = {"S10": 38_870, "S20": 77_740}
+#: each round's declared candidates: name -> ``model.train.max_gradient_steps``, judged in this order (round 4's
+#: B: the reference's budget with the bfloat16 training step, docs/smdp_budget.md)
+ROUNDS = {3: {"S10": 38_870, "S20": 77_740}, 4: {"B": 155_480}}
+#: round 3's candidates
+CANDIDATES = ROUNDS[3]
 #: the declared tasks (``<env>-medium``) and seeds
 ENVS = ("hopper", "walker2d", "halfcheetah")
 SEEDS = (0, 1, 2)
@@ -77,8 +80,9 @@ def judge_env(ref: EnvRecord, cand: EnvRecord, seeds: int = len(SEEDS)) -> dict:
     return out
 
 
-def judge(records: dict[str, dict[str, EnvRecord]]) -> dict:
-    """The round's verdict from ``records[recipe][env]`` (``"reference"`` and the :data:`CANDIDATES`).
+def judge(records: dict[str, dict[str, EnvRecord]], candidates: dict[str, int] | None = None) -> dict:
+    """The round's verdict from ``records[recipe][env]`` (``"reference"`` and the round's ``candidates``,
+    default :data:`CANDIDATES`).
 
     Returns ``{"envs": {name: {env: judge_env(...)}}, "passes": {name: True | False | None}, "adopted": name or
     None, "decided": bool}``: the candidates are judged in :data:`CANDIDATES` order and the first that passes
@@ -90,14 +94,15 @@ def judge(records: dict[str, dict[str, EnvRecord]]) -> dict:
     >>> out["passes"], out["adopted"], out["decided"]
     ({'S10': True, 'S20': None}, 'S10', True)
     """
+    candidates = CANDIDATES if candidates is None else candidates
     envs, passes = {}, {}
-    for name in CANDIDATES:
+    for name in candidates:
         envs[name] = {env: judge_env(records.get("reference", {}).get(env, EnvRecord()),
                                      records.get(name, {}).get(env, EnvRecord())) for env in ENVS}
         verdicts = [v["passes"] for v in envs[name].values()]
         passes[name] = False if False in verdicts else (True if all(verdicts) else None)
     adopted, decided = None, False
-    for name in CANDIDATES:  # in the declared order: the first to pass wins; an undecided one blocks the rest
+    for name in candidates:  # in the declared order: the first to pass wins; an undecided one blocks the rest
         if passes[name] is None:
             break
         if passes[name]:
