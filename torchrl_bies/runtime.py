@@ -40,6 +40,7 @@ import torch
 log = logging.getLogger(__name__)
 
 __all__ = ["flush_denormals", "available_cpus", "configure_threads", "busy_cpus", "intra_op_threads", "launcher_jobs", "machine_name",
+           "has_bfloat16_units",
            "library_versions", "provenance", "show_bars", "module_device"]
 
 
@@ -93,6 +94,26 @@ def machine_name() -> str:
         pass
     model = model or platform.processor() or platform.machine() or "unknown"
     return f"{model}, torch {torch.backends.cpu.get_cpu_capability()}"
+
+
+def has_bfloat16_units(device: torch.device | str = "cpu", cpuinfo: str | None = None) -> bool:
+    """Whether ``device`` multiplies bfloat16 matrices in hardware: a CUDA device of compute capability
+    ≥ 8.0, or a CPU with AVX512-BF16 or AMX-BF16 (``/proc/cpuinfo``'s flags, or ``cpuinfo``'s text);
+    elsewhere bfloat16 matmuls are emulated and slower than float32.
+
+    >>> has_bfloat16_units("cpu", cpuinfo="flags : fpu avx2 avx512f avx512_bf16"), has_bfloat16_units("cpu", cpuinfo="flags : avx2")
+    (True, False)
+    """
+    device = torch.device(device)
+    if device.type == "cuda":
+        return torch.cuda.get_device_capability(device)[0] >= 8
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return False
+    flags = next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines() if line.startswith("flags")), [])
+    return "avx512_bf16" in flags or "amx_bf16" in flags
 
 
 #: the distributions whose versions decide a generated dataset's bits and a run's arithmetic

@@ -182,3 +182,18 @@ def test_bfloat16_matmuls_are_keyed_and_need_the_fused_step():
         FusedTrainStep(_model(), lr=1e-3, matmul_dtype=torch.float16)
     assert "matmul_dtype" not in omit_original_values({"matmul_dtype": "float32", "step": "fused"})
     assert omit_original_values({"matmul_dtype": "bfloat16"}) == {"matmul_dtype": "bfloat16"}
+
+
+def test_bfloat16_without_bfloat16_units_warns(monkeypatch, caplog):
+    """On a CPU without AVX512-BF16/AMX the training says its bfloat16 matmuls are emulated (slower)."""
+    import logging
+
+    import torchrl_bies.models.trainer as trainer
+
+    cfg = TrainConfig(max_epochs=1, max_holdout=100, batch_size=64, step="fused", matmul_dtype="bfloat16")
+    for units, expected in ((False, True), (True, False)):
+        monkeypatch.setattr(trainer, "has_bfloat16_units", lambda device, units=units: units)
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="torchrl_bies.models.trainer"):
+            fit_ensemble(_model(), _rows(), cfg, progress=False)
+        assert ("emulated" in caplog.text) is expected, caplog.text

@@ -48,7 +48,7 @@ from tqdm.auto import tqdm
 from torchrl_bies.checkpoint import atomic_save, load_checkpoint
 from torchrl_bies.models.ensemble import GaussianEnsemble
 from torchrl_bies.models.fused_step import FusedTrainStep
-from torchrl_bies.runtime import module_device, show_bars
+from torchrl_bies.runtime import has_bfloat16_units, module_device, show_bars
 
 __all__ = ["STEPS", "MATMUL_DTYPES", "TrainConfig", "TrainReport", "fit_ensemble", "holdout_unit", "omit_original_values",
            "thread_pieces"]
@@ -334,6 +334,10 @@ def fit_ensemble(model: GaussianEnsemble, rows: TensorDict, cfg: TrainConfig | N
     if cfg.step == "fused":  # the model's parameters become views into the step's flat buffer until the end
         fused = FusedTrainStep(model, cfg.lr, fused_adam=cfg.fused_adam,
                                matmul_dtype=getattr(torch, cfg.matmul_dtype))
+        if cfg.matmul_dtype == "bfloat16" and not has_bfloat16_units(device):
+            log.warning("matmul_dtype=bfloat16 on %s, which has no bfloat16 matrix units (no AVX512-BF16/AMX, or a "
+                        "GPU before sm80): the matmuls are emulated and the training is slower than in float32",
+                        torch.device(device))
         opt, table = fused.optimizer, fused.table(x_train, y_train)
     else:
         fused = None
