@@ -25,6 +25,10 @@ def test_each_of_the_three_tests_can_fail_alone():
 def test_a_non_finite_number_fails_and_missing_seeds_give_no_verdict():
     assert judge_env(REF, EnvRecord([0.1, math.nan, 0.1], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))["passes"] is False
     assert judge_env(REF, EnvRecord([0.1, 0.1], [90.0, 92.0], [38.0, 55.0]))["passes"] is None
+    # one seed at or below its BC start fails test (c) whatever the other seeds do: decided before they run
+    early = judge_env(REF, EnvRecord([], [24.3], [28.3]))
+    assert early["passes"] is False and early["above_bc"] is False
+    assert judge_env(REF, EnvRecord([], [30.0], [28.3]))["passes"] is None
 
 
 def test_candidates_are_judged_in_order_and_an_undecided_one_blocks_the_next():

@@ -60,12 +60,19 @@ def _mean_std(xs: list[float]) -> tuple[float, float]:
 
 def judge_env(ref: EnvRecord, cand: EnvRecord, seeds: int = len(SEEDS)) -> dict:
     """The rule's three tests on one env; ``passes`` is ``None`` while either side has other than ``seeds``
-    seeds of a measure. A candidate's non-finite open-loop MSE or score fails; a non-finite reference value
-    raises (the reference itself is broken, which is no verdict on the candidate)."""
+    seeds of a measure, except that a candidate seed ending at or below its BC start fails test (c), and so
+    the env, at once (no later seed can undo it). A candidate's non-finite open-loop MSE or score fails; a
+    non-finite reference value raises (the reference itself is broken, which is no verdict on the candidate).
+
+    >>> judge_env(EnvRecord(), EnvRecord(final=[24.3], bc=[28.3]))["passes"]
+    False
+    """
     out = {"ref": ref, "cand": cand, "open_loop_ok": None, "final_ok": None, "above_bc": None, "passes": None,
            "open_loop_tol": None, "final_tol": None}
     complete = all(len(x) == seeds for x in (ref.open_loop, cand.open_loop, ref.final, cand.final, cand.bc))
     if not complete:
+        if any(f <= b for f, b in zip(cand.final, cand.bc)):
+            return {**out, "above_bc": False, "passes": False}
         return out
     if not all(math.isfinite(v) for x in (ref.open_loop, ref.final) for v in x):
         raise ValueError(f"the reference has a non-finite open-loop MSE or score ({ref}): no verdict")
