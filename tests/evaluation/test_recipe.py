@@ -2,6 +2,7 @@
 import json
 import math
 import runpy
+import statistics
 import sys
 from pathlib import Path
 
@@ -20,6 +21,17 @@ def test_each_of_the_three_tests_can_fail_alone():
     assert worse_score["open_loop_ok"] and not worse_score["final_ok"] and not worse_score["passes"]
     below_bc = judge_env(REF, EnvRecord([0.09, 0.10, 0.11], [99.0, 50.0, 99.0], [38.0, 55.0, 38.0]))
     assert below_bc["final_ok"] and not below_bc["above_bc"] and not below_bc["passes"]
+
+
+def test_a_diverging_seed_fails_the_open_loop_test_whatever_its_spread():
+    """A candidate whose mean is inside its own (huge) tolerance still fails (a) when a seed exceeds 10x the
+    reference's largest open-loop MSE (the amendment of 2026-12-24)."""
+    heavy = EnvRecord([6.7e20, 0.1, 0.1], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0])
+    out = judge_env(REF, heavy)
+    assert statistics.fmean(heavy.open_loop) <= statistics.fmean(REF.open_loop) + out["open_loop_tol"]
+    assert out["open_loop_ok"] is False and out["passes"] is False
+    assert judge_env(REF, EnvRecord([1.5, 0.1, 0.1], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))["open_loop_ok"] is False
+    assert judge_env(REF, EnvRecord([0.1, 0.1, 0.12], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))["open_loop_ok"]
 
 
 def test_a_non_finite_number_fails_and_missing_seeds_give_no_verdict():

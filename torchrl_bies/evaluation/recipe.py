@@ -31,6 +31,9 @@ __all__ = ["CANDIDATES", "ROUNDS", "ENVS", "SEEDS", "EnvRecord", "tolerance", "j
 ROUNDS = {3: {"S10": 38_870, "S20": 77_740}, 4: {"B": 155_480}}
 #: round 3's candidates
 CANDIDATES = ROUNDS[3]
+#: test (a) fails where a candidate seed's open-loop MSE exceeds this times the reference's largest (the
+#: amendment of 2026-12-24 18:13, docs/smdp_budget.md)
+DIVERGENCE_FACTOR = 10.0
 #: the declared tasks (``<env>-medium``) and seeds
 ENVS = ("hopper", "walker2d", "halfcheetah")
 SEEDS = (0, 1, 2)
@@ -80,7 +83,9 @@ def judge_env(ref: EnvRecord, cand: EnvRecord, seeds: int = len(SEEDS)) -> dict:
         return {**out, "open_loop_ok": False, "final_ok": False, "above_bc": False, "passes": False}
     out["open_loop_tol"] = tolerance(ref.open_loop, cand.open_loop)
     out["final_tol"] = tolerance(ref.final, cand.final)
-    out["open_loop_ok"] = statistics.fmean(cand.open_loop) <= statistics.fmean(ref.open_loop) + out["open_loop_tol"]
+    # the amendment of 2026-12-24 18:13: a seed diverging open-loop (> 10x the reference's largest) fails (a)
+    out["open_loop_ok"] = (statistics.fmean(cand.open_loop) <= statistics.fmean(ref.open_loop) + out["open_loop_tol"]
+                           and max(cand.open_loop) <= DIVERGENCE_FACTOR * max(ref.open_loop))
     out["final_ok"] = statistics.fmean(cand.final) >= statistics.fmean(ref.final) - out["final_tol"]
     out["above_bc"] = all(f > b for f, b in zip(cand.final, cand.bc))
     out["passes"] = out["open_loop_ok"] and out["final_ok"] and out["above_bc"]
