@@ -29,8 +29,8 @@ the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_rep
 budgets' S-MDPs its training saved, ``model.snapshots``, beside it); every job searches the store after its
 cache: commit it, and a fresh machine with the same library versions, whose regenerated dataset matches bit for
 bit, loads the S-MDP instead of training it for an hour).
-A report already in ``--smdp-reports`` that describes another S-MDP (another machine's) is kept, not
-overwritten. Anything after ``--`` is passed
+A report already in ``--smdp-reports`` that describes another S-MDP (another machine's), or the same S-MDP's
+training when this sweep's job was a cache hit, is kept, not overwritten. Anything after ``--`` is passed
 to every job (e.g. ``-- model=tiny +experiment=quick``).
 """
 from __future__ import annotations
@@ -178,6 +178,12 @@ def main() -> None:
         except (OSError, ValueError, AttributeError):
             return None
 
+    def trained_here(report: Path) -> bool:  # a report written by the S-MDP's training, not by a cache hit
+        try:
+            return json.loads(report.read_text()).get("cache_hit") is False
+        except (OSError, ValueError, AttributeError):
+            return False
+
     def stored_copy(job):  # where --smdp-store keeps the S-MDP job's ensemble (None: no copy, or no name in its report)
         if job.kind != "S-MDP" or args.smdp_store is None:
             return None
@@ -194,6 +200,10 @@ def main() -> None:
                 # another S-MDP's record (another machine's data, say): kept; this one's stays in the sweep
                 print(f"[sweep] S-MDP report not copied: {copy} describes another S-MDP ({other}); "
                       f"this one's is {job.done}", flush=True)
+            elif kept and trained_here(copy) and not trained_here(job.done):
+                # the same S-MDP's training record (its time, its pieces) is not replaced by a later cache hit's
+                print(f"[sweep] S-MDP report kept: {copy} is its training's; this sweep's cache hit is {job.done}",
+                      flush=True)
             elif job.kind == "S-MDP":
                 print(f"[sweep] S-MDP report: {atomic_copy(job.done, copy)}", flush=True)
             else:

@@ -451,8 +451,10 @@ def test_sweep_stores_each_trained_smdp_where_a_fresh_machine_loads_it(root, tmp
     assert stored.is_file(), again.stdout[-3000:]
     fresh = {**env, "TORCHRL_BIES_DATA": str(tmp_path / "fresh_root"), "TORCHRL_BIES_MODEL_STORE": str(store)}
     elsewhere = [arg if arg != str(tmp_path / "sweep") else str(tmp_path / "fresh_sweep") for arg in cmd]
+    other.write_text(json.dumps(report))  # the training's own report in --smdp-reports: a cache hit keeps it
     second = subprocess.run(elsewhere, cwd=tmp_path, env=fresh, capture_output=True, text=True, timeout=600)
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
+    assert f"S-MDP report kept: {other}" in second.stdout and json.loads(other.read_text()) == report
     loaded = json.loads((tmp_path / "fresh_sweep" / "smdp" / "hopper-random" / "seed0" / "smdp_report.json")
                         .read_text())
     assert loaded["cache_hit"] and loaded["model"] == report["model"]
