@@ -1,4 +1,4 @@
-"""The trade-off study's screening table and its declared selection rule, from the archived runs.
+"""The trade-off study's screening table, its declared selection rule and the held-out seeds, from the archived runs.
 
     python scripts/tradeoff_study.py                                   # docs/tradeoff_runs, seed 0
     python scripts/tradeoff_study.py --out docs/tradeoff.md --plot docs/tradeoff_weights.png
@@ -7,6 +7,8 @@ Protocol and rule: docs/results_preamble.md, "Study: a trade-off that carries in
 made with ``examples/sweep.py --archive docs/tradeoff_runs`` (the commands are in that section). The first
 edition's ``bies`` and ``es_wp`` runs of ``--reference`` (docs/results_runs) are shown beside a task's rows
 when they used the same dataset (``data_digest``), for reference only: the rule reads the study's runs.
+The archive's seeds 1–2 are the held-out report (rule 3: the top two of rule 2 and their ES w/p), and once
+rule 3 has a winner, issue #50's acceptance is read over seeds 0–2.
 """
 from __future__ import annotations
 
@@ -18,7 +20,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from torchrl_bies.evaluation.results import collect_runs  # noqa: E402
-from torchrl_bies.evaluation.tradeoff import (ADAM_BASELINE, SGD_BASELINE, exploitation, select,  # noqa: E402
+from torchrl_bies.evaluation.tradeoff import (ADAM_BASELINE, GUARD, GUARD_MARGIN, HELD_OUT_SEEDS,  # noqa: E402
+                                              MIN_WINS, SGD_BASELINE, acceptance, exploitation, held_out, select,
                                               weight_trend)
 
 #: the screening tasks and variants, as declared
@@ -45,7 +48,8 @@ def main() -> None:
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the weights against iterations")
     args = parser.parse_args()
 
-    runs = [r for r in collect_runs([args.archive]) if int(r["seed"]) == args.seed]
+    every = collect_runs([args.archive])
+    runs = [r for r in every if int(r["seed"]) == args.seed]
     by = {(f"{r['env']}-{r['level']}", r["algo"]): r for r in runs}
     reference = []
     if args.reference.is_dir():
@@ -105,12 +109,74 @@ def main() -> None:
                   + ", ".join(f"`{v}`" for v in LEFT_OUT) + "."]
     lines += ["", ("Ranking: " + ", ".join(f"`{v}`" for v in out["ranking"])) if out["complete"] else
               "Partial screening: no winner is declared (rule 5)."]
+    if args.seed == 0:
+        lines += _held_out(every, out)
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
         args.out.write_text(text)
     if args.plot:
         _plot(by, args.plot)
+
+
+def _scores(runs: list[dict]) -> tuple[dict, dict, dict]:
+    """``{seed: {config: {task: value}}}`` of the final score, M − E and the weight's trend."""
+    finals, exploit, trend = {}, {}, {}
+    for r in runs:
+        seed, task, algo = int(r["seed"]), f"{r['env']}-{r['level']}", r["algo"]
+        finals.setdefault(seed, {}).setdefault(algo, {})[task] = float(r["final_score"])
+        if (x := exploitation(r)) is not None:
+            exploit.setdefault(seed, {}).setdefault(algo, {})[task] = x
+        trend.setdefault(seed, {}).setdefault(algo, {})[task] = weight_trend(r["metrics"])["trends"]
+    return finals, exploit, trend
+
+
+def _held_out(runs: list[dict], screening: dict) -> list[str]:
+    """Rule 3 on the archive's seeds 1–2 and, with a winner, the issue's acceptance over seeds 0–2."""
+    finals, exploit, trend = _scores(runs)
+    configs = [a for a in BASELINES + VARIANTS if any(a in finals.get(s, {}) for s in HELD_OUT_SEEDS)]
+    if not configs:
+        return []
+    seeds = "–".join(map(str, HELD_OUT_SEEDS))
+    lines = ["", f"## Held-out seeds {seeds} (rule 3)", "",
+             "Final scores. Rule 3 takes the top two of rule 2's ranking with their ES w/p; the winner is the one "
+             f"with the higher mean over the screening tasks × seeds {seeds}. These seeds run on the second "
+             "edition's S-MDPs (v1 data) on every task.", "",
+             "| task | " + " | ".join(f"`{a}` s{s}" for a in configs for s in HELD_OUT_SEEDS) + " |",
+             "|---|" + "---:|" * (len(configs) * len(HELD_OUT_SEEDS))]
+    for task in TASKS:
+        cells = [_f(finals.get(s, {}).get(a, {}).get(task)) for a in configs for s in HELD_OUT_SEEDS]
+        if any(c != "–" for c in cells):
+            lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    rule3 = held_out(finals, screening["ranking"], TASKS)
+    if not rule3["top_two"]:
+        lines += ["", "Rule 2 has not ranked (the screening is partial): no top two yet; the runs above are "
+                  "reported, and used for the choice only once their variant is in the top two."]
+        return lines
+    for v in rule3["top_two"]:
+        lines.append(f"\n`{v}`: mean {_f(rule3['means'][v])} over {len(TASKS) * len(HELD_OUT_SEEDS) - len(rule3['missing'][v])}"
+                     f" of {len(TASKS) * len(HELD_OUT_SEEDS)} runs")
+    if rule3["winner"] is None:
+        lines += ["", "Rule 3 has no winner yet: the top two lack held-out runs."]
+        return lines
+    w = rule3["winner"]
+    acc = acceptance(finals, exploit, trend, w, TASKS)
+    lines += ["", f"**Winner (rule 3): `{w}`.**", "", f"## Acceptance of issue #50: `{w}` against `{acc['baseline']}`, "
+              "seeds 0–2", "", "| task | winner | ES w/p | BC | seeds | weight trends |", "|---|---:|---:|---:|---:|---|"]
+    for r in acc["rows"]:
+        lines.append(f"| {r['task']} | {_f(r['winner'])} | {_f(r['baseline'])} | {_f(r['bc'])} | "
+                     f"{r['winner_seeds']}/{r['baseline_seeds']}/{r['bc_seeds']} | "
+                     f"{'–' if r['trends'] is None else 'yes' if r['trends'] else 'no'} |")
+    verdict = {True: "yes", False: "**no**", None: "not yet"}
+    lines += ["", f"- beats ES w/p in the mean on ≥ {MIN_WINS} of the {acc['of']} tasks other than {GUARD}: "
+              f"{verdict[acc['beats']]} ({acc['wins']})",
+              f"- {GUARD} at most {GUARD_MARGIN:g} below ES w/p: {verdict[acc['guard']]}",
+              f"- never below BC in a task's mean: {verdict[acc['above_bc']]}",
+              f"- its weight trends on at least half the tasks: {verdict[acc['trends']]}",
+              f"- no run with M − E > +40: {verdict[acc['no_collapse']]}"
+              + "".join(f"; {t} seed {s}: {x:+.1f}" for t, s, x in acc["collapsed"]),
+              "" if acc["complete"] else "\nNot every (task, seed) has the winner, its ES w/p and BC yet."]
+    return lines
 
 
 def _plot(by: dict, path: Path) -> None:

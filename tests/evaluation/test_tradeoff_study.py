@@ -5,7 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from torchrl_bies.evaluation.tradeoff import select, weight_trend
+from torchrl_bies.evaluation.tradeoff import acceptance, held_out, select, weight_trend
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -41,11 +41,11 @@ def test_weight_trend_without_a_weight_and_with_a_flat_one():
     assert weight_trend(flat)["trends"] is False
 
 
-def _run(root: Path, task: str, algo: str, final: float, model: float | None, alphas=None):
-    d = root / task / algo / "seed0"
+def _run(root: Path, task: str, algo: str, final: float, model: float | None, alphas=None, seed: int = 0):
+    d = root / task / algo / f"seed{seed}"
     d.mkdir(parents=True)
     env, level = task.split("-", 1)
-    (d / "summary.json").write_text(json.dumps({"env": env, "level": level, "algo": algo, "seed": 0,
+    (d / "summary.json").write_text(json.dumps({"env": env, "level": level, "algo": algo, "seed": seed,
                                                 "final_score": final, "best_score": final, "model_score": model,
                                                 "data_digest": "abc"}))
     with open(d / "metrics.csv", "w", newline="") as f:
@@ -85,3 +85,63 @@ def test_paper_numbers_reproduce_the_papers_table2_means_and_fill_its_columns():
     table = paper_table([], tasks, methods, paper, PAPER_REFERENCE)
     header = table.splitlines()[0]
     assert all(f"paper: {m}" in header for m in ("bies", "es_wp", "bies_no_bc", "mopo", "como_cma_es", *PAPER_REFERENCE))
+
+
+def test_rule3_takes_the_top_two_and_waits_for_their_held_out_runs():
+    finals = {1: {"a_sgd": {"t": 50.0, "u": 10.0}, "b_sgd": {"t": 40.0, "u": 30.0}, "c_sgd": {"t": 99.0, "u": 99.0}},
+              2: {"a_sgd": {"t": 52.0, "u": 12.0}, "b_sgd": {"t": 38.0}}}
+    out = held_out(finals, ["a_sgd", "b_sgd", "c_sgd"], ["t", "u"])  # c is third: its scores do not count
+    assert out["top_two"] == ["a_sgd", "b_sgd"] and out["missing"] == {"a_sgd": [], "b_sgd": [("u", 2)]}
+    assert out["winner"] is None
+    finals[2]["b_sgd"]["u"] = 28.0
+    out = held_out(finals, ["a_sgd", "b_sgd", "c_sgd"], ["t", "u"])
+    assert out["means"] == {"a_sgd": 31.0, "b_sgd": 34.0} and out["winner"] == "b_sgd"
+    assert held_out(finals, [], ["t"])["winner"] is None  # rule 2 has not ranked
+
+
+def test_acceptance_reads_means_over_seeds_the_guard_bc_trends_and_collapse():
+    tasks = ["hopper-medium", "a", "b"]
+    finals = {s: {"w_adam": {"hopper-medium": 95.0, "a": 50.0 + s, "b": 20.0},
+                  "es_wp_adam_crn": {"hopper-medium": 98.0, "a": 45.0, "b": 25.0},
+                  "bc": {"hopper-medium": 40.0, "a": 10.0, "b": 21.0}} for s in (0, 1, 2)}
+    trend = {s: {"w_adam": {"hopper-medium": True, "a": s > 0, "b": False}} for s in (0, 1, 2)}
+    exploit = {2: {"w_adam": {"a": 41.0, "b": 39.0}}}
+    out = acceptance(finals, exploit, trend, "w_adam", tasks)
+    rows = {r["task"]: r for r in out["rows"]}
+    assert out["baseline"] == "es_wp_adam_crn" and rows["a"]["winner"] == 51.0 and out["complete"]
+    assert out["wins"] == 1 and out["of"] == 2 and out["beats"] is False  # 1 of 2 < 5
+    assert out["guard"] is False  # 95 < 98 − 2
+    assert out["above_bc"] is False  # b: 20 < 21
+    assert [rows[t]["trends"] for t in tasks] == [True, True, False] and out["trends"] is True  # 2 of 3 tasks
+    assert not out["no_collapse"] and out["collapsed"] == [("a", 2, 41.0)]
+    del finals[2]["bc"]["b"]
+    assert not acceptance(finals, exploit, trend, "w_adam", tasks)["complete"]
+
+
+def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_path):
+    import scripts.tradeoff_study as study  # the declared tasks and variants
+
+    for task in study.TASKS:
+        _run(tmp_path, task, "bc", 10.0, None)
+        _run(tmp_path, task, "es_wp_sgd_decay", 50.0, 50.0, [1.0] * 40)
+        _run(tmp_path, task, "es_wp_adam_crn", 50.0, 50.0, [1.0] * 40)
+        _run(tmp_path, task, "bies_smf_sgd", 52.0, 52.0, [0.5] * 20 + [0.3] * 20)
+        _run(tmp_path, task, "bies_con_sgd", 51.0, 51.0, [0.5] * 40)
+        for seed in (1, 2):
+            _run(tmp_path, task, "bc", 10.0, None, seed=seed)
+            _run(tmp_path, task, "es_wp_sgd_decay", 50.0, 50.0, [1.0] * 40, seed=seed)
+            _run(tmp_path, task, "bies_smf_sgd", 40.0, 40.0, [0.5] * 40, seed=seed)
+            _run(tmp_path, task, "bies_con_sgd", 60.0, 60.0, [0.5] * 20 + [0.2] * 20, seed=seed)
+    for v in study.VARIANTS:  # every other variant out by rule 1 on its first task
+        if v not in ("bies_smf_sgd", "bies_con_sgd") and v not in study.LEFT_OUT:
+            _run(tmp_path, study.TASKS[0], v, 1.0, 1.0, [0.5] * 40)
+    proc = subprocess.run([sys.executable, str(REPO / "scripts" / "tradeoff_study.py"), "--archive", str(tmp_path),
+                           "--reference", str(tmp_path / "none")], capture_output=True, text=True, timeout=300,
+                          cwd=REPO)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    text = proc.stdout
+    assert "Ranking: `bies_smf_sgd`, `bies_con_sgd`" in text  # 7 wins each by more than 1: smf's mean is higher
+    assert "## Held-out seeds 1–2 (rule 3)" in text and "**Winner (rule 3): `bies_con_sgd`.**" in text
+    assert "| hopper-medium | 57.0 | 50.0 | 10.0 | 3/3/3 | yes |" in text  # (51 + 60 + 60) / 3; 2 of 3 seeds trend
+    assert "- beats ES w/p in the mean on ≥ 5 of the 6 tasks other than hopper-medium: yes (6)" in text
+    assert "- its weight trends on at least half the tasks: yes" in text

@@ -8,7 +8,10 @@ information"), written before the runs. This module applies them to archived run
   first and the last ``window`` iterations, and whether they trend (|Δα| ≥ 0.1 or λ changes by a
   factor ≥ 2);
 - :func:`exploitation`: a run's final model score minus its final real score (M − E);
-- :func:`select`: eligibility, wins against the same-family ES w/p, and the ranking of rule 2.
+- :func:`select`: eligibility, wins against the same-family ES w/p, and the ranking of rule 2;
+- :func:`held_out`: rule 3, the winner of the top two by their mean final score over seeds 1–2;
+- :func:`acceptance`: issue #50's acceptance for a winner over seeds 0–2 (means per task against its
+  ES w/p and BC, the hopper-medium guard, weight trends, exploitation).
 
 Example:
     >>> rows = [{"iteration": i, "alpha": 0.5 if i <= 50 else 0.8, "multiplier": ""} for i in range(1, 101)]
@@ -21,7 +24,7 @@ from __future__ import annotations
 import math
 import statistics
 
-__all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "ALPHA_TREND", "MULTIPLIER_TREND",
+__all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "held_out", "acceptance", "ALPHA_TREND", "MULTIPLIER_TREND",
            "BC_MARGIN", "EXPLOITATION_LIMIT", "WIN_MARGIN", "SGD_BASELINE", "ADAM_BASELINE"]
 
 #: a weight trends when the median α of the last window differs from the first by this much ...
@@ -35,6 +38,13 @@ EXPLOITATION_LIMIT = 40.0
 #: a win over ES w/p is a final score above it by more than this
 WIN_MARGIN = 1.0
 SGD_BASELINE, ADAM_BASELINE = "es_wp_sgd_decay", "es_wp_adam_crn"
+#: rule 3 and the acceptance: the held-out seeds, and every seed the acceptance averages over
+HELD_OUT_SEEDS, ALL_SEEDS = (1, 2), (0, 1, 2)
+#: the screening's guard task (the acceptance: the winner may lose it to ES w/p by at most GUARD_MARGIN)
+GUARD, GUARD_MARGIN = "hopper-medium", 2.0
+#: of the other screening tasks (where ES w/p led the first edition's default), the winner's mean must beat ES w/p's
+#: on at least this many
+MIN_WINS = 5
 
 
 def _num(value) -> float | None:
@@ -145,3 +155,78 @@ def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: d
     eligible = [r for r in rows if r["eligible"]]
     eligible.sort(key=lambda r: (-r["wins"], -round(r["mean"], 6), -r["trending"], not r["crn"], not r["sgd"]))
     return {"complete": complete, "rows": rows, "ranking": [r["variant"] for r in eligible] if complete else []}
+
+
+Scores = dict[int, dict[str, dict[str, float]]]  # {seed: {config: {task: value}}}
+
+
+def _mean(values: list[float]) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
+def held_out(finals: Scores, ranking: list[str], tasks: list[str], seeds: tuple[int, ...] = HELD_OUT_SEEDS) -> dict:
+    """Rule 3: the top two of rule 2's ``ranking`` (``select``'s), each with its mean final score over ``tasks`` ×
+    ``seeds``; the winner is the higher mean (a tie: rule 2's order), declared only when both have every run.
+
+    Returns ``{"top_two", "means", "missing", "winner"}``; ``missing`` lists each variant's absent
+    ``(task, seed)``; ``winner`` is ``None`` while any is missing or before rule 2 ranks.
+
+    >>> f = {1: {"a": {"t": 50.0}, "b": {"t": 60.0}}, 2: {"a": {"t": 70.0}, "b": {"t": 40.0}}}
+    >>> out = held_out(f, ["b", "a", "c"], ["t"]); out["means"], out["winner"]
+    ({'b': 50.0, 'a': 60.0}, 'a')
+    >>> held_out({1: f[1]}, ["b", "a"], ["t"])["winner"] is None
+    True
+    """
+    top = ranking[:2]
+    means, missing = {}, {}
+    for v in top:
+        have = [(t, s) for t in tasks for s in seeds if t in finals.get(s, {}).get(v, {})]
+        missing[v] = [(t, s) for t in tasks for s in seeds if (t, s) not in have]
+        means[v] = _mean([finals[s][v][t] for t, s in have])
+    done = bool(top) and not any(missing.values())
+    winner = max(top, key=lambda v: (means[v], -top.index(v))) if done else None
+    return {"top_two": top, "means": means, "missing": missing, "winner": winner}
+
+
+def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[str, bool | None]]], winner: str,
+               tasks: list[str], seeds: tuple[int, ...] = ALL_SEEDS) -> dict:
+    """Issue #50's acceptance for ``winner`` on the screening ``tasks`` over ``seeds`` (``finals[seed]["bc"]`` is BC's).
+
+    Per task the means over the seeds that have the winner, its same-family ES w/p and BC; then the checks:
+    ``beats`` (on the tasks other than :data:`GUARD`, the winner's mean above ES w/p's on ≥ :data:`MIN_WINS`),
+    ``guard`` (on :data:`GUARD` at most :data:`GUARD_MARGIN` below ES w/p), ``above_bc`` (never below BC's mean),
+    ``trends`` (its weight trends on at least half of the runs' tasks: a task counts when most of its seeds trend),
+    ``no_collapse`` (no run with M − E > :data:`EXPLOITATION_LIMIT`); ``complete`` when every (task, seed) has the
+    three methods. A check is ``None`` when it cannot be read yet.
+
+    >>> f = {s: {"w_sgd": {"a": 60.0, "hopper-medium": 90.0}, "es_wp_sgd_decay": {"a": 50.0, "hopper-medium": 91.0},
+    ...          "bc": {"a": 10.0, "hopper-medium": 40.0}} for s in (0, 1, 2)}
+    >>> out = acceptance(f, {}, {}, "w_sgd", ["a", "hopper-medium"])
+    >>> out["wins"], out["guard"], out["above_bc"], out["complete"]
+    (1, True, True, True)
+    """
+    base = same_family_baseline(None, winner)
+    rows, collapsed = [], []
+    for t in tasks:
+        row = {"task": t}
+        for name, algo in (("winner", winner), ("baseline", base), ("bc", "bc")):
+            row[name] = _mean([finals[s][algo][t] for s in seeds if t in finals.get(s, {}).get(algo, {})])
+            row[f"{name}_seeds"] = sum(1 for s in seeds if t in finals.get(s, {}).get(algo, {}))
+        trends = [trend.get(s, {}).get(winner, {}).get(t) for s in seeds]
+        trends = [x for x in trends if x is not None]
+        row["trends"] = (sum(trends) > len(trends) / 2) if trends else None
+        collapsed += [(t, s, x) for s in seeds if (x := exploit.get(s, {}).get(winner, {}).get(t)) is not None
+                      and x > EXPLOITATION_LIMIT]
+        rows.append(row)
+    have = [r for r in rows if r["winner"] is not None and r["baseline"] is not None]
+    others = [r for r in have if r["task"] != GUARD]
+    wins = sum(1 for r in others if r["winner"] > r["baseline"])
+    guard = next((r["winner"] >= r["baseline"] - GUARD_MARGIN for r in have if r["task"] == GUARD), None)
+    bc_rows = [r for r in rows if r["winner"] is not None and r["bc"] is not None]
+    trending = [r["trends"] for r in rows if r["trends"] is not None]
+    complete = all(r[f"{n}_seeds"] == len(seeds) for r in rows for n in ("winner", "baseline", "bc"))
+    return {"rows": rows, "baseline": base, "wins": wins, "of": len([t for t in tasks if t != GUARD]),
+            "beats": wins >= MIN_WINS if complete else None, "guard": guard,
+            "above_bc": all(r["winner"] >= r["bc"] for r in bc_rows) if bc_rows else None,
+            "trends": (sum(trending) >= len(tasks) / 2) if trending else None,
+            "no_collapse": not collapsed, "collapsed": collapsed, "complete": complete}
