@@ -65,7 +65,10 @@ def main() -> None:
         if not have:
             continue
         digest = {by[(task, a)].get("data_digest") for a in have}
-        lines += [f"## {task}", "", f"data digest {', '.join(sorted(str(d) for d in digest))}", "",
+        datasets = sorted({str(by[(task, a)].get("dataset")) for a in have})
+        machines = sorted({str(by[(task, a)].get("machine")) for a in have})
+        lines += [f"## {task}", "", f"data {', '.join(f'`{d}` ({_edition(d)})' for d in datasets)}, digest "
+                  f"{', '.join(sorted(str(d) for d in digest))}; {', '.join(machines)}", "",
                   "| config | final | best | model | M − E | α first → last | λ first → last | trends | deployed |",
                   "|---|---:|---:|---:|---:|---|---|---|---:|"]
         rows = [(a, by[(task, a)]) for a in have]
@@ -88,6 +91,12 @@ def main() -> None:
             if x is not None:
                 exploit.setdefault(r["algo"], {})[task] = x
             trend.setdefault(r["algo"], {})[task] = t["trends"]
+        unchecked = sorted(r["algo"] for r in reference if f"{r['env']}-{r['level']}" == task and
+                           not r.get("data_digest") and r.get("dataset") in datasets)
+        if unchecked:  # the same dataset name, but no digest to show that it is the same data
+            lines += ["", f"First edition's {', '.join(f'`{a}`' for a in unchecked)} on `{', '.join(datasets)}`: not "
+                      "shown, its summaries record no data digest to check the data against (its numbers: "
+                      "`docs/results.md`)."]
         lines.append("")
     out = select(finals, bc, exploit, trend, TASKS, VARIANTS, left_out=LEFT_OUT)
     lines += ["## Selection (rules 1–2)", "",
@@ -117,6 +126,15 @@ def main() -> None:
         args.out.write_text(text)
     if args.plot:
         _plot(by, args.plot)
+
+
+def _edition(dataset: str) -> str:
+    """Which edition's data a run used, from its dataset's version suffix.
+
+    >>> _edition("torchrl_bies/hopper/medium-v0"), _edition("torchrl_bies/hopper/mixed-v1"), _edition("None")
+    ('first edition', 'second edition', 'edition unknown')
+    """
+    return {"-v0": "first edition", "-v1": "second edition"}.get(dataset[-3:], "edition unknown")
 
 
 def _scores(runs: list[dict]) -> tuple[dict, dict, dict]:

@@ -28,6 +28,9 @@ def test_selection_rule_eligibility_wins_and_ties():
     assert out["ranking"] == ["v1_sgd", "v3_adam"]  # same wins: the higher mean first
     partial = select(finals, bc, exploit, trend, tasks + ["c"], ["v1_sgd"])
     assert not partial["complete"] and partial["ranking"] == []
+    no_baseline = {k: v for k, v in finals.items() if k != "es_wp_adam_crn"}  # its ES w/p has not run: not 0 wins
+    waiting = select(no_baseline, bc, exploit, trend, tasks, ["v3_adam"])
+    assert not waiting["complete"] and waiting["rows"][0]["missing"] == ["a", "b"]
     # a variant rule 1 excludes, or one the run order leaves out, is not waited for on the tasks it lacks
     done = select({**finals, "v4_sgd": {"a": 27.0}}, bc, exploit, trend, tasks,
                   ["v1_sgd", "v3_adam", "v4_sgd", "v5_adam_nocrn"], left_out=("v5_adam_nocrn",))
@@ -41,13 +44,14 @@ def test_weight_trend_without_a_weight_and_with_a_flat_one():
     assert weight_trend(flat)["trends"] is False
 
 
-def _run(root: Path, task: str, algo: str, final: float, model: float | None, alphas=None, seed: int = 0):
+def _run(root: Path, task: str, algo: str, final: float, model: float | None, alphas=None, seed: int = 0,
+         digest: str | None = "abc"):
     d = root / task / algo / f"seed{seed}"
     d.mkdir(parents=True)
     env, level = task.split("-", 1)
-    (d / "summary.json").write_text(json.dumps({"env": env, "level": level, "algo": algo, "seed": seed,
-                                                "final_score": final, "best_score": final, "model_score": model,
-                                                "data_digest": "abc"}))
+    summary = {"env": env, "level": level, "algo": algo, "seed": seed, "final_score": final, "best_score": final,
+               "model_score": model, "dataset": f"x/{env}/{level}-v1"}
+    (d / "summary.json").write_text(json.dumps(summary | ({"data_digest": digest} if digest else {})))
     with open(d / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, ["iteration", "alpha", "multiplier", "eval_score"])
         w.writeheader()
@@ -59,15 +63,19 @@ def test_script_prints_the_screening_and_the_partial_verdict(tmp_path):
     _run(tmp_path, "hopper-medium", "bc", 37.6, None)
     _run(tmp_path, "hopper-medium", "es_wp_sgd_decay", 60.0, 70.0, [1.0] * 40)
     _run(tmp_path, "hopper-medium", "bies_smf_sgd", 80.0, 90.0, [0.3] * 20 + [0.6] * 20)
+    first = tmp_path.with_name(tmp_path.name + "_first")  # the first edition's archive, beside the study's
+    _run(first, "hopper-medium", "es_wp", 98.0, 99.0, [1.0] * 40, digest=None)  # no digest: not shown
     out = tmp_path / "t.md"
     proc = subprocess.run([sys.executable, str(REPO / "scripts" / "tradeoff_study.py"), "--archive", str(tmp_path),
-                           "--reference", str(tmp_path / "none"), "--out", str(out), "--plot", str(tmp_path / "w.png")],
+                           "--reference", str(first), "--out", str(out), "--plot", str(tmp_path / "w.png")],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = out.read_text()
     assert "| `bies_smf_sgd` | 80.0 | 80.0 | 90.0 | +10.0 | 0.30 → 0.60 | – → – | yes |" in text
     assert "| `bies_smf_sgd` | `es_wp_sgd_decay` | 1/7 | not yet | 1 | 80.0 | 1 |" in text
     assert "Partial screening" in text and (tmp_path / "w.png").stat().st_size > 0
+    assert "data `x/hopper/medium-v1` (second edition), digest abc" in text and "98.0" not in text
+    assert "First edition's `es_wp` on `x/hopper/medium-v1`: not shown" in text
 
 
 def test_paper_numbers_reproduce_the_papers_table2_means_and_fill_its_columns():
@@ -115,7 +123,9 @@ def test_acceptance_reads_means_over_seeds_the_guard_bc_trends_and_collapse():
     assert [rows[t]["trends"] for t in tasks] == [True, True, False] and out["trends"] is True  # 2 of 3 tasks
     assert not out["no_collapse"] and out["collapsed"] == [("a", 2, 41.0)]
     del finals[2]["bc"]["b"]
-    assert not acceptance(finals, exploit, trend, "w_adam", tasks)["complete"]
+    partial = acceptance(finals, exploit, trend, "w_adam", tasks)
+    assert not partial["complete"] and partial["beats"] is partial["guard"] is partial["above_bc"] is None
+    assert partial["no_collapse"] is False  # a collapse already seen stays one
 
 
 def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_path):

@@ -116,7 +116,8 @@ def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: d
         bc: ``{task: BC score}``.
         exploit: ``{config: {task: M − E}}``.
         trend: ``{config: {task: trends}}``.
-        tasks: the screening tasks; a variant missing one of them is not ranked (partial).
+        tasks: the screening tasks; a variant missing one of them, or whose task lacks BC's or its ES w/p's run,
+            is not ranked (partial).
         variants: the BiES variants to rank.
         left_out: variants a declared amendment of the run order does not run (not ranked, not awaited).
 
@@ -132,8 +133,8 @@ def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: d
     rows, complete = [], True
     for v in variants:
         have = finals.get(v, {})
-        missing = [t for t in tasks if t not in have or t not in bc]
         base = same_family_baseline(None, v)
+        missing = [t for t in tasks if t not in have or t not in bc or t not in finals.get(base, {})]
         wins = sum(1 for t in tasks if t in have and t in finals.get(base, {}) and
                    have[t] > finals[base][t] + WIN_MARGIN)
         why = []
@@ -197,7 +198,8 @@ def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[
     ``guard`` (on :data:`GUARD` at most :data:`GUARD_MARGIN` below ES w/p), ``above_bc`` (never below BC's mean),
     ``trends`` (its weight trends on at least half of the runs' tasks: a task counts when most of its seeds trend),
     ``no_collapse`` (no run with M − E > :data:`EXPLOITATION_LIMIT`); ``complete`` when every (task, seed) has the
-    three methods. A check is ``None`` when it cannot be read yet.
+    three methods. Until then every check is ``None`` (not yet), except a collapse already seen (``no_collapse``
+    False).
 
     >>> f = {s: {"w_sgd": {"a": 60.0, "hopper-medium": 90.0}, "es_wp_sgd_decay": {"a": 50.0, "hopper-medium": 91.0},
     ...          "bc": {"a": 10.0, "hopper-medium": 40.0}} for s in (0, 1, 2)}
@@ -225,8 +227,11 @@ def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[
     bc_rows = [r for r in rows if r["winner"] is not None and r["bc"] is not None]
     trending = [r["trends"] for r in rows if r["trends"] is not None]
     complete = all(r[f"{n}_seeds"] == len(seeds) for r in rows for n in ("winner", "baseline", "bc"))
+    if not complete:  # a verdict on part of the runs is none: the rows above show what there is
+        return {"rows": rows, "baseline": base, "wins": wins, "of": len([t for t in tasks if t != GUARD]),
+                "beats": None, "guard": None, "above_bc": None, "trends": None,
+                "no_collapse": False if collapsed else None, "collapsed": collapsed, "complete": False}
     return {"rows": rows, "baseline": base, "wins": wins, "of": len([t for t in tasks if t != GUARD]),
-            "beats": wins >= MIN_WINS if complete else None, "guard": guard,
-            "above_bc": all(r["winner"] >= r["bc"] for r in bc_rows) if bc_rows else None,
-            "trends": (sum(trending) >= len(tasks) / 2) if trending else None,
-            "no_collapse": not collapsed, "collapsed": collapsed, "complete": complete}
+            "beats": wins >= MIN_WINS, "guard": guard, "above_bc": all(r["winner"] >= r["bc"] for r in bc_rows),
+            "trends": sum(trending) >= len(tasks) / 2, "no_collapse": not collapsed, "collapsed": collapsed,
+            "complete": True}
