@@ -33,8 +33,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from common import write_result  # noqa: E402
 
-#: what a cell runs, in its checkout: argv = theta0 path, run dir, threads, iterations, overrides (JSON)
-CELL = r'''
+#: the main job's ES stage built in a checkout: argv = theta0 path, run dir (or output), threads, iterations,
+#: overrides (JSON); defines ``cfg, data, policy, searcher, problem, evaluate`` (``benchmarks/es_profile.py`` too)
+BUILD = r'''
 import inspect, json, sys
 import torch
 from torchrl_bies.builders import make_evaluator, make_experiment_env, make_policy
@@ -60,6 +61,10 @@ except ImportError:
     kwargs = {"workers": threads} if "workers" in inspect.signature(make_problem).parameters else {}
 problem = make_problem(cfg.algo, env, policy, seed=cfg.seed, **kwargs)
 evaluate = make_evaluator(cfg.algo.eval, cfg.env.name, seeds.eval, data.stats.ref_scores, progress=False)
+'''
+
+#: what a cell runs, in its checkout (the arguments of :data:`BUILD`)
+CELL = BUILD + r'''
 ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized_score,
        eval_every=cfg.algo.eval.every, progress=False).run(iterations)
 '''

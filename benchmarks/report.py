@@ -1,6 +1,9 @@
 """Renders docs/performance.md from the JSON the benchmarks wrote (numbers are never typed).
 
     python benchmarks/rollout.py && python benchmarks/train.py && python benchmarks/report.py
+
+Studies whose protocol and verdict are prose (a declaration written before its run, then its result) live in
+``benchmarks/notes/*.md`` and are included where they belong (:data:`NOTES`); edit them there, not in the output.
 """
 from __future__ import annotations
 
@@ -9,6 +12,14 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 OUT = HERE.parent / "docs" / "performance.md"
+
+
+#: hand-written sections (protocols declared before their runs, with their results), by where they go
+NOTES = {"after_train_levers": ["bfloat16.md"]}
+
+
+def _notes(where: str) -> list[str]:
+    return [(HERE / "notes" / name).read_text().rstrip("\n") + "\n" for name in NOTES[where]]
 
 
 def _load(name):
@@ -57,7 +68,7 @@ def _targets(roll, peer, e2e) -> list[str]:
     return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
 
 
-def _targets_45(train, peer, levers=None, stage=None) -> list[str]:
+def _targets_45(train, peer, levers=None, stage=None, prof=None) -> list[str]:
     """Issue #45's targets on the training step, the rollout step and the ES stage, old and new side by side
     (one run each)."""
     rows = []
@@ -71,8 +82,9 @@ def _targets_45(train, peer, levers=None, stage=None) -> list[str]:
                     f"{old['ms_per_step']:.2f} ms → `step: fused` {new['ms_per_step']:.2f} ms "
                     f"({new['ms_per_step'] / old['ms_per_step']:.2f}×); its 14 matmuls alone "
                     + (f"{floor['ms_per_step']:.2f} ms ({100 * floor['fraction_of_peak']:.0f} % of the peak), so the "
-                       f"rest of the fused step costs {new['ms_per_step'] - floor['ms_per_step']:.2f} ms |" if floor
-                       else "not measured |"))
+                       f"rest of the fused step costs {new['ms_per_step'] - floor['ms_per_step']:.2f} ms" if floor
+                       else "not measured")
+                    + ". `matmul_dtype: bfloat16` (opt-in, another model): the bfloat16 section below |")
     elif train and train.get("train_step_fused"):
         old, new = train["train_step"]["256"], train["train_step_fused"]["256"]
         rows.append(f"| S-MDP training step at batch 256, fraction of the bmm peak (torch threads {train['threads']}) "
@@ -92,11 +104,39 @@ def _targets_45(train, peer, levers=None, stage=None) -> list[str]:
                     f"{sp['baseline@2']:.2f} → {sp['this@2']:.2f} s/it ({sp['this@2'] / sp['baseline@2']:.2f}×) | "
                     f"at 1 thread {sp['baseline@1']:.2f} → {sp['this@1']:.2f} s/it; metrics.csv the same at 1 and 2 "
                     f"threads: baseline {stage['same_metrics_at_every_thread_count']['baseline']}, this "
-                    f"{stage['same_metrics_at_every_thread_count']['this']} |")
+                    f"{stage['same_metrics_at_every_thread_count']['this']}"
+                    + (f"; matmuls are {100 * prof['matmul_share']:.0f} % of an iteration, so even with the rest free "
+                       f"and perfect scaling 2 threads need {prof['matmul_share'] * sp['this@1'] / 2:.2f} s/it "
+                       "(`benchmarks/es_profile.py`)" if prof else "") + " |")
     if not rows:
         return []
     return ["## Targets of issue #45", "", "| target | asked | before → after | note |", "|---|---|---|---|",
             *rows, ""]
+
+
+def _es_profile(prof, stage) -> list[str]:
+    """Where one ES iteration's time goes, and the bound its matmul share sets on the 2-thread target."""
+    if not prof:
+        return []
+    share = prof["matmul_share"]
+    lines = ["### Where one ES iteration's time goes (`benchmarks/es_profile.py`)", "",
+             f"{prof['machine']}, {prof['cpus']} CPUs, torch threads {prof['threads']}, load average "
+             f"{prof['loadavg_1min'][0]:.1f} → {prof['loadavg_1min'][1]:.1f}, {prof['date']}: one population "
+             f"evaluation of the main job's ES stage (its behaviour clone's population) took {prof['evaluate_s']:.2f} s "
+             f"unprofiled; under the profiler, the batched matmuls (the ensemble's and the policy's layers) are "
+             f"**{100 * share:.1f} %** of the self CPU time.", "",
+             *_table(["op", "share of self time", "calls"],
+                     [[f"`{r['op']}`", f"{100 * r['share']:.1f} %", str(r["calls"])] for r in prof["top"]]), ""]
+    if stage:
+        sp = stage["s_per_iteration"]
+        bound, target = share * sp["this@1"] / 2, 0.55 * sp["baseline@2"]
+        lines += [f"With every other op free and the matmuls sped up 2× on 2 threads, an iteration would take "
+                  f"{share:.3f} × {sp['this@1']:.2f} s / 2 = **{bound:.2f} s** (this checkout's 1-thread time from "
+                  f"`benchmarks/es_stage.py`); issue #45's target is 0.55 × the baseline's {sp['baseline@2']:.2f} s = "
+                  f"**{target:.2f} s**, {100 * (target / bound - 1):+.0f} % from that bound. In float32, and with the "
+                  "ensemble's FLOPs as they are (every member is needed for q), the target is out of reach of any "
+                  "split of the work across the two cores.", ""]
+    return lines
 
 
 def main() -> None:
@@ -105,7 +145,7 @@ def main() -> None:
              "in one run.", ""]
     roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
     lines += _targets(roll, peer, e2e)
-    lines += _targets_45(_load("train"), peer, _load("train_levers"), _load("es_stage"))
+    lines += _targets_45(_load("train"), peer, _load("train_levers"), _load("es_stage"), _load("es_profile"))
     if roll:
         peak = max(roll["bmm_gflops"].values())
         lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",
@@ -189,6 +229,7 @@ def main() -> None:
         lines += ["", "The holdout evaluation runs once per epoch (~3,900 default steps on 1M rows): a negligible "
                   "share. What the levers buy, at most ~1.5× per sample, cannot turn the 40-epoch budget into the "
                   "issue's target by itself; shorter trainings are a model change: `docs/smdp_budget.md`.", ""]
+    lines += _notes("after_train_levers")
     if e2e:
         lines += ["## End to end (`benchmarks/end_to_end.py`)", "",
                   "A fresh data root (`TORCHRL_BIES_DATA` set to an empty folder) is a cold run: the dataset is "
@@ -280,6 +321,7 @@ def main() -> None:
                   + (f"At {threads[-1]} threads against 1: baseline {by[f'baseline@{threads[-1]}'] / by['baseline@1']:.2f}×, "
                      f"this {by[f'this@{threads[-1]}'] / by['this@1']:.2f}×. " if len(threads) > 1 and 1 in threads else "")
                   + "", ""]
+    lines += _es_profile(_load("es_profile"), stage)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))
