@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 from pathlib import Path
@@ -42,9 +43,9 @@ def _open_loop(reports: Path, env: str, budget: int | None) -> list[float]:
         if budget is not None and report.get("max_gradient_steps") not in (None, budget):
             raise SystemExit(f"error: {path} is an S-MDP of max_gradient_steps={report['max_gradient_steps']}, "
                              f"not the recipe's {budget}")
-        mse = (report.get("open_loop") or {}).get("mse", {}).get("100")
-        if mse is not None:
-            out.append(float(mse))
+        measured = (report.get("open_loop") or {}).get("mse", {})
+        if "100" in measured:  # null: a non-finite MSE (strict JSON), which fails test (a)
+            out.append(math.inf if measured["100"] is None else float(measured["100"]))
     return out
 
 
@@ -62,7 +63,9 @@ def _runs(folder: Path, env: str) -> tuple[list[float], list[float]]:
     if any(r.get("initial_score") is None for r in runs):
         raise SystemExit(f"error: a run under {folder} records no BC start (initial_score): the rule's test (c) "
                          f"needs it")
-    return [float(r["final_score"]) for r in runs], [float(r["initial_score"]) for r in runs]
+    # a null final score is a non-finite one (strict JSON): the worst, never a missing seed
+    return ([-math.inf if r.get("final_score") is None else float(r["final_score"]) for r in runs],
+            [float(r["initial_score"]) for r in runs])
 
 
 def _cell(xs: list[float], fmt: str) -> str:
@@ -70,6 +73,8 @@ def _cell(xs: list[float], fmt: str) -> str:
         return "–"
     if len(xs) == 1:
         return f"{fmt.format(xs[0])} (1)"
+    if not all(math.isfinite(x) for x in xs):  # no mean ± std of a diverged seed: every seed as it is
+        return "seeds " + ", ".join(fmt.format(x) for x in xs) + f" ({len(xs)})"
     return f"{fmt.format(statistics.fmean(xs))} ± {fmt.format(statistics.stdev(xs))} ({len(xs)})"
 
 

@@ -19,7 +19,7 @@ def test_each_of_the_three_tests_can_fail_alone():
     assert not worse_model["open_loop_ok"] and worse_model["final_ok"] and not worse_model["passes"]
     worse_score = judge_env(REF, EnvRecord([0.09, 0.10, 0.11], [70.0, 72.0, 71.0], [38.0, 55.0, 38.0]))
     assert worse_score["open_loop_ok"] and not worse_score["final_ok"] and not worse_score["passes"]
-    below_bc = judge_env(REF, EnvRecord([0.09, 0.10, 0.11], [99.0, 50.0, 99.0], [38.0, 55.0, 38.0]))
+    below_bc = judge_env(REF, EnvRecord([0.09, 0.10, 0.11], [110.0, 54.0, 110.0], [38.0, 55.0, 38.0]))
     assert below_bc["final_ok"] and not below_bc["above_bc"] and not below_bc["passes"]
 
 
@@ -34,8 +34,23 @@ def test_a_diverging_seed_fails_the_open_loop_test_whatever_its_spread():
     assert judge_env(REF, EnvRecord([0.1, 0.1, 0.12], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))["open_loop_ok"]
 
 
+def test_a_mean_below_the_references_lowest_seed_fails_the_score_test_whatever_its_spread():
+    """The amendment of 2026-12-24 19:15: a candidate whose own spread widens the tolerance enough for its mean
+    still fails (b) when that mean is below every seed of the reference's."""
+    ref = EnvRecord([0.1, 0.1, 0.1], [46.0, 47.0, 48.0], [28.3, 28.3, 28.3])
+    noisy = EnvRecord([0.1, 0.1, 0.1], [70.0, 30.0, 30.0], [28.3, 28.3, 28.3])
+    out = judge_env(ref, noisy)
+    assert statistics.fmean(noisy.final) >= statistics.fmean(ref.final) - out["final_tol"]  # the old test: passes
+    assert out["final_ok"] is False and out["above_bc"] is True and out["passes"] is False
+    assert judge_env(ref, EnvRecord([0.1] * 3, [46.5, 45.0, 47.0], [28.3] * 3))["final_ok"]  # mean 46.2 >= 46
+
+
 def test_a_non_finite_number_fails_and_missing_seeds_give_no_verdict():
-    assert judge_env(REF, EnvRecord([0.1, math.nan, 0.1], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))["passes"] is False
+    diverged = judge_env(REF, EnvRecord([0.1, math.inf, 0.1], [90.0, 92.0, 94.0], [38.0, 55.0, 38.0]))
+    assert diverged["passes"] is False and diverged["open_loop_ok"] is False
+    assert diverged["final_ok"] and diverged["above_bc"]  # the scores are reported for what they are
+    collapsed = judge_env(REF, EnvRecord([0.1, 0.1, 0.1], [90.0, -math.inf, 94.0], [38.0, 55.0, 38.0]))
+    assert collapsed["open_loop_ok"] and collapsed["final_ok"] is False and collapsed["passes"] is False
     assert judge_env(REF, EnvRecord([0.1, 0.1], [90.0, 92.0], [38.0, 55.0]))["passes"] is None
     # one seed at or below its BC start fails test (c) whatever the other seeds do: decided before they run
     early = judge_env(REF, EnvRecord([], [24.3], [28.3]))
@@ -116,3 +131,14 @@ def test_round_4_judges_b_in_its_own_section(tmp_path, monkeypatch):
     assert text.startswith("# Budget\n\n## Results, round 3\n\nround 3's table\n\n## Results, round 4")
     assert "| hopper | B (155,480 steps) | 0.31 ± 0.01 (3) | 61.0 ± 1.0 (3) |" in text
     assert "**No candidate passes; the reference recipe stays.**" in text and "S10" not in text
+
+
+def test_the_script_reads_a_null_open_loop_mse_as_non_finite(tmp_path, monkeypatch):
+    """Strict JSON writes a diverged (non-finite) MSE as null: the script fails (a) on it, not a missing seed."""
+    reports, runs = _recipes(tmp_path, [("reference", 0.1, 90.0), ("S10", 0.11, 91.0)])
+    (tmp_path / "smdp_v1_S10" / "walker2d-medium-seed1.json").write_text(json.dumps({"open_loop": {"mse": {"100": None}}}))
+    doc = tmp_path / "budget.md"
+    doc.write_text("# Budget\n")
+    _script(monkeypatch, "--reports", reports, "--runs", runs, "--out", doc)
+    text = doc.read_text()
+    assert "| walker2d | S10 (38,870 steps) | seeds 0.11, inf, 0.13 (3) |" in text and "S10 passes" not in text

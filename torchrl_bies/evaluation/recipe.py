@@ -4,8 +4,10 @@ A candidate recipe (a gradient-step budget below the reference's) is judged per 
 on the same datasets and seeds, by the declared rule: with ``m`` the seeds' mean, ``s`` their sample std and
 ``tol = 2·√(s_ref²/n_ref + s_C²/n_C)``,
 
-- (a) open-loop 100-step MSE: ``m_C ≤ m_ref + tol`` (lower is better);
-- (b) BiES's final score: ``m_C ≥ m_ref − tol``;
+- (a) open-loop 100-step MSE: ``m_C ≤ m_ref + tol`` (lower is better), and no seed of C above
+  :data:`DIVERGENCE_FACTOR` × the reference's largest (the amendment of 2026-12-24 18:13);
+- (b) BiES's final score: ``m_C ≥ m_ref − tol``, and ``m_C`` not below the reference's lowest seed (the
+  amendment of 2026-12-24 19:15: "within the seeds' spread of today's");
 - (c) every BiES seed of C ends above its BC start (θ₀'s score, the same for both recipes).
 
 A candidate passes if it passes on every env; an env with fewer than the declared seeds on either side is
@@ -66,6 +68,8 @@ def judge_env(ref: EnvRecord, cand: EnvRecord, seeds: int = len(SEEDS)) -> dict:
     seeds of a measure, except that a candidate seed ending at or below its BC start fails test (c), and so
     the env, at once (no later seed can undo it). A candidate's non-finite open-loop MSE or score fails; a
     non-finite reference value raises (the reference itself is broken, which is no verdict on the candidate).
+    A candidate's non-finite open-loop MSE fails (a) and a non-finite score fails (b) and (c); the other tests
+    are read as they are, so that every number is reported for what it is.
 
     >>> judge_env(EnvRecord(), EnvRecord(final=[24.3], bc=[28.3]))["passes"]
     False
@@ -79,15 +83,21 @@ def judge_env(ref: EnvRecord, cand: EnvRecord, seeds: int = len(SEEDS)) -> dict:
         return out
     if not all(math.isfinite(v) for x in (ref.open_loop, ref.final) for v in x):
         raise ValueError(f"the reference has a non-finite open-loop MSE or score ({ref}): no verdict")
-    if not all(math.isfinite(v) for x in (cand.open_loop, cand.final) for v in x):
-        return {**out, "open_loop_ok": False, "final_ok": False, "above_bc": False, "passes": False}
-    out["open_loop_tol"] = tolerance(ref.open_loop, cand.open_loop)
-    out["final_tol"] = tolerance(ref.final, cand.final)
-    # the amendment of 2026-12-24 18:13: a seed diverging open-loop (> 10x the reference's largest) fails (a)
-    out["open_loop_ok"] = (statistics.fmean(cand.open_loop) <= statistics.fmean(ref.open_loop) + out["open_loop_tol"]
-                           and max(cand.open_loop) <= DIVERGENCE_FACTOR * max(ref.open_loop))
-    out["final_ok"] = statistics.fmean(cand.final) >= statistics.fmean(ref.final) - out["final_tol"]
-    out["above_bc"] = all(f > b for f, b in zip(cand.final, cand.bc))
+    if all(math.isfinite(v) for v in cand.open_loop):
+        out["open_loop_tol"] = tolerance(ref.open_loop, cand.open_loop)
+        # the amendment of 2026-12-24 18:13: a seed diverging open-loop (> 10x the reference's largest) fails (a)
+        out["open_loop_ok"] = (statistics.fmean(cand.open_loop) <= statistics.fmean(ref.open_loop)
+                               + out["open_loop_tol"] and max(cand.open_loop) <= DIVERGENCE_FACTOR * max(ref.open_loop))
+    else:
+        out["open_loop_ok"] = False
+    if all(math.isfinite(v) for v in cand.final):
+        out["final_tol"] = tolerance(ref.final, cand.final)
+        # the amendment of 2026-12-24 19:15: the mean may not fall below the reference's lowest seed either
+        m = statistics.fmean(cand.final)
+        out["final_ok"] = m >= statistics.fmean(ref.final) - out["final_tol"] and m >= min(ref.final)
+        out["above_bc"] = all(f > b for f, b in zip(cand.final, cand.bc))
+    else:
+        out["final_ok"] = out["above_bc"] = False
     out["passes"] = out["open_loop_ok"] and out["final_ok"] and out["above_bc"]
     return out
 
