@@ -3,11 +3,13 @@
     python examples/sweep.py --preset paper --jobs 2     # Tables 2-4: 15 tasks × 4 methods × 3 seeds
     python examples/sweep.py --preset table2 --jobs 2    # Table 2 only: 12 tasks
     python examples/sweep.py --tasks hopper-medium walker2d-mixed --methods bc bies es_wp --seeds 0 1
+    python examples/sweep.py --tasks hopper-medium --methods como_cma_es mopo mbpo --seeds 0   # MOPO: examples/mopo.py
     python examples/results.py sweeps/paper/runs --out sweeps/paper/results --paper-tables --smdp-reports sweeps/paper/smdp
 
 Per (task, seed) it trains one S-MDP with ``examples/train_smdp.py`` (its model-quality report goes
 to ``<dir>/smdp/<task>/seed<k>/smdp_report.json``), then runs every method on it with
-``examples/bies.py`` (``<dir>/runs/<task>/<method>/seed<k>``). Whenever a slot is free the first job
+``examples/bies.py`` (``<dir>/runs/<task>/<method>/seed<k>``; ``mopo`` and ``mbpo`` with ``examples/mopo.py``,
+:data:`PROGRAMS`; a method that is neither is refused before anything runs). Whenever a slot is free the first job
 in that order whose S-MDP is trained starts (:mod:`torchrl_bies.sweep`), so a finished S-MDP's runs
 go before the next S-MDP and the tables fill (task, seed) by (task, seed), not after every S-MDP.
 The sweep directory is fixed (``sweeps/<preset>`` or ``--dir``), so running the same command after a
@@ -74,6 +76,29 @@ PRESETS = {
 }
 
 
+#: methods run by another program than ``examples/bies.py``: the script and the overrides it gets (the rest of a
+#: job's arguments, ``env= data= seed=`` and anything after ``--``, are the same)
+PROGRAMS = {"mopo": ("examples/mopo.py", ()), "mbpo": ("examples/mopo.py", ("mopo.penalty=0",))}
+
+
+def known_methods() -> list[str]:
+    """Every method a sweep can run: the ``algo`` configs of ``examples/bies.py`` and :data:`PROGRAMS`."""
+    from torchrl_bies.config import CONFIG_DIR  # noqa: PLC0415
+
+    return sorted({path.stem for path in (CONFIG_DIR / "algo").glob("*.yaml")} | set(PROGRAMS))
+
+
+def run_command(method: str, env: str, level: str, seed: int, extra: list[str], out: Path) -> list[str]:
+    """The command of one run: ``examples/bies.py algo=<method>``, or the method's own program (:data:`PROGRAMS`).
+
+    >>> run_command("mbpo", "hopper", "medium", 1, [], Path("r"))[1:]
+    ['examples/mopo.py', 'env=hopper', 'data=medium', 'mopo.penalty=0', 'seed=1', 'hydra.run.dir=r']
+    """
+    script, own = PROGRAMS.get(method, ("examples/bies.py", (f"algo={method}",)))
+    return [sys.executable, script, f"env={env}", f"data={level}", *own, f"seed={seed}", *extra,
+            f"hydra.run.dir={out}"]
+
+
 def split_task(task: str) -> tuple[str, str]:
     """``"walker2d-medium-replay"`` -> ``("walker2d", "medium-replay")``, or a one-line error."""
     env, _, level = task.partition("-")
@@ -114,7 +139,7 @@ def timed_products(sweep: Path, archive: Path | None, smdp_reports: Path | None)
             times = product.get("times") or {}
             search = product.get("es_wall_time_s")
             stages = [times.get("data_s"), times.get("bc_s"), times.get("es_s") if search is None else search]
-            seconds = sum(v for v in stages if isinstance(v, (int, float)))
+            seconds = sum(v for v in stages if isinstance(v, (int, float))) or product.get("wall_time_s")  # MOPO
         if isinstance(seconds, (int, float)) and seconds > 0:
             key = job_key(method, env, level)
             found.setdefault((key, seed), (key, float(seconds)))  # a run and its alias's: one
@@ -157,6 +182,8 @@ def main() -> None:
     tasks = list(dict.fromkeys(args.tasks or PRESETS[args.preset][0]))  # each once, in the order given
     methods = list(dict.fromkeys(args.methods or PRESETS[args.preset][1]))
     seeds = list(dict.fromkeys(args.seeds))
+    if unknown := [m for m in methods if m not in known_methods()]:  # before any S-MDP trains for an hour
+        parser.error(f"unknown method(s) {', '.join(unknown)}; valid: {', '.join(known_methods())}")
     if args.jobs < 1:
         parser.error(f"--jobs must be ≥ 1, got {args.jobs}")
     sweep = (args.dir or Path("sweeps") / (args.preset or "custom")).resolve()
@@ -252,9 +279,8 @@ def main() -> None:
         keys[smdp.done] = job_key("S-MDP", env, level)
         for algo in methods:
             out = sweep / "runs" / task / algo / f"seed{seed}"
-            jobs.append(Job("runs", [sys.executable, "examples/bies.py", f"env={env}", f"data={level}",
-                                     f"algo={algo}", f"seed={seed}", *extra, f"hydra.run.dir={out}"],
-                            out / "summary.json", out / "job.log", after=smdp.done))
+            jobs.append(Job("runs", run_command(algo, env, level, seed, extra, out), out / "summary.json",
+                            out / "job.log", after=smdp.done))
             keys[jobs[-1].done] = job_key(algo, env, level)
     # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
     # whose runs are all archived or finished: the archive is the record (delete a run's folder there to rerun it)

@@ -661,6 +661,33 @@ def test_sweep_skips_what_the_archive_or_the_sweep_directory_already_holds(tmp_p
     assert not (sweep / "smdp").exists()
 
 
+def test_sweep_runs_mopo_by_its_own_program_and_refuses_an_unknown_method(tmp_path):
+    """``mopo``/``mbpo`` are sweep methods (``examples/mopo.py``), archived and timed like any run; a method that is
+    neither an ``algo`` config nor such a program is refused in one line before anything runs."""
+    sys.path.insert(0, str(REPO / "examples"))
+    import sweep as sweep_script
+
+    assert sweep_script.run_command("mopo", "hopper", "random", 0, ["x=1"], Path("r"))[1:] == [
+        "examples/mopo.py", "env=hopper", "data=random", "seed=0", "x=1", "hydra.run.dir=r"]
+    assert sweep_script.run_command("bies", "hopper", "random", 0, [], Path("r"))[1:4] == [
+        "examples/bies.py", "env=hopper", "data=random"]
+    sweep, archive = tmp_path / "sweep", tmp_path / "archive"
+    (archive / "hopper-random" / "mopo" / "seed0").mkdir(parents=True)
+    (archive / "hopper-random" / "mopo" / "seed0" / "summary.json").write_text(json.dumps({"wall_time_s": 1800.0}))
+    base = [sys.executable, str(REPO / "examples" / "sweep.py"), "--tasks", "hopper-random", "--dir", str(sweep),
+            "--seeds", "0", "1", "--archive", str(archive), "--jobs", "1", "--status"]
+    status = subprocess.run([*base, "--methods", "mopo", "mbpo"], cwd=tmp_path, capture_output=True, text=True,
+                            timeout=60)
+    assert status.returncode == 0, status.stderr[-2000:]
+    states = dict(line.split()[1:3] for line in status.stdout.splitlines() if not line.startswith("[sweep]"))
+    assert states["runs/hopper-random/mopo/seed0"] == "archived" and states["runs/hopper-random/mopo/seed1"] == "pending"
+    assert states["runs/hopper-random/mbpo/seed0"] == "pending"
+    refused = subprocess.run([*base, "--methods", "bies", "mopoo"], cwd=tmp_path, capture_output=True, text=True,
+                             timeout=60)
+    assert refused.returncode == 2 and "unknown method(s) mopoo; valid: bc, bies" in refused.stderr
+    assert "mbpo" in refused.stderr and not sweep.exists()
+
+
 def test_probe_clone_labels_a_composite_by_part(root, tmp_path):
     """On medium-expert (generated: medium's rows, then expert's), every probed state's k nearest rows are
     split between the two parts, whose lengths are the parts' own; bad values are refused in one line, a
