@@ -24,8 +24,8 @@ from pathlib import Path
 
 from torchrl_bies.run_identity import group_config_key
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
-from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_REFERENCE, PAPER_TABLES, SAME_AS, claims_table,
-                                           load_paper_numbers, paper_table, verdicts_table)
+from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_COLUMNS, PAPER_TABLES, SAME_AS, as_columns,
+                                           claims_table, load_paper_numbers, paper_table, verdicts_table)
 from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, method_labels, mixed_groups,
                                              plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
 from torchrl_bies.evaluation.smdp_reports import load_smdp_reports, smdp_table
@@ -34,19 +34,39 @@ from torchrl_bies.evaluation.smdp_reports import load_smdp_reports, smdp_table
 SCORE_CELLS = "Final normalised score, mean ± std (seeds); a cell with one seed shows its score alone."
 
 
-def paper_tables(runs: list[dict], paper: dict, source: str, reports: list[dict] | None = None) -> str:
+def columns_text(runs: list[dict], columns: dict[str, str]) -> str:
+    """What the tables' method columns hold: each ``--column`` mapping, else the default and its alias.
+
+    >>> columns_text([], {"bies": "bies_con_sgd", "es_wp": "es_wp_sgd_decay"})
+    'Columns: `bies` holds the runs of `bies_con_sgd`, `es_wp` those of `es_wp_sgd_decay` (`--column`).'
+    """
+    if columns:
+        (c0, n0), *rest = columns.items()
+        return (f"Columns: `{c0}` holds the runs of `{n0}`" + "".join(f", `{c}` those of `{n}`" for c, n in rest)
+                + " (`--column`).")
+    present = {r["algo"] for r in runs}
+    return "`bies` is the default (`torchrl_bies/conf/algo/bies.yaml`)" + "".join(
+        f"; its cells include the runs of {', '.join(f'`{o}`' for o in others)}, which have exactly its "
+        "configuration" for method, others in SAME_AS.items() if method == "bies" and present & set(others)) + "."
+
+
+def paper_tables(runs: list[dict], paper: dict, source: str, reports: list[dict] | None = None,
+                 columns: dict[str, str] | None = None) -> str:
     """The "paper's tables" part of results.md: Tables 2-4 next to the published numbers (``paper``, from the
-    file ``source``), the S-MDPs behind them (with ``reports``, :func:`load_smdp_reports`), the claims' verdicts,
-    the diagnostics per task and, once it has runs, the optimiser ablation."""
+    file ``source``; each table's own :data:`PAPER_COLUMNS`), the S-MDPs behind them (with ``reports``,
+    :func:`load_smdp_reports`), the claims' verdicts, the diagnostics per task and, once it has runs, the
+    optimiser ablation. ``columns``: the ``--column`` mappings the runs were put in columns by (for the text)."""
+    ours = {r["algo"] for r in runs}
+    table2 = next(iter(PAPER_TABLES))
+    not_run = [m for m in PAPER_COLUMNS[table2] if m not in ours]
     md = [f"The `paper: <method>` columns are the paper's published numbers from `{source}` ({len(paper)} "
           "transcribed from its Tables 2–4; `–`: not in the paper). They are on D4RL's datasets, ours on generated "
-          "data: they orient, the comparisons between methods on the same data are the result. Table 2 also shows "
-          "the paper's own baselines that we did not run (BiES at k = 1–500, MOPO at 500 steps, MBPO, BEAR, BRAC-v, "
-          "BCO) as its reference columns.",
-          "`bies` is the default (`torchrl_bies/conf/algo/bies.yaml`); its cells include the α study's `bies_ars_alive_sgd` "
-          "runs, which have exactly its configuration."]
+          "data: they orient, the comparisons between methods on the same data are the result. Table 2 shows the "
+          "paper's Table 2 columns, Table 3 adds its ES w/p, Table 4 its BiES without BC"
+          + (f"; of Table 2's, we did not run {', '.join(f'`{m}`' for m in not_run)}." if not_run else "."),
+          columns_text(runs, columns or {})]
     md += [f"### {title}\n\n{SCORE_CELLS}\n\n" + paper_table(runs, tasks, methods, paper,
-                                                             PAPER_REFERENCE if title.startswith("Table 2") else ())
+                                                             published=PAPER_COLUMNS[title])
            for title, (tasks, methods) in PAPER_TABLES.items()]
     if reports is not None:
         tasks = list(dict.fromkeys(t for tasks, _ in PAPER_TABLES.values() for t in tasks))
@@ -113,11 +133,21 @@ def main() -> None:
                         "listed with the runs made on each under the paper's tables (needs --paper-tables)")
     parser.add_argument("--figure2", default="bies,bies_paper,es_wp",
                         help="comma-separated methods of the E/M/A plot (paper's Figure 2), per task")
+    parser.add_argument("--column", nargs="+", default=[], metavar="COLUMN=NAME",
+                        help="show the runs made as NAME in the column COLUMN, in every table and figure (e.g. "
+                        "bies=bies_con_sgd es_wp=es_wp_sgd_decay bies_no_bc=bies_con_sgd_no_bc)")
     args = parser.parse_args()
     if args.smdp_reports and not args.paper_tables:
         parser.error("--smdp-reports lists the S-MDPs under the paper's tables: add --paper-tables")
+    if bad := [c for c in args.column if c.count("=") != 1 or not all(c.split("="))]:
+        parser.error(f"--column takes COLUMN=NAME, got {bad[0]!r}")
+    columns = dict(c.split("=") for c in args.column)
     folder, name = output_paths(args.out)
-    runs = collect_runs(args.dirs, config_key=group_config_key)
+    runs = as_columns(collect_runs(args.dirs, config_key=group_config_key), columns)
+    editions = sorted({r["dataset"].rpartition("-")[2] for r in runs if r.get("dataset")})
+    if args.paper_tables and len(editions) > 1:
+        raise ValueError(f"the paper's tables take one edition's data, and these runs used datasets of versions "
+                         f"{', '.join(editions)}: give the folders of one edition")
     if args.paper_tables and (mixed := mixed_groups(runs)):
         raise ValueError(f"the paper's tables take one dataset and configuration per task and method, and "
                          f"{mixed[0]}" + (f" (and {len(mixed) - 1} more)" if len(mixed) > 1 else "")
@@ -146,7 +176,8 @@ def main() -> None:
                if any("@" in m for m in method_labels(runs).values()) else "")
     out_md.write_text(preamble +
         "Normalised score of the final policy, mean ± std over seeds (number of seeds), every method under the "
-        "name its runs were made with." + aliases + configs + "\n\n" + md + "\n\n"
+        "name its runs were made with" + (f", except: {columns_text(runs, columns)}" if columns else ".")
+        + aliases + configs + "\n\n" + md + "\n\n"
         "Per method, mean ± std over seeds: the score it starts from (BC for the BC-initialised methods), "
         "final and best evaluated scores, the S-MDP return of the final θ, α, and the wall time of each stage.\n\n"
         + details_table(runs) + "\n\n"
@@ -161,7 +192,7 @@ def main() -> None:
     if args.paper_tables:
         paper = load_paper_numbers(args.paper_numbers) if args.paper_numbers.is_file() else {}
         out_md.write_text(out_md.read_text() + "\n## The paper's tables\n\n"
-                          + paper_tables(runs, paper, args.paper_numbers.name, reports) + "\n")
+                          + paper_tables(runs, paper, args.paper_numbers.name, reports, columns) + "\n")
     with open(out_csv, "w", newline="") as f:
         csv.writer(f).writerows(rows)
     print(md)

@@ -300,7 +300,7 @@ def test_claims_table_counts_where_each_claim_holds_fails_or_has_no_runs():
     best = [line for line in lines if line.startswith("Best mean")]
     assert len(best) == 1 and "over the 3 task(s) with BiES runs" in best[0], best
     assert "bies 51.7, es_wp 40.0, bc 36.7; BiES is first" in best[0], best[0]
-    assert "left out, without runs on all of them: bies_no_bc, como_cma_es, mopo" in best[0], best[0]
+    assert "left out, without runs on all of them: bies_k500, bies_no_bc, como_cma_es, mopo" in best[0], best[0]
     # ... and a second line ranks the four project methods over the tasks where all four have runs
     assert lines[-1] == ("Over the 1 task(s) where every one of bc, bies, es_wp, bies_no_bc has runs "
                          "(halfcheetah-medium): bies_no_bc 41.0, bies 40.0, bc 35.0, es_wp 30.0; BiES is #2 of 4."), \
@@ -415,3 +415,43 @@ def test_a_runs_archive_holds_its_summary_and_metrics_and_no_plot(tmp_path):
     assert sorted(p.name for p in dst.rglob("*")) == ["metrics.csv", "summary.json"]
     assert (dst / "metrics.csv").read_text() == (run / "metrics.csv").read_text()
     assert not list((tmp_path / "archive").rglob("*.png"))
+
+
+def test_columns_put_another_names_runs_in_a_tables_column_and_editions_do_not_mix(tmp_path):
+    """``--column bies=bies_con_sgd es_wp=es_wp_sgd_decay``: the second edition's winner and its ES w/p fill the
+    ``bies`` and ``es_wp`` cells of every table and claim; Table 2 shows only the paper's Table 2 columns; a task with
+    runs under both a column's name and the name mapped to it, or runs of two dataset editions, is refused."""
+    from torchrl_bies.evaluation.paper import as_columns
+
+    v1 = {"dataset": "torchrl_bies/hopper/medium-v1"}
+    for seed, (a, b) in enumerate(((90.0, 80.0), (94.0, 82.0))):
+        _fake_run(tmp_path / "v1" / "w" / f"s{seed}", "bies_con_sgd", seed, a, **v1)
+        _fake_run(tmp_path / "v1" / "e" / f"s{seed}", "es_wp_sgd_decay", seed, b, **v1)
+    paper = tmp_path / "paper.csv"
+    paper.write_text("env,level,method,mean,std,source\nhopper,medium,bies,50,1,Table 2\n"
+                     "hopper,medium,es_wp,40,2,Table 3\nhopper,medium,bear,52,,Table 2\n")
+    out = tmp_path / "out" / "results"
+    base = [sys.executable, str(REPO / "examples" / "results.py"), str(tmp_path / "v1"), "--paper-tables",
+            "--paper-numbers", str(paper)]
+    proc = subprocess.run([*base, "--out", str(out), "--column", "bies=bies_con_sgd", "es_wp=es_wp_sgd_decay"],
+                          capture_output=True, text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 0, proc.stderr
+    text = (out / "results.md").read_text()
+    table2 = text.split("### Table 2")[1].split("###")[0]
+    assert "| paper: bies | paper: bear |" in table2 and "paper: es_wp" not in table2  # Table 2's own columns
+    assert "| hopper-medium | torchrl_bies/hopper/medium-v1 | – | – (0) | 92.0 ± 2.0 (2) | – (0) | 81.0 ± 1.0 (2) |" \
+        in table2
+    table3 = text.split("### Table 3")[1].split("###")[0]
+    assert "| paper: bies | paper: es_wp |" in table3
+    assert "Columns: `bies` holds the runs of `bies_con_sgd`, `es_wp` those of `es_wp_sgd_decay`" in text
+    assert "| BiES ≫ ES w/p on hopper and walker2d (Table 3) | 1 |" in text  # the claim reads the mapped runs
+    _fake_run(tmp_path / "v1" / "d" / "s0", "bies", 0, 70.0, **v1)  # the plain default beside the winner
+    clash = subprocess.run([*base, "--out", str(tmp_path / "bad"), "--column", "bies=bies_con_sgd"],
+                           capture_output=True, text=True, timeout=300)
+    assert clash.returncode != 0 and "hopper-medium has runs of both bies and bies_con_sgd" in clash.stderr
+    _fake_run(tmp_path / "v0" / "s0", "bc", 0, 40.0, dataset="torchrl_bies/hopper/medium-v0")
+    mixed = subprocess.run([base[0], base[1], str(tmp_path / "v1"), str(tmp_path / "v0"), *base[3:], "--out",
+                            str(tmp_path / "bad2")], capture_output=True, text=True, timeout=300)
+    assert mixed.returncode != 0 and "versions v0, v1: give the folders of one edition" in mixed.stderr
+    with pytest.raises(ValueError, match="two columns take the same runs"):
+        as_columns([], {"bies": "x", "es_wp": "x"})

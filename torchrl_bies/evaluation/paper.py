@@ -6,7 +6,8 @@ numbers (:func:`load_paper_numbers`); :func:`claims_table` counts the tasks wher
 :data:`PAPER_CLAIMS` holds (:func:`claim_verdict`), with :func:`verdicts_table` for any list of claims
 (also :data:`OPTIMISER_ABLATION`'s, the ablation of "BiES ≫ ES w/p"). A method's runs per seed come from
 :func:`seed_runs`, which also takes the runs archived under a name of the same configuration
-(:data:`SAME_AS`).
+(:data:`SAME_AS`). :func:`as_columns` puts the runs of another name in a column (the second edition's
+``bies`` column from the trade-off study's winner, ``es_wp`` from its same-family ES w/p).
 
 Example:
     >>> runs = [{"env": "hopper", "level": "medium", "algo": a, "seed": 0, "final_score": v}
@@ -21,7 +22,7 @@ from pathlib import Path
 
 from torchrl_bies.evaluation.results import mean_std, seeds_cell
 
-__all__ = ["PAPER_TABLES", "SAME_AS", "seed_runs", "seed_scores", "PAPER_METHODS", "load_paper_numbers",
+__all__ = ["PAPER_TABLES", "PAPER_COLUMNS", "SAME_AS", "as_columns", "seed_runs", "seed_scores", "PAPER_METHODS", "load_paper_numbers",
            "paper_table", "PAPER_REFERENCE", "PAPER_CLAIMS", "claim_verdict", "PROJECT_METHODS", "claims_table",
            "verdicts_table",
            "OPTIMISER_ABLATION"]
@@ -31,7 +32,7 @@ _ENVS3 = ("halfcheetah", "hopper", "walker2d")
 PAPER_TABLES = {
     "Table 2: the 12 D4RL-style tasks": (
         [(e, lv) for lv in ("random", "medium", "medium-replay", "medium-expert") for e in _ENVS3],
-        ["bc", "bies", "es_wp", "bies_no_bc", "como_cma_es", "mopo"]),
+        ["bc", "bies", "bies_k500", "es_wp", "bies_no_bc", "como_cma_es", "mopo"]),
     "Table 3: BiES vs ES w/p on hopper and walker2d": (
         [(e, lv) for e in ("hopper", "walker2d") for lv in ("random", "medium", "medium-replay", "medium-expert",
                                                               "mixed")], ["bies", "es_wp"]),
@@ -39,6 +40,42 @@ PAPER_TABLES = {
         [(e, lv) for lv in ("random", "medium", "medium-replay", "medium-expert", "mixed") for e in _ENVS3],
         ["bies", "bies_no_bc"]),
 }
+
+
+#: the published columns each table shows beside ours (``paper: <method>``): Table 2's are the paper's Table 2
+#: (BiES at k = 1–1000 and 1–500, MOPO at its own and at 500 steps, COMO-CMA-ES, MBPO, BEAR, BRAC-v, BCO), Table 3
+#: adds ES w/p, Table 4 BiES without BC
+PAPER_COLUMNS = {
+    "Table 2: the 12 D4RL-style tasks": ("bies", "bies_k500", "mopo", "mopo_k500", "como_cma_es", "mbpo", "bear",
+                                         "brac_v", "bco"),
+    "Table 3: BiES vs ES w/p on hopper and walker2d": ("bies", "es_wp"),
+    "Table 4: BC initialisation, with vs without": ("bies", "bies_no_bc"),
+}
+
+
+def as_columns(runs: list[dict], columns: dict[str, str]) -> list[dict]:
+    """The runs with each run archived as ``columns[c]`` shown as column ``c`` (its ``algo`` renamed; the name
+    it was made under kept as ``archived_as``), e.g. ``{"bies": "bies_con_sgd", "es_wp": "es_wp_sgd_decay"}``.
+
+    Raises ValueError where a task has runs under both a column's own name and the name mapped to it (one
+    cell would mix two configurations), or where two columns take the same name.
+
+    >>> runs = [{"env": "hopper", "level": "medium", "algo": "bies_con_sgd", "seed": 0, "final_score": 90.0}]
+    >>> [(r["algo"], r["archived_as"]) for r in as_columns(runs, {"bies": "bies_con_sgd"})]
+    [('bies', 'bies_con_sgd')]
+    """
+    if len(set(columns.values())) < len(columns):
+        raise ValueError(f"two columns take the same runs: {columns}")
+    source = {name: column for column, name in columns.items()}
+
+    def tasks_of(name):
+        return {f"{r['env']}-{r['level']}" for r in runs if r["algo"] == name}
+
+    for name, column in source.items():
+        if both := sorted(tasks_of(name) & tasks_of(column)):
+            raise ValueError(f"{both[0]} has runs of both {column} and {name}, which the column {column}={name} "
+                             "would put in one cell (two configurations): give the folders of one")
+    return [{**r, "algo": source[r["algo"]], "archived_as": r["algo"]} if r["algo"] in source else r for r in runs]
 
 
 #: runs archived under another name with exactly the configuration of a method: the α study's winner became
@@ -62,11 +99,12 @@ def seed_scores(runs: list[dict], env: str, level: str, method: str) -> list[flo
     return [float(r["final_score"]) for r in seed_runs(runs, env, level, method).values()]
 
 
-#: the methods whose published numbers a paper table shows next to ours (columns ``paper: <method>``)
-PAPER_METHODS = ("bies", "es_wp", "bies_no_bc", "mopo", "como_cma_es")
-#: the paper's own reference columns of Table 2, shown where no run of ours stands beside them: BiES with
-#: k = 1–500 and MOPO at 500 steps (their settings, not ours), MBPO, BEAR, BRAC-v and BCO
-PAPER_REFERENCE = ("bies_k500", "mopo_k500", "mbpo", "bear", "brac_v", "bco")
+#: the methods whose published numbers a paper table shows next to ours (columns ``paper: <method>``) by
+#: default (a table of :data:`PAPER_COLUMNS` shows its own)
+PAPER_METHODS = ("bies", "bies_k500", "es_wp", "bies_no_bc", "mopo", "como_cma_es")
+#: the paper's own baselines of Table 2 that no method of ours runs: MOPO at 500 steps (its setting), MBPO,
+#: BEAR, BRAC-v and BCO
+PAPER_REFERENCE = ("mopo_k500", "mbpo", "bear", "brac_v", "bco")
 
 
 def load_paper_numbers(path: str | Path) -> dict:
@@ -95,7 +133,8 @@ def load_paper_numbers(path: str | Path) -> dict:
     return numbers
 
 
-def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None, reference: tuple = ()) -> str:
+def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None, reference: tuple = (),
+                published: tuple | None = None) -> str:
     """Markdown in a paper table's layout: one row per task in ``tasks`` (even those without runs), the
     dataset it used and its behaviour score (each value, where its runs saw more than one regeneration of
     the dataset: a dataset regenerates bit for bit only on the same CPU model and library versions), then
@@ -104,6 +143,8 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None, ref
     With ``paper`` (:func:`load_paper_numbers`), a column ``paper: <m>`` per method of :data:`PAPER_METHODS`
     that is in ``methods`` follows, ``–`` where the paper's number was not transcribed; then one per method of
     ``reference`` (the paper's own baselines, :data:`PAPER_REFERENCE`) that the paper reports on these tasks.
+    ``published`` (a table's :data:`PAPER_COLUMNS`) replaces both: exactly those columns, each where the paper
+    reports it on these tasks.
 
     >>> print(paper_table([{"env": "hopper", "level": "medium", "algo": "bies", "final_score": 50.0,
     ...                     "dataset": "d/hopper/medium-v0", "dataset_score": 45.1}],
@@ -114,8 +155,11 @@ def paper_table(runs: list[dict], tasks, methods, paper: dict | None = None, ref
     | hopper-medium | d/hopper/medium-v0 | 45.1 | 50.0 (1) | 60.0 ± 3.0 |
     | hopper-random | – | – | – (0) | – |
     """
-    published = [m for m in PAPER_METHODS if m in methods] if paper is not None else []
-    published += [m for m in reference if paper and any((e, lv, m) in paper for e, lv in tasks)]
+    if published is not None:
+        published = [m for m in published if paper and any((e, lv, m) in paper for e, lv in tasks)]
+    else:
+        published = [m for m in PAPER_METHODS if m in methods] if paper is not None else []
+        published += [m for m in reference if paper and any((e, lv, m) in paper for e, lv in tasks)]
     md = ["| task | dataset | behaviour score | " + " | ".join([*methods, *(f"paper: {m}" for m in published)]) + " |",
           "|---|---|---:|" + "---:|" * (len(methods) + len(published))]
     for env, level in tasks:

@@ -233,17 +233,18 @@ def results_table(runs: list[dict]) -> tuple[str, list[list[str]]]:
 
 
 #: methods whose summaries carry no meaningful MGDA weight (single objective, or not an ES on (J^r, J^q))
-WITHOUT_ALPHA = {"bc", "es_wp", "es_wp_sgd", "como_cma_es", "mopo", "mbpo"}
+WITHOUT_ALPHA = {"bc", "como_cma_es", "mopo", "mbpo"}
 
 
 def without_alpha(algo: str) -> bool:
-    """Whether ``algo`` has no MGDA weight: one of :data:`WITHOUT_ALPHA`, or its run without BC (``<name>_no_bc``,
-    the name ``algo/bc=none`` gives a method).
+    """Whether ``algo`` has no MGDA weight: one of :data:`WITHOUT_ALPHA` or an ES w/p (``es_wp*``, one objective),
+    or its run without BC (``<name>_no_bc``, the name ``algo/bc=none`` gives a method).
 
-    >>> without_alpha("es_wp_sgd_no_bc"), without_alpha("bies_no_bc")
-    (True, False)
+    >>> without_alpha("es_wp_sgd_no_bc"), without_alpha("es_wp_adam_crn"), without_alpha("bies_no_bc")
+    (True, True, False)
     """
-    return algo.removesuffix("_no_bc") in WITHOUT_ALPHA
+    base = algo.removesuffix("_no_bc")
+    return base in WITHOUT_ALPHA or base.startswith("es_wp")
 
 #: stage wall times of ``summary.json["times"]`` shown by :func:`details_table` (seconds)
 STAGES = ("data_s", "smdp_s", "bc_s", "es_s")
