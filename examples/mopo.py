@@ -37,7 +37,7 @@ from torchrl_bies.refusals import guarded_run, start_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.evaluation.summary import RunSummary
-from torchrl_bies.trainers.mopo import MOPOConfig, MOPOTrainer
+from torchrl_bies.trainers.mopo import MOPOConfig, MOPOTrainer, budget_of
 
 register_resolvers()  # hydra.run.dir's run_tag, resolved as the app starts
 
@@ -101,6 +101,7 @@ def main(cfg: DictConfig) -> dict:
     evals = [h for h in history if h["eval_score"] is not None]
     summary = RunSummary(threads=threads, env=cfg.env.name, level=cfg.data.level, algo=algo, seed=cfg.seed,
                          dataset=data.dataset_id, horizon=horizon, penalty=penalty,
+                         budget=budget_of(cfg.mopo.epochs, cfg.mopo.steps_per_epoch, cfg.mopo.rollout_batch),
                          final_score=evals[-1]["eval_score"], final_score_std=evals[-1]["eval_score_std"],
                          final_length=evals[-1].get("eval_length"), best_score=max(h["eval_score"] for h in evals),
                          wall_time_s=history[-1]["wall_time_s"], config_key=group_config_key(cfg))

@@ -25,7 +25,8 @@ from pathlib import Path
 from torchrl_bies.run_identity import group_config_key
 from torchrl_bies.evaluation.diagnosis import diagnosis_table
 from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_COLUMNS, PAPER_TABLES, SAME_AS, as_columns,
-                                           claims_table, load_paper_numbers, paper_table, verdicts_table)
+                                           claims_table, load_paper_numbers, mopo_budget_text, paper_table,
+                                           verdicts_table)
 from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, method_labels, mixed_groups,
                                              plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
 from torchrl_bies.evaluation.smdp_reports import load_smdp_reports, smdp_table
@@ -67,6 +68,7 @@ def paper_tables(runs: list[dict], paper: dict, source: str, reports: list[dict]
           columns_text(runs, columns or {})]
     md += [f"### {title}\n\n{SCORE_CELLS}\n\n" + paper_table(runs, tasks, methods, paper,
                                                              published=PAPER_COLUMNS[title])
+           + (f"\n\n{budget}" if title == table2 and (budget := mopo_budget_text(runs)) else "")
            for title, (tasks, methods) in PAPER_TABLES.items()]
     if reports is not None:
         tasks = list(dict.fromkeys(t for tasks, _ in PAPER_TABLES.values() for t in tasks))

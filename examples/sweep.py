@@ -30,7 +30,8 @@ store's index ``DIR/README.md``, :func:`torchrl_bies.evaluation.smdp_store_index
 the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_report.json``; with the shorter
 budgets' S-MDPs its training saved, ``model.snapshots``, beside it); every job searches the store after its
 cache: commit it, and a fresh machine with the same library versions, whose regenerated dataset matches bit for
-bit, loads the S-MDP instead of training it for an hour).
+bit, loads the S-MDP instead of training it for an hour). ``--mopo-args`` gives the MOPO/MBPO runs their own overrides
+(their budget, ``mopo.epochs=...``), which the other programs would refuse.
 A report already in ``--smdp-reports`` that describes another S-MDP (another machine's), or the same S-MDP's
 training when this sweep's job was a cache hit, is kept, not overwritten. Anything after ``--`` is passed
 to every job (e.g. ``-- model=tiny +experiment=quick``).
@@ -88,15 +89,17 @@ def known_methods() -> list[str]:
     return sorted({path.stem for path in (CONFIG_DIR / "algo").glob("*.yaml")} | set(PROGRAMS))
 
 
-def run_command(method: str, env: str, level: str, seed: int, extra: list[str], out: Path) -> list[str]:
-    """The command of one run: ``examples/bies.py algo=<method>``, or the method's own program (:data:`PROGRAMS`).
+def run_command(method: str, env: str, level: str, seed: int, extra: list[str], out: Path,
+                mopo_args: list[str] = ()) -> list[str]:
+    """The command of one run: ``examples/bies.py algo=<method>``, or the method's own program (:data:`PROGRAMS`);
+    ``mopo_args`` (``--mopo-args``) go to the MOPO/MBPO runs only, after the overrides every job gets.
 
-    >>> run_command("mbpo", "hopper", "medium", 1, [], Path("r"))[1:]
-    ['examples/mopo.py', 'env=hopper', 'data=medium', 'mopo.penalty=0', 'seed=1', 'hydra.run.dir=r']
+    >>> run_command("mbpo", "hopper", "medium", 1, [], Path("r"), ["mopo.epochs=60"])[1:]
+    ['examples/mopo.py', 'env=hopper', 'data=medium', 'mopo.penalty=0', 'seed=1', 'mopo.epochs=60', 'hydra.run.dir=r']
     """
     script, own = PROGRAMS.get(method, ("examples/bies.py", (f"algo={method}",)))
     return [sys.executable, script, f"env={env}", f"data={level}", *own, f"seed={seed}", *extra,
-            f"hydra.run.dir={out}"]
+            *(mopo_args if method in PROGRAMS else ()), f"hydra.run.dir={out}"]
 
 
 def split_task(task: str) -> tuple[str, str]:
@@ -173,6 +176,9 @@ def main() -> None:
     parser.add_argument("--smdp-store", type=Path, default=None,
                         help="copy each trained S-MDP to SMDP_STORE/<name>/ensemble.pt and list it in SMDP_STORE/README.md "
                              "(e.g. artifacts/smdp)")
+    parser.add_argument("--mopo-args", nargs="+", default=[], metavar="OVERRIDE",
+                        help="overrides for the mopo/mbpo runs only (e.g. mopo.epochs=60: examples/mopo.py's budget; "
+                        "what follows -- goes to every job)")
     parser.add_argument("--status", action="store_true",
                         help="print each job's state (finished / archived / unfinished: its log's last line / "
                              "pending) and the time left, and exit")
@@ -279,8 +285,8 @@ def main() -> None:
         keys[smdp.done] = job_key("S-MDP", env, level)
         for algo in methods:
             out = sweep / "runs" / task / algo / f"seed{seed}"
-            jobs.append(Job("runs", run_command(algo, env, level, seed, extra, out), out / "summary.json",
-                            out / "job.log", after=smdp.done))
+            jobs.append(Job("runs", run_command(algo, env, level, seed, extra, out, args.mopo_args),
+                            out / "summary.json", out / "job.log", after=smdp.done))
             keys[jobs[-1].done] = job_key(algo, env, level)
     # A run already in --archive (made by another sweep directory or machine) is not rerun, nor an S-MDP
     # whose runs are all archived or finished: the archive is the record (delete a run's folder there to rerun it)

@@ -230,6 +230,8 @@ def test_mopo_script_tiny_and_resumed(root, tmp_path):
     _run([*args, "mopo.epochs=2", "logger=tensorboard"], root, tmp_path)
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["algo"] == "mopo" and (summary["horizon"], summary["penalty"]) == (5, 1.0)  # MOPO: hopper-random
+    assert summary["budget"] == {"epochs": 2, "steps_per_epoch": 20, "rollout_batch": 50,  # vs 1000 × 1000, 50,000
+                                 "sac_fraction": pytest.approx(4e-5), "rollout_fraction": pytest.approx(1e-3)}
     assert summary["config_key"] == _group_key(run_dir)
     assert 1 <= summary["final_length"] <= 1000
     lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
@@ -669,8 +671,8 @@ def test_sweep_runs_mopo_by_its_own_program_and_refuses_an_unknown_method(tmp_pa
 
     assert sweep_script.run_command("mopo", "hopper", "random", 0, ["x=1"], Path("r"))[1:] == [
         "examples/mopo.py", "env=hopper", "data=random", "seed=0", "x=1", "hydra.run.dir=r"]
-    assert sweep_script.run_command("bies", "hopper", "random", 0, [], Path("r"))[1:4] == [
-        "examples/bies.py", "env=hopper", "data=random"]
+    assert sweep_script.run_command("bies", "hopper", "random", 0, [], Path("r"), ["mopo.epochs=9"])[1:] == [
+        "examples/bies.py", "env=hopper", "data=random", "algo=bies", "seed=0", "hydra.run.dir=r"]  # not MOPO's
     sweep, archive = tmp_path / "sweep", tmp_path / "archive"
     (archive / "hopper-random" / "mopo" / "seed0").mkdir(parents=True)
     (archive / "hopper-random" / "mopo" / "seed0" / "summary.json").write_text(json.dumps({"wall_time_s": 1800.0}))

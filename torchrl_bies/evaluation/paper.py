@@ -24,7 +24,7 @@ from torchrl_bies.evaluation.results import mean_std, seeds_cell
 
 __all__ = ["PAPER_TABLES", "PAPER_COLUMNS", "SAME_AS", "as_columns", "seed_runs", "seed_scores", "PAPER_METHODS", "load_paper_numbers",
            "paper_table", "PAPER_REFERENCE", "PAPER_CLAIMS", "claim_verdict", "PROJECT_METHODS", "claims_table",
-           "verdicts_table",
+           "verdicts_table", "mopo_budget_text",
            "OPTIMISER_ABLATION"]
 
 _ENVS3 = ("halfcheetah", "hopper", "walker2d")
@@ -300,3 +300,33 @@ def claims_table(runs: list[dict]) -> str:
         md.append(f"\nOver the {len(full)} task(s) where every one of {', '.join(PROJECT_METHODS)} has runs "
                   f"({', '.join(f'{e}-{lv}' for e, lv in full)}): " + _best_mean(runs, full, PROJECT_METHODS) + ".")
     return "\n".join(md)
+
+
+def mopo_budget_text(runs: list[dict]) -> str:
+    """One line per MOPO/MBPO budget the runs used (from their summaries' ``budget``), as a fraction of MOPO's
+    own, with the tasks that used it; runs that record none are counted as such. Empty without such runs.
+
+    >>> b = {"epochs": 30, "steps_per_epoch": 1000, "rollout_batch": 2000, "sac_fraction": 0.03,
+    ...      "rollout_fraction": 0.04}
+    >>> print(mopo_budget_text([{"algo": "mopo", "env": "hopper", "level": "medium", "budget": b},
+    ...                         {"algo": "mopo", "env": "walker2d", "level": "medium"}]))
+    MOPO's budget: 30 epochs × 1,000 SAC updates, 3 % of MOPO's own; 2,000 branched rollouts per round, 4 % of its own (mopo on hopper-medium). 1 run records no budget (run before summaries did).
+    """
+    mine = [r for r in runs if r["algo"] in ("mopo", "mbpo")]
+    if not mine:
+        return ""
+    by, unrecorded = {}, 0
+    for r in mine:
+        b = r.get("budget")
+        if not b:
+            unrecorded += 1
+            continue
+        key = (b["epochs"], b["steps_per_epoch"], b["rollout_batch"], b["sac_fraction"], b["rollout_fraction"])
+        by.setdefault(key, set()).add(f"{r['algo']} on {r['env']}-{r['level']}")
+    parts = [f"{e} epochs × {s:,} SAC updates, {100 * fs:.3g} % of MOPO's own; {rb:,} branched rollouts per round, "
+             f"{100 * fr:.3g} % of its own ({', '.join(sorted(where))})" for (e, s, rb, fs, fr), where in by.items()]
+    text = ("MOPO's budget: " + "; ".join(parts) + "." if parts else "")
+    if unrecorded:
+        text += (" " if text else "") + (f"{unrecorded} run{'s' if unrecorded > 1 else ''} record{'' if unrecorded > 1 else 's'} "
+                                         "no budget (run before summaries did).")
+    return text

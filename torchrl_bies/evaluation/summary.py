@@ -102,6 +102,7 @@ class RunSummary:
     horizon: int = _optional()  #: MOPO's rollout length h
     penalty: float | None = _optional()  #: MOPO's λ
     wall_time_s: float | None = _optional()  #: MOPO's training time
+    budget: dict = _optional()  #: MOPO's budget, its fractions of MOPO's own (``trainers.mopo.budget_of``)
 
     @classmethod
     def from_search(cls, history: list[dict], start: dict, *, start_length: float | None, bc_enabled: bool,

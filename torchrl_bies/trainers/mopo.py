@@ -35,7 +35,7 @@ from torchrl_bies.checkpoint import atomic_save, load_checkpoint, write_csv
 from torchrl_bies.runtime import show_bars
 from torchrl_bies.trainers.loop import mean_length
 
-__all__ = ["MOPOConfig", "MOPOTrainer", "SAC_KEYS"]
+__all__ = ["MOPOConfig", "MOPOTrainer", "SAC_KEYS", "MOPO_OWN_BUDGET", "budget_of"]
 
 #: the entries SAC reads from real and model transitions
 SAC_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"),
@@ -58,6 +58,23 @@ class MOPOConfig:
     def n_real(self) -> int:
         """Real rows per SAC batch (at least one); the rest come from the model buffer."""
         return max(1, int(round(self.real_ratio * self.batch_size)))
+
+
+#: MOPO's own budget (Yu et al. 2020's released configs; ``conf/mopo_preset/paper.yaml``): SAC epochs, updates
+#: per epoch and branched rollouts per round
+MOPO_OWN_BUDGET = {"epochs": 1000, "steps_per_epoch": 1000, "rollout_batch": 50_000}
+
+
+def budget_of(epochs: int, steps_per_epoch: int, rollout_batch: int) -> dict:
+    """A MOPO run's budget and its fractions of :data:`MOPO_OWN_BUDGET` (SAC updates; rollouts per round).
+
+    >>> budget_of(30, 1000, 2000)["sac_fraction"], budget_of(30, 1000, 2000)["rollout_fraction"]
+    (0.03, 0.04)
+    """
+    own = MOPO_OWN_BUDGET
+    return {"epochs": epochs, "steps_per_epoch": steps_per_epoch, "rollout_batch": rollout_batch,
+            "sac_fraction": epochs * steps_per_epoch / (own["epochs"] * own["steps_per_epoch"]),
+            "rollout_fraction": rollout_batch / own["rollout_batch"]}
 
 
 class MOPOTrainer:
