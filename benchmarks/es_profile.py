@@ -80,6 +80,8 @@ def main() -> None:
     result = {"machine": machine_name(), "cpus": os.cpu_count(), "threads": args.threads, "overrides": overrides,
               "loadavg_1min": load, "date": time.strftime("%Y-%m-%d %H:%M"),
               "evaluate_s": measured["evaluate_s"], **summary}
+    if summary["matmul_share"] is None:
+        raise SystemExit("error: the profiler recorded no op (no self time): nothing to report")
     print(f"one population evaluation: {measured['evaluate_s']:.2f} s at {args.threads} thread(s); "
           f"matmuls {100 * summary['matmul_share']:.1f} % of the profiled self time")
     for row in summary["top"]:

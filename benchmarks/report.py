@@ -105,7 +105,7 @@ def _targets_45(train, peer, levers=None, stage=None, prof=None) -> list[str]:
                     f"at 1 thread {sp['baseline@1']:.2f} → {sp['this@1']:.2f} s/it; metrics.csv the same at 1 and 2 "
                     f"threads: baseline {stage['same_metrics_at_every_thread_count']['baseline']}, this "
                     f"{stage['same_metrics_at_every_thread_count']['this']}"
-                    + (f"; matmuls are {100 * prof['matmul_share']:.0f} % of an iteration, so even with the rest free "
+                    + (f"; matmuls are {100 * prof['matmul_share']:.0f} % of a population evaluation, so even with the rest free "
                        f"and perfect scaling 2 threads need {prof['matmul_share'] * sp['this@1'] / 2:.2f} s/it "
                        "(`benchmarks/es_profile.py`)" if prof else "") + " |")
     if not rows:
@@ -133,9 +133,14 @@ def _es_profile(prof, stage) -> list[str]:
         lines += [f"With every other op free and the matmuls sped up 2× on 2 threads, an iteration would take "
                   f"{share:.3f} × {sp['this@1']:.2f} s / 2 = **{bound:.2f} s** (this checkout's 1-thread time from "
                   f"`benchmarks/es_stage.py`); issue #45's target is 0.55 × the baseline's {sp['baseline@2']:.2f} s = "
-                  f"**{target:.2f} s**, {100 * (target / bound - 1):+.0f} % from that bound. In float32, and with the "
-                  "ensemble's FLOPs as they are (every member is needed for q), the target is out of reach of any "
-                  "split of the work across the two cores.", ""]
+                  f"**{target:.2f} s**, {100 * (target / bound - 1):+.0f} % from that bound. "
+                  + ("So in float32, with the ensemble's FLOPs as they are (every member is needed for q), no split of "
+                     "the work across the two cores reaches the target." if target < bound else
+                     "So the target needs every op but the matmuls nearly free and the matmuls scaling perfectly: in "
+                     "float32, with the ensemble's FLOPs as they are (every member is needed for q), a split of the work "
+                     "across the two cores alone cannot get there.") + " (The share is one population evaluation's, "
+                  "measured under the load stated; the 1-thread time is `benchmarks/es_stage.py`'s whole iteration.)",
+                  ""]
     return lines
 
 

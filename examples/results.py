@@ -27,8 +27,9 @@ from torchrl_bies.evaluation.diagnosis import diagnosis_table
 from torchrl_bies.evaluation.paper import (OPTIMISER_ABLATION, PAPER_COLUMNS, PAPER_TABLES, SAME_AS, as_columns,
                                            claims_table, load_paper_numbers, mopo_budget_text, paper_table,
                                            verdicts_table)
-from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, method_labels, mixed_groups,
-                                             plot_model_accuracy, plot_task_curves, results_table, safeguard_table)
+from torchrl_bies.evaluation.results import (alpha_table, collect_runs, details_table, edition_of, method_labels,
+                                             mixed_groups, plot_model_accuracy, plot_task_curves, results_table,
+                                             safeguard_table)
 from torchrl_bies.evaluation.smdp_reports import load_smdp_reports, smdp_table
 
 
@@ -144,12 +145,14 @@ def main() -> None:
     if bad := [c for c in args.column if c.count("=") != 1 or not all(c.split("="))]:
         parser.error(f"--column takes COLUMN=NAME, got {bad[0]!r}")
     columns = dict(c.split("=") for c in args.column)
+    if len(columns) < len(args.column):
+        parser.error(f"--column names a column twice: {' '.join(args.column)}")
     folder, name = output_paths(args.out)
     runs = as_columns(collect_runs(args.dirs, config_key=group_config_key), columns)
-    editions = sorted({r["dataset"].rpartition("-")[2] for r in runs if r.get("dataset")})
+    editions = sorted({e for r in runs if (e := edition_of(r.get("dataset")))})
     if args.paper_tables and len(editions) > 1:
-        raise ValueError(f"the paper's tables take one edition's data, and these runs used datasets of versions "
-                         f"{', '.join(editions)}: give the folders of one edition")
+        raise ValueError(f"the paper's tables take one edition's data, and these runs used the project's datasets "
+                         f"of versions {', '.join(editions)}: give the folders of one edition")
     if args.paper_tables and (mixed := mixed_groups(runs)):
         raise ValueError(f"the paper's tables take one dataset and configuration per task and method, and "
                          f"{mixed[0]}" + (f" (and {len(mixed) - 1} more)" if len(mixed) > 1 else "")

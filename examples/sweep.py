@@ -31,7 +31,9 @@ the ``--smdp-reports`` copy, or else one kept beside it as ``DIR/<name>/smdp_rep
 budgets' S-MDPs its training saved, ``model.snapshots``, beside it); every job searches the store after its
 cache: commit it, and a fresh machine with the same library versions, whose regenerated dataset matches bit for
 bit, loads the S-MDP instead of training it for an hour). ``--mopo-args`` gives the MOPO/MBPO runs their own overrides
-(their budget, ``mopo.epochs=...``), which the other programs would refuse.
+(their budget, ``mopo.epochs=...``), which the other programs would refuse; it does not redo a MOPO run already
+finished or archived (delete it there to rerun it at another budget: its summary records the budget it ran).
+A method ``<config>_no_bc`` runs ``algo=<config> algo/bc=none``, the name its runs get.
 A report already in ``--smdp-reports`` that describes another S-MDP (another machine's), or the same S-MDP's
 training when this sweep's job was a cache hit, is kept, not overwritten. Anything after ``--`` is passed
 to every job (e.g. ``-- model=tiny +experiment=quick``).
@@ -83,10 +85,21 @@ PROGRAMS = {"mopo": ("examples/mopo.py", ()), "mbpo": ("examples/mopo.py", ("mop
 
 
 def known_methods() -> list[str]:
-    """Every method a sweep can run: the ``algo`` configs of ``examples/bies.py`` and :data:`PROGRAMS`."""
+    """Every method a sweep can run: the ``algo`` configs of ``examples/bies.py`` and :data:`PROGRAMS`; besides
+    them, ``<config>_no_bc`` runs a config from a random start (:func:`run_command`)."""
     from torchrl_bies.config import CONFIG_DIR  # noqa: PLC0415
 
     return sorted({path.stem for path in (CONFIG_DIR / "algo").glob("*.yaml")} | set(PROGRAMS))
+
+
+def is_method(name: str) -> bool:
+    """A name :func:`run_command` can run: a known method, or ``<known algo config>_no_bc``.
+
+    >>> is_method("bies_con_sgd_no_bc"), is_method("bies_no_bc"), is_method("mopo_no_bc"), is_method("nope")
+    (True, True, False, False)
+    """
+    known = known_methods()
+    return name in known or (name.endswith("_no_bc") and name.removesuffix("_no_bc") in set(known) - set(PROGRAMS))
 
 
 def run_command(method: str, env: str, level: str, seed: int, extra: list[str], out: Path,
@@ -97,7 +110,11 @@ def run_command(method: str, env: str, level: str, seed: int, extra: list[str], 
     >>> run_command("mbpo", "hopper", "medium", 1, [], Path("r"), ["mopo.epochs=60"])[1:]
     ['examples/mopo.py', 'env=hopper', 'data=medium', 'mopo.penalty=0', 'seed=1', 'mopo.epochs=60', 'hydra.run.dir=r']
     """
-    script, own = PROGRAMS.get(method, ("examples/bies.py", (f"algo={method}",)))
+    if method.endswith("_no_bc") and method not in known_methods():  # a config without BC: the name bies.py gives it
+        own = (f"algo={method.removesuffix('_no_bc')}", "algo/bc=none")
+    else:
+        own = (f"algo={method}",)
+    script, own = PROGRAMS.get(method, ("examples/bies.py", own))
     return [sys.executable, script, f"env={env}", f"data={level}", *own, f"seed={seed}", *extra,
             *(mopo_args if method in PROGRAMS else ()), f"hydra.run.dir={out}"]
 
@@ -165,7 +182,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", choices=sorted(PRESETS), default=None)
     parser.add_argument("--tasks", nargs="+", default=None, help="<env>-<level> (default: the preset's)")
-    parser.add_argument("--methods", nargs="+", default=None, help="algo configs (default: the preset's)")
+    parser.add_argument("--methods", nargs="+", default=None,
+                        help="algo configs, <config>_no_bc, mopo, mbpo (default: the preset's)")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--jobs", type=int, default=2, help="jobs side by side (each gets cpus // jobs threads)")
     parser.add_argument("--dir", type=Path, default=None, help="sweep directory (default: sweeps/<preset>)")
@@ -188,8 +206,11 @@ def main() -> None:
     tasks = list(dict.fromkeys(args.tasks or PRESETS[args.preset][0]))  # each once, in the order given
     methods = list(dict.fromkeys(args.methods or PRESETS[args.preset][1]))
     seeds = list(dict.fromkeys(args.seeds))
-    if unknown := [m for m in methods if m not in known_methods()]:  # before any S-MDP trains for an hour
-        parser.error(f"unknown method(s) {', '.join(unknown)}; valid: {', '.join(known_methods())}")
+    if unknown := [m for m in methods if not is_method(m)]:  # before any S-MDP trains for an hour
+        parser.error(f"unknown method(s) {', '.join(unknown)}; valid: {', '.join(known_methods())} (and "
+                     "<config>_no_bc: a config from a random start)")
+    if args.mopo_args and not set(methods) & set(PROGRAMS):
+        parser.error(f"--mopo-args without a MOPO method ({', '.join(PROGRAMS)}) would change nothing")
     if args.jobs < 1:
         parser.error(f"--jobs must be ≥ 1, got {args.jobs}")
     sweep = (args.dir or Path("sweeps") / (args.preset or "custom")).resolve()

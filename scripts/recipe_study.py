@@ -43,7 +43,7 @@ def _open_loop(reports: Path, env: str, budget: int | None) -> list[float]:
         if budget is not None and report.get("max_gradient_steps") not in (None, budget):
             raise SystemExit(f"error: {path} is an S-MDP of max_gradient_steps={report['max_gradient_steps']}, "
                              f"not the recipe's {budget}")
-        measured = (report.get("open_loop") or {}).get("mse", {})
+        measured = (report.get("open_loop") or {}).get("mse") or {}
         if "100" in measured:  # null: a non-finite MSE (strict JSON), which fails test (a)
             out.append(math.inf if measured["100"] is None else float(measured["100"]))
     return out

@@ -13,13 +13,14 @@ rule 3 has a winner, issue #50's acceptance is read over seeds 0–2.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from torchrl_bies.evaluation.results import collect_runs  # noqa: E402
+from torchrl_bies.evaluation.results import collect_runs, edition_of  # noqa: E402
 from torchrl_bies.evaluation.tradeoff import (ADAM_BASELINE, GUARD, GUARD_MARGIN, HELD_OUT_SEEDS,  # noqa: E402
                                               MIN_WINS, SGD_BASELINE, acceptance, exploitation, held_out, select,
                                               weight_trend)
@@ -86,8 +87,8 @@ def main() -> None:
             if "first edition" in name:
                 continue
             if r["algo"] == "bc":
-                bc[task] = float(r["final_score"])
-            finals.setdefault(r["algo"], {})[task] = float(r["final_score"])
+                bc[task] = _final(r)
+            finals.setdefault(r["algo"], {})[task] = _final(r)
             if x is not None:
                 exploit.setdefault(r["algo"], {})[task] = x
             trend.setdefault(r["algo"], {})[task] = t["trends"]
@@ -129,12 +130,17 @@ def main() -> None:
 
 
 def _edition(dataset: str) -> str:
-    """Which edition's data a run used, from its dataset's version suffix.
+    """Which edition's data a run used (:func:`~torchrl_bies.evaluation.results.edition_of`).
 
     >>> _edition("torchrl_bies/hopper/medium-v0"), _edition("torchrl_bies/hopper/mixed-v1"), _edition("None")
     ('first edition', 'second edition', 'edition unknown')
     """
-    return {"-v0": "first edition", "-v1": "second edition"}.get(dataset[-3:], "edition unknown")
+    return {"v0": "first edition", "v1": "second edition"}.get(edition_of(dataset), "edition unknown")
+
+
+def _final(run: dict) -> float:
+    """A run's final score; a null one (strict JSON's non-finite) is the worst, never a missing run."""
+    return -math.inf if run.get("final_score") is None else float(run["final_score"])
 
 
 def _scores(runs: list[dict]) -> tuple[dict, dict, dict]:
@@ -142,7 +148,7 @@ def _scores(runs: list[dict]) -> tuple[dict, dict, dict]:
     finals, exploit, trend = {}, {}, {}
     for r in runs:
         seed, task, algo = int(r["seed"]), f"{r['env']}-{r['level']}", r["algo"]
-        finals.setdefault(seed, {}).setdefault(algo, {})[task] = float(r["final_score"])
+        finals.setdefault(seed, {}).setdefault(algo, {})[task] = _final(r)
         if (x := exploitation(r)) is not None:
             exploit.setdefault(seed, {}).setdefault(algo, {})[task] = x
         trend.setdefault(seed, {}).setdefault(algo, {})[task] = weight_trend(r["metrics"])["trends"]
@@ -158,8 +164,8 @@ def _held_out(runs: list[dict], screening: dict) -> list[str]:
     seeds = "–".join(map(str, HELD_OUT_SEEDS))
     lines = ["", f"## Held-out seeds {seeds} (rule 3)", "",
              "Final scores. Rule 3 takes the top two of rule 2's ranking with their ES w/p; the winner is the one "
-             f"with the higher mean over the screening tasks × seeds {seeds}. These seeds run on the second "
-             "edition's S-MDPs (v1 data) on every task.", "",
+             f"with the higher mean over the screening tasks × seeds {seeds}, on the second edition's S-MDPs (v1 "
+             "data: the scheduling note of 2026-12-24).", "",
              "| task | " + " | ".join(f"`{a}` s{s}" for a in configs for s in HELD_OUT_SEEDS) + " |",
              "|---|" + "---:|" * (len(configs) * len(HELD_OUT_SEEDS))]
     for task in TASKS:
@@ -180,10 +186,16 @@ def _held_out(runs: list[dict], screening: dict) -> list[str]:
     w = rule3["winner"]
     acc = acceptance(finals, exploit, trend, w, TASKS)
     lines += ["", f"**Winner (rule 3): `{w}`.**", "", f"## Acceptance of issue #50: `{w}` against `{acc['baseline']}`, "
-              "seeds 0–2", "", "| task | winner | ES w/p | BC | seeds | weight trends |", "|---|---:|---:|---:|---:|---|"]
+              "seeds 0–2 (each seed's data edition: seed 0 of hopper-medium and walker2d-medium is the screening's, "
+              "on v0 data, so their means span two editions)", "",
+              "| task | winner | ES w/p | BC | seeds | data of seeds 0, 1, 2 | weight trends |",
+              "|---|---:|---:|---:|---:|---|---|"]
+    edition = {(f"{r['env']}-{r['level']}", int(r["seed"])): edition_of(r.get("dataset")) or "?" for r in runs
+               if r["algo"] == w}
     for r in acc["rows"]:
+        data = ", ".join(edition.get((r["task"], s), "–") for s in (0, *HELD_OUT_SEEDS))
         lines.append(f"| {r['task']} | {_f(r['winner'])} | {_f(r['baseline'])} | {_f(r['bc'])} | "
-                     f"{r['winner_seeds']}/{r['baseline_seeds']}/{r['bc_seeds']} | "
+                     f"{r['winner_seeds']}/{r['baseline_seeds']}/{r['bc_seeds']} | {data} | "
                      f"{'–' if r['trends'] is None else 'yes' if r['trends'] else 'no'} |")
     verdict = {True: "yes", False: "**no**", None: "not yet"}
     lines += ["", f"- beats ES w/p in the mean on ≥ {MIN_WINS} of the {acc['of']} tasks other than {GUARD}: "

@@ -448,10 +448,16 @@ def test_columns_put_another_names_runs_in_a_tables_column_and_editions_do_not_m
     _fake_run(tmp_path / "v1" / "d" / "s0", "bies", 0, 70.0, **v1)  # the plain default beside the winner
     clash = subprocess.run([*base, "--out", str(tmp_path / "bad"), "--column", "bies=bies_con_sgd"],
                            capture_output=True, text=True, timeout=300)
-    assert clash.returncode != 0 and "hopper-medium has runs of both bies and bies_con_sgd" in clash.stderr
+    assert clash.returncode != 0 and "the column bies=bies_con_sgd would also hold runs made as bies" in clash.stderr
+    alias = [{"env": "walker2d", "level": "medium", "algo": "bies_ars_alive_sgd", "seed": 1, "final_score": 1.0}]
+    with pytest.raises(ValueError, match="walker2d-medium bies_ars_alive_sgd"):  # another task, the column's alias
+        as_columns(alias, {"bies": "bies_con_sgd"})
     _fake_run(tmp_path / "v0" / "s0", "bc", 0, 40.0, dataset="torchrl_bies/hopper/medium-v0")
     mixed = subprocess.run([base[0], base[1], str(tmp_path / "v1"), str(tmp_path / "v0"), *base[3:], "--out",
                             str(tmp_path / "bad2")], capture_output=True, text=True, timeout=300)
     assert mixed.returncode != 0 and "versions v0, v1: give the folders of one edition" in mixed.stderr
+    twice = subprocess.run([*base, "--out", str(tmp_path / "bad3"), "--column", "bies=a", "bies=b"],
+                           capture_output=True, text=True, timeout=300)
+    assert twice.returncode == 2 and "names a column twice" in twice.stderr
     with pytest.raises(ValueError, match="two columns take the same runs"):
         as_columns([], {"bies": "x", "es_wp": "x"})

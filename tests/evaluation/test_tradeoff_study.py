@@ -50,7 +50,7 @@ def _run(root: Path, task: str, algo: str, final: float, model: float | None, al
     d.mkdir(parents=True)
     env, level = task.split("-", 1)
     summary = {"env": env, "level": level, "algo": algo, "seed": seed, "final_score": final, "best_score": final,
-               "model_score": model, "dataset": f"x/{env}/{level}-v1"}
+               "model_score": model, "dataset": f"torchrl_bies/{env}/{level}-v1"}
     (d / "summary.json").write_text(json.dumps(summary | ({"data_digest": digest} if digest else {})))
     with open(d / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, ["iteration", "alpha", "multiplier", "eval_score"])
@@ -74,8 +74,8 @@ def test_script_prints_the_screening_and_the_partial_verdict(tmp_path):
     assert "| `bies_smf_sgd` | 80.0 | 80.0 | 90.0 | +10.0 | 0.30 → 0.60 | – → – | yes |" in text
     assert "| `bies_smf_sgd` | `es_wp_sgd_decay` | 1/7 | not yet | 1 | 80.0 | 1 |" in text
     assert "Partial screening" in text and (tmp_path / "w.png").stat().st_size > 0
-    assert "data `x/hopper/medium-v1` (second edition), digest abc" in text and "98.0" not in text
-    assert "First edition's `es_wp` on `x/hopper/medium-v1`: not shown" in text
+    assert "data `torchrl_bies/hopper/medium-v1` (second edition), digest abc" in text and "98.0" not in text
+    assert "First edition's `es_wp` on `torchrl_bies/hopper/medium-v1`: not shown" in text
 
 
 def test_paper_numbers_reproduce_the_papers_table2_means_and_fill_its_columns():
@@ -142,6 +142,8 @@ def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_pa
             _run(tmp_path, task, "es_wp_sgd_decay", 50.0, 50.0, [1.0] * 40, seed=seed)
             _run(tmp_path, task, "bies_smf_sgd", 40.0, 40.0, [0.5] * 40, seed=seed)
             _run(tmp_path, task, "bies_con_sgd", 60.0, 60.0, [0.5] * 20 + [0.2] * 20, seed=seed)
+    diverged = tmp_path / "hopper-random" / "bies_smf_sgd" / "seed2" / "summary.json"  # a non-finite final score
+    diverged.write_text(json.dumps({**json.loads(diverged.read_text()), "final_score": None}))
     for v in study.VARIANTS:  # every other variant out by rule 1 on its first task
         if v not in ("bies_smf_sgd", "bies_con_sgd") and v not in study.LEFT_OUT:
             _run(tmp_path, study.TASKS[0], v, 1.0, 1.0, [0.5] * 40)
@@ -152,6 +154,7 @@ def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_pa
     text = proc.stdout
     assert "Ranking: `bies_smf_sgd`, `bies_con_sgd`" in text  # 7 wins each by more than 1: smf's mean is higher
     assert "## Held-out seeds 1–2 (rule 3)" in text and "**Winner (rule 3): `bies_con_sgd`.**" in text
-    assert "| hopper-medium | 57.0 | 50.0 | 10.0 | 3/3/3 | yes |" in text  # (51 + 60 + 60) / 3; 2 of 3 seeds trend
+    assert "`bies_smf_sgd`: mean -inf over 14 of 14 runs" in text  # the worst, not a crash or a missing run
+    assert "| hopper-medium | 57.0 | 50.0 | 10.0 | 3/3/3 | v1, v1, v1 | yes |" in text  # (51 + 60 + 60) / 3; 2 of 3 trend
     assert "- beats ES w/p in the mean on ≥ 5 of the 6 tasks other than hopper-medium: yes (6)" in text
     assert "- its weight trends on at least half the tasks: yes" in text

@@ -673,6 +673,9 @@ def test_sweep_runs_mopo_by_its_own_program_and_refuses_an_unknown_method(tmp_pa
         "examples/mopo.py", "env=hopper", "data=random", "seed=0", "x=1", "hydra.run.dir=r"]
     assert sweep_script.run_command("bies", "hopper", "random", 0, [], Path("r"), ["mopo.epochs=9"])[1:] == [
         "examples/bies.py", "env=hopper", "data=random", "algo=bies", "seed=0", "hydra.run.dir=r"]  # not MOPO's
+    assert sweep_script.run_command("bies_con_sgd_no_bc", "hopper", "random", 0, [], Path("r"))[1:6] == [
+        "examples/bies.py", "env=hopper", "data=random", "algo=bies_con_sgd", "algo/bc=none"]  # the name bies.py gives
+    assert sweep_script.run_command("bies_no_bc", "hopper", "random", 0, [], Path("r"))[4] == "algo=bies_no_bc"
     sweep, archive = tmp_path / "sweep", tmp_path / "archive"
     (archive / "hopper-random" / "mopo" / "seed0").mkdir(parents=True)
     (archive / "hopper-random" / "mopo" / "seed0" / "summary.json").write_text(json.dumps({"wall_time_s": 1800.0}))
@@ -688,6 +691,9 @@ def test_sweep_runs_mopo_by_its_own_program_and_refuses_an_unknown_method(tmp_pa
                              timeout=60)
     assert refused.returncode == 2 and "unknown method(s) mopoo; valid: bc, bies" in refused.stderr
     assert "mbpo" in refused.stderr and not sweep.exists()
+    idle = subprocess.run([*base, "--methods", "bies", "--mopo-args", "mopo.epochs=60"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)
+    assert idle.returncode == 2 and "--mopo-args without a MOPO method" in idle.stderr
 
 
 def test_probe_clone_labels_a_composite_by_part(root, tmp_path):

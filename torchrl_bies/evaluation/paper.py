@@ -57,8 +57,9 @@ def as_columns(runs: list[dict], columns: dict[str, str]) -> list[dict]:
     """The runs with each run archived as ``columns[c]`` shown as column ``c`` (its ``algo`` renamed; the name
     it was made under kept as ``archived_as``), e.g. ``{"bies": "bies_con_sgd", "es_wp": "es_wp_sgd_decay"}``.
 
-    Raises ValueError where a task has runs under both a column's own name and the name mapped to it (one
-    cell would mix two configurations), or where two columns take the same name.
+    Raises ValueError where any run is under a mapped column's own name or a name of its configuration
+    (:data:`SAME_AS`): the column would hold two configurations, on one task or across tasks. Also where two
+    columns take the same name.
 
     >>> runs = [{"env": "hopper", "level": "medium", "algo": "bies_con_sgd", "seed": 0, "final_score": 90.0}]
     >>> [(r["algo"], r["archived_as"]) for r in as_columns(runs, {"bies": "bies_con_sgd"})]
@@ -66,15 +67,13 @@ def as_columns(runs: list[dict], columns: dict[str, str]) -> list[dict]:
     """
     if len(set(columns.values())) < len(columns):
         raise ValueError(f"two columns take the same runs: {columns}")
+    for column, name in columns.items():
+        own = {column, *SAME_AS.get(column, ())} - {name}
+        if clash := sorted({f"{r['env']}-{r['level']} {r['algo']}" for r in runs if r["algo"] in own}):
+            raise ValueError(f"the column {column}={name} would also hold runs made as {column} ({clash[0]}"
+                             + (f" and {len(clash) - 1} more" if len(clash) > 1 else "") + "), another "
+                             "configuration: give the folders without them")
     source = {name: column for column, name in columns.items()}
-
-    def tasks_of(name):
-        return {f"{r['env']}-{r['level']}" for r in runs if r["algo"] == name}
-
-    for name, column in source.items():
-        if both := sorted(tasks_of(name) & tasks_of(column)):
-            raise ValueError(f"{both[0]} has runs of both {column} and {name}, which the column {column}={name} "
-                             "would put in one cell (two configurations): give the folders of one")
     return [{**r, "algo": source[r["algo"]], "archived_as": r["algo"]} if r["algo"] in source else r for r in runs]
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 import warnings
 from collections import defaultdict
 from pathlib import Path
@@ -26,7 +27,7 @@ from pathlib import Path
 from torchrl_bies.checkpoint import atomic_copy
 from torchrl_bies.evaluation.summary import RunSummary
 
-__all__ = ["collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
+__all__ = ["edition_of", "collect_runs", "results_table", "details_table", "alpha_table", "alpha_statistics", "plot_task_curves",
            "plot_model_accuracy", "model_accuracy", "curve_mean_std", "METHOD_ORDER", "ADAPTIVE_IQR",
            "archive_run", "ARCHIVED_FILES", "mean_std", "seeds_cell", "WITHOUT_ALPHA", "without_alpha",
            "run_group", "method_labels", "mixed_groups"]
@@ -86,6 +87,19 @@ def method_labels(runs: list[dict]) -> dict[tuple, str]:
         keys[r["algo"]].add(r.get("config_key"))
     return {(algo, k): algo if len(ks) == 1 else f"{algo}@{_config_tag(k)}"
             for algo, ks in keys.items() for k in sorted(ks, key=str)}
+
+
+def edition_of(dataset: str | None) -> str | None:
+    """The edition of one of the project's generated datasets (its version: ``v0`` the first, ``v1`` the second);
+    ``None`` for any other id (D4RL's, Minari's, a local file's), which belongs to no edition of ours.
+
+    >>> edition_of("torchrl_bies/hopper/medium-v1"), edition_of("torchrl_bies/hopper/linear-noise10pct-n200000-v0")
+    ('v1', 'v0')
+    >>> edition_of("mujoco/hopper/medium-v0"), edition_of("hopper-medium-v2"), edition_of(None)
+    (None, None, None)
+    """
+    match = re.fullmatch(r"torchrl_bies/[^/]+/.+-(v\d+)", dataset or "")
+    return match.group(1) if match else None
 
 
 def mixed_groups(runs: list[dict]) -> list[str]:
