@@ -22,8 +22,8 @@ sys.path.insert(0, str(REPO))
 
 from torchrl_bies.evaluation.results import collect_runs, edition_of  # noqa: E402
 from torchrl_bies.evaluation.tradeoff import (ADAM_BASELINE, GUARD, GUARD_MARGIN, HELD_OUT_SEEDS,  # noqa: E402
-                                              MIN_WINS, SGD_BASELINE, acceptance, exploitation, held_out, select,
-                                              weight_trend)
+                                              MIN_WINS, SGD_BASELINE, acceptance, exploitation, held_out,
+                                              linear_check, select, weight_trend)
 
 #: the screening tasks and variants, as declared
 TASKS = ["hopper-medium", "walker2d-medium", "hopper-random", "hopper-medium-replay", "hopper-mixed",
@@ -45,6 +45,8 @@ def main() -> None:
     parser.add_argument("--archive", type=Path, default=REPO / "docs" / "tradeoff_runs")
     parser.add_argument("--reference", type=Path, default=REPO / "docs" / "results_runs")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--linear", type=Path, default=REPO / "docs" / "results_runs_linear",
+                        help="the noisy-linear dataset's runs (the acceptance's last item, for the winner)")
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown here too")
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the weights against iterations")
     args = parser.parse_args()
@@ -120,7 +122,7 @@ def main() -> None:
     lines += ["", ("Ranking: " + ", ".join(f"`{v}`" for v in out["ranking"])) if out["complete"] else
               "Partial screening: no winner is declared (rule 5)."]
     if args.seed == 0:
-        lines += _held_out(every, out)
+        lines += _held_out(every, out, args.linear)
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
@@ -155,7 +157,7 @@ def _scores(runs: list[dict]) -> tuple[dict, dict, dict]:
     return finals, exploit, trend
 
 
-def _held_out(runs: list[dict], screening: dict) -> list[str]:
+def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> list[str]:
     """Rule 3 on the archive's seeds 1–2 and, with a winner, the issue's acceptance over seeds 0–2."""
     finals, exploit, trend = _scores(runs)
     configs = [a for a in BASELINES + VARIANTS if any(a in finals.get(s, {}) for s in HELD_OUT_SEEDS)]
@@ -206,6 +208,17 @@ def _held_out(runs: list[dict], screening: dict) -> list[str]:
               f"- no run with M − E > +40: {verdict[acc['no_collapse']]}"
               + "".join(f"; {t} seed {s}: {x:+.1f}" for t, s, x in acc["collapsed"]),
               "" if acc["complete"] else "\nNot every (task, seed) has the winner, its ES w/p and BC yet."]
+    lin_runs = [r for r in collect_runs([linear]) if "linear" in str(r.get("dataset"))] \
+        if linear is not None and linear.is_dir() else []
+    datasets = {r.get("dataset") for r in lin_runs if r["algo"] == w}  # BC on the winner's own data (v0 or v1)
+    finals = {}
+    for r in lin_runs:
+        if not datasets or r.get("dataset") in datasets:
+            finals.setdefault(r["algo"], {})[int(r["seed"])] = _final(r)
+    lin = linear_check(finals, w)
+    cells = ", ".join(f"seed {s}: {_f(lin['winner'][s])} vs {_f(lin['bc'][s])}" for s in lin["winner"])
+    lines += [f"- on the noisy-linear dataset (`{linear.name if linear else '–'}`), ≥ BC in the mean and on every "
+              f"seed: {verdict[lin['passes']]} ({cells})"]
     return lines
 
 

@@ -5,7 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from torchrl_bies.evaluation.tradeoff import acceptance, held_out, select, weight_trend
+from torchrl_bies.evaluation.tradeoff import acceptance, held_out, linear_check, select, weight_trend
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -148,8 +148,8 @@ def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_pa
         if v not in ("bies_smf_sgd", "bies_con_sgd") and v not in study.LEFT_OUT:
             _run(tmp_path, study.TASKS[0], v, 1.0, 1.0, [0.5] * 40)
     proc = subprocess.run([sys.executable, str(REPO / "scripts" / "tradeoff_study.py"), "--archive", str(tmp_path),
-                           "--reference", str(tmp_path / "none")], capture_output=True, text=True, timeout=300,
-                          cwd=REPO)
+                           "--reference", str(tmp_path / "none"), "--linear", str(tmp_path / "none")],
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = proc.stdout
     assert "Ranking: `bies_smf_sgd`, `bies_con_sgd`" in text  # 7 wins each by more than 1: smf's mean is higher
@@ -158,3 +158,12 @@ def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_pa
     assert "| hopper-medium | 57.0 | 50.0 | 10.0 | 3/3/3 | v1, v1, v1 | yes |" in text  # (51 + 60 + 60) / 3; 2 of 3 trend
     assert "- beats ES w/p in the mean on ≥ 5 of the 6 tasks other than hopper-medium: yes (6)" in text
     assert "- its weight trends on at least half the tasks: yes" in text
+    assert "- on the noisy-linear dataset (`none`), ≥ BC in the mean and on every seed: not yet (seed 0: – vs –" in text
+
+
+def test_linear_check_needs_every_seed_at_or_above_bc_and_the_mean():
+    bc = {0: 36.0, 1: 36.0, 2: 36.0}
+    assert linear_check({"w": {0: 40.0, 1: 36.0, 2: 50.0}, "bc": bc}, "w")["passes"] is True
+    low_seed = linear_check({"w": {0: 90.0, 1: 35.9, 2: 90.0}, "bc": bc}, "w")
+    assert low_seed["mean_ok"] and low_seed["every_seed_ok"] is False and low_seed["passes"] is False
+    assert linear_check({"w": {0: 40.0, 1: 40.0}, "bc": bc}, "w")["passes"] is None  # seed 2 missing

@@ -11,7 +11,8 @@ information"), written before the runs. This module applies them to archived run
 - :func:`select`: eligibility, wins against the same-family ES w/p, and the ranking of rule 2;
 - :func:`held_out`: rule 3, the winner of the top two by their mean final score over seeds 1–2;
 - :func:`acceptance`: issue #50's acceptance for a winner over seeds 0–2 (means per task against its
-  ES w/p and BC, the hopper-medium guard, weight trends, exploitation).
+  ES w/p and BC, the hopper-medium guard, weight trends, exploitation);
+- :func:`linear_check`: its last item, the winner against BC on the noisy-linear dataset, seeds 0–2.
 
 Example:
     >>> rows = [{"iteration": i, "alpha": 0.5 if i <= 50 else 0.8, "multiplier": ""} for i in range(1, 101)]
@@ -24,7 +25,8 @@ from __future__ import annotations
 import math
 import statistics
 
-__all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "held_out", "acceptance", "ALPHA_TREND", "MULTIPLIER_TREND",
+__all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "held_out", "acceptance", "linear_check",
+           "ALPHA_TREND", "MULTIPLIER_TREND",
            "BC_MARGIN", "EXPLOITATION_LIMIT", "WIN_MARGIN", "SGD_BASELINE", "ADAM_BASELINE"]
 
 #: a weight trends when the median α of the last window differs from the first by this much ...
@@ -235,3 +237,18 @@ def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[
             "beats": wins >= MIN_WINS, "guard": guard, "above_bc": all(r["winner"] >= r["bc"] for r in bc_rows),
             "trends": sum(trending) >= len(tasks) / 2, "no_collapse": not collapsed, "collapsed": collapsed,
             "complete": True}
+
+
+def linear_check(finals: dict[str, dict[int, float]], winner: str, seeds: tuple[int, ...] = ALL_SEEDS) -> dict:
+    """The acceptance's noisy-linear item: ``finals[method][seed]`` on that dataset; the winner must end ≥ BC in
+    the mean and on every seed. ``passes`` is ``None`` until both have every seed.
+
+    >>> linear_check({"w": {0: 40.0, 1: 35.0, 2: 50.0}, "bc": {0: 36.0, 1: 36.0, 2: 36.0}}, "w")["passes"]
+    False
+    """
+    w, bc = finals.get(winner, {}), finals.get("bc", {})
+    complete = all(s in w and s in bc for s in seeds)
+    every = all(w[s] >= bc[s] for s in seeds) if complete else None
+    mean = (sum(w[s] for s in seeds) >= sum(bc[s] for s in seeds)) if complete else None
+    return {"winner": {s: w.get(s) for s in seeds}, "bc": {s: bc.get(s) for s in seeds}, "mean_ok": mean,
+            "every_seed_ok": every, "passes": (mean and every) if complete else None}
