@@ -57,7 +57,7 @@ from torchrl_bies.digests import add_to_manifest  # noqa: E402
 from torchrl_bies.evaluation.paper import PROJECT_METHODS, SAME_AS  # noqa: E402
 from torchrl_bies.evaluation.results import archive_run  # noqa: E402
 from torchrl_bies.evaluation.smdp_store_index import list_in_store, listed_in_store  # noqa: E402
-from torchrl_bies.models.cache import stored_ensemble  # noqa: E402
+from torchrl_bies.models.cache import store_snapshots, stored_ensemble  # noqa: E402
 from torchrl_bies.runtime import available_cpus  # noqa: E402
 from torchrl_bies.sweep import Job, queue_status, run_queue, time_left  # noqa: E402
 
@@ -277,6 +277,9 @@ def main() -> None:
                 if found is not None:
                     print(f"[sweep] S-MDP snapshot stored: {atomic_copy(found, target)}", flush=True)
                     add_to_manifest(args.smdp_store, target)
+            # and those a resumed training took before its resume, which its report does not name
+            for target in store_snapshots(args.smdp_store, data_root() / "models", of=stored.parent.name):
+                print(f"[sweep] S-MDP snapshot stored: {target}", flush=True)
         if stored is not None and stored.is_file():  # its row in the store's index (once; a kill in between: next run)
             report = copy if copy is not None and model_of(copy) == model_of(job.done) else job.done
             if report == job.done:  # no copy of its report to link to: one beside the stored ensemble, in the store

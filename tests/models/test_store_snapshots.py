@@ -1,11 +1,12 @@
-"""scripts/store_snapshots.py: a stored model's snapshots go into the store, with their digests; others stay."""
+"""models.cache.store_snapshots (scripts/store_snapshots.py, examples/sweep.py --smdp-store): a stored model's
+snapshots go into the store, with their digests; others stay."""
 import runpy
 from pathlib import Path
 
 import torch
 
 from torchrl_bies.digests import manifest_problem, read_manifest
-from torchrl_bies.models.cache import save_ensemble
+from torchrl_bies.models.cache import save_ensemble, store_snapshots
 from torchrl_bies.models.ensemble import GaussianEnsemble
 
 REPO = Path(__file__).resolve().parents[2]
@@ -30,3 +31,17 @@ def test_snapshots_of_stored_models_are_stored_and_others_are_not(tmp_path):
     assert sorted(p.name for p in store.iterdir() if p.is_dir()) == ["env-v1-seed0-aaaa", "env-v1-seed0-bbbb"]
     assert list(read_manifest(store)) == ["env-v1-seed0-bbbb/ensemble.pt"]
     assert manifest_problem(store, stored[0]) is None
+
+
+def test_only_the_snapshots_of_the_model_asked_for(tmp_path):
+    """The sweep stores, after each trained S-MDP, that model's snapshots only (``of``), also those taken before
+    a resume, which its report does not name."""
+    store, cache = tmp_path / "store", tmp_path / "cache"
+    for model in ("m-seed0-aaaa", "m-seed1-dddd"):
+        _ensemble(store / model / "ensemble.pt")
+    _ensemble(cache / "m-seed0-bbbb" / "ensemble.pt", snapshot_of="m-seed0-aaaa", epochs=9)
+    _ensemble(cache / "m-seed1-cccc" / "ensemble.pt", snapshot_of="m-seed1-dddd", epochs=9)
+    assert [p.parent.name for p in store_snapshots(store, cache, of="m-seed1-dddd")] == ["m-seed1-cccc"]
+    assert not (store / "m-seed0-bbbb").exists()
+    assert store_snapshots(store, cache, of="m-seed1-dddd") == []  # already there: nothing twice
+    assert store_snapshots(tmp_path / "no_store", cache) == [] and store_snapshots(store, tmp_path / "none") == []

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import torch
 
-from torchrl_bies.checkpoint import atomic_save, file_lock, remove_abandoned_builds
-from torchrl_bies.digests import bytes_sha256, manifest_problem, tensors_sha256
+from torchrl_bies.checkpoint import atomic_copy, atomic_save, file_lock, remove_abandoned_builds
+from torchrl_bies.digests import add_to_manifest, bytes_sha256, manifest_problem, tensors_sha256
 from torchrl_bies.data.offline import OfflineData
 from torchrl_bies.data.root import data_root, model_stores
 from torchrl_bies.models.ensemble import EnsembleConfig, GaussianEnsemble
@@ -35,7 +35,7 @@ from torchrl_bies.models.trainer import TrainConfig, fit_ensemble, omit_original
 
 __all__ = ["fit_or_load_ensemble", "save_ensemble", "load_ensemble", "ensemble_cache_path", "stored_ensemble",
            "EnsembleFileError", "SMDPTrainingError", "SMDPNotTrainedError", "SMDPTrainingWarning", "TRAIN_CHOICES",
-           "smdp_problem", "snapshot_budgets"]
+           "smdp_problem", "snapshot_budgets", "store_snapshots"]
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +75,27 @@ def stored_ensemble(path: Path) -> Path | None:
         if candidate.is_file():
             return candidate
     return None
+
+
+def store_snapshots(store: Path, cache: Path, of: str | None = None) -> list[Path]:
+    """Copies into the model store ``store`` each ensemble under ``cache`` that is a snapshot (``snapshot_of``,
+    ``model.snapshots``) of a model the store holds (only of the model ``of``, if given), with its digest in the
+    store's manifest; returns the stored files. Snapshots a training took before a resume are found too: its
+    report names only those of its last piece. Ensembles are read with :func:`load_ensemble` (no pickle)."""
+    held = {d.name for d in store.iterdir() if (d / "ensemble.pt").is_file()} if store.is_dir() else set()
+    wanted = held if of is None else held & {of}
+    stored = []
+    for folder in sorted(p for p in cache.iterdir() if p.is_dir() and p.name not in held) if cache.is_dir() else []:
+        if not (folder / "ensemble.pt").is_file():
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # an old file without a digest: still only read for its info
+            _, info = load_ensemble(folder / "ensemble.pt")
+        if info.get("snapshot_of") in wanted:
+            target = atomic_copy(folder / "ensemble.pt", store / folder.name / "ensemble.pt")
+            add_to_manifest(store, target)
+            stored.append(target)
+    return stored
 
 
 class EnsembleFileError(ValueError):
