@@ -270,14 +270,8 @@ def main() -> None:
             else:
                 print(f"[sweep] S-MDP stored: {atomic_copy(trained, stored)}", flush=True)
                 add_to_manifest(args.smdp_store, stored)  # the store's loader accepts only what its manifest lists
-        if stored is not None and stored.is_file():  # the shorter budgets' S-MDPs it saved (model.snapshots) beside it
-            for name in json.loads(job.done.read_text()).get("snapshots") or []:
-                target = args.smdp_store / name / "ensemble.pt"
-                found = None if target.is_file() else stored_ensemble(data_root() / "models" / name / "ensemble.pt")
-                if found is not None:
-                    print(f"[sweep] S-MDP snapshot stored: {atomic_copy(found, target)}", flush=True)
-                    add_to_manifest(args.smdp_store, target)
-            # and those a resumed training took before its resume, which its report does not name
+        if stored is not None and stored.is_file():  # the shorter budgets' S-MDPs it saved (model.snapshots) beside
+            # it, also those a resumed training took before its resume, which its report does not name
             for target in store_snapshots(args.smdp_store, data_root() / "models", of=stored.parent.name):
                 print(f"[sweep] S-MDP snapshot stored: {target}", flush=True)
         if stored is not None and stored.is_file():  # its row in the store's index (once; a kill in between: next run)

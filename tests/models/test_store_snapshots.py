@@ -45,3 +45,15 @@ def test_only_the_snapshots_of_the_model_asked_for(tmp_path):
     assert not (store / "m-seed0-bbbb").exists()
     assert store_snapshots(store, cache, of="m-seed1-dddd") == []  # already there: nothing twice
     assert store_snapshots(tmp_path / "no_store", cache) == [] and store_snapshots(store, tmp_path / "none") == []
+
+
+def test_a_corrupt_file_in_the_cache_is_skipped_and_never_stored(tmp_path, caplog):
+    store, cache = tmp_path / "store", tmp_path / "cache"
+    _ensemble(store / "m-seed0-aaaa" / "ensemble.pt")
+    _ensemble(cache / "m-seed0-bbbb" / "ensemble.pt", snapshot_of="m-seed0-aaaa", epochs=9)
+    broken = cache / "m-seed0-0000" / "ensemble.pt"  # sorted first, so the others come after it
+    _ensemble(broken, snapshot_of="m-seed0-aaaa", epochs=4)
+    broken.write_bytes(broken.read_bytes()[:-64])
+    assert [p.parent.name for p in store_snapshots(store, cache)] == ["m-seed0-bbbb"]
+    assert not (store / "m-seed0-0000").exists()
+    assert "not stored: corrupt saved ensemble" in caplog.text

@@ -88,9 +88,13 @@ def store_snapshots(store: Path, cache: Path, of: str | None = None) -> list[Pat
     for folder in sorted(p for p in cache.iterdir() if p.is_dir() and p.name not in held) if cache.is_dir() else []:
         if not (folder / "ensemble.pt").is_file():
             continue
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # an old file without a digest: still only read for its info
-            _, info = load_ensemble(folder / "ensemble.pt")
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # an old file without a digest: still only read for its info
+                _, info = load_ensemble(folder / "ensemble.pt")
+        except EnsembleFileError as err:  # never stored; another model's broken file does not stop the others
+            log.warning("not stored: %s", err)
+            continue
         if info.get("snapshot_of") in wanted:
             target = atomic_copy(folder / "ensemble.pt", store / folder.name / "ensemble.pt")
             add_to_manifest(store, target)
