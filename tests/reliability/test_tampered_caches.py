@@ -208,6 +208,20 @@ def test_the_shipped_store_lists_every_file_with_its_sha256():
     assert all(file_sha256(store / name) == digest for name, digest in entries.items())
 
 
+
+def test_every_shipped_second_edition_ensemble_carries_its_content_digest():
+    """A copy of a stored S-MDP outside the store (a cache, a user's folder) is still checked: only the first
+    edition's files (``-v0``) predate the embedded digest."""
+    import torch
+
+    from torchrl_bies.models.cache import _blob_digest
+
+    files = sorted((ROOT / "artifacts" / "smdp").glob("*-v[1-9]*-seed*/ensemble.pt"))
+    assert files
+    for path in files:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+        assert blob.get("sha256") == _blob_digest(blob), path.parent.name
+
 def test_a_diverged_training_is_refused_and_never_cached(root):
     from torchrl_bies.models import TrainConfig, fit_or_load_ensemble
     from torchrl_bies.models.cache import SMDPTrainingError, ensemble_cache_path
