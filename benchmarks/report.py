@@ -144,6 +144,33 @@ def _es_profile(prof, stage) -> list[str]:
     return lines
 
 
+def _eval_share(share, stage) -> list[str]:
+    """What the real-env evaluations between iterations cost the ES stage (``benchmarks/eval_share.py``)."""
+    if not share or not share["tasks"]:
+        return []
+    tasks = share["tasks"]
+    rows = [[task, str(t["runs"]), f"{t['eval_every']:g}", f"{t['eval_s']:.2f}", f"{t['iteration_s']:.2f}", f"{100 * t['share']:.1f} %",
+             ", ".join(t["machines"]), ", ".join(t["threads"])] for task, t in tasks.items()]
+    worst = max(t["share"] for t in tasks.values())
+    lines = ["### The real-env evaluations between iterations (`benchmarks/eval_share.py`)", "",
+             f"Read from the archived runs `{share['runs_glob']}`: the median iteration with a real-env evaluation minus the median one without, and that time's share of "
+             "the ES stage.", "",
+             *_table(["task", "runs", "evaluated every", "evaluation [s]", "iteration [s]", "share of the stage", "machine", "threads"],
+                     rows), ""]
+    text = (f"Overlapping the evaluation with the next iterations (issue #45, item 1) could save at most its own "
+            f"time: {100 * worst:.1f} % of the stage at most")
+    if stage and {"this@1", "this@2"} <= set(stage["s_per_iteration"]):
+        sp = stage["s_per_iteration"]
+        speed = sp["this@2"] / sp["this@1"]
+        at2 = max(t["eval_s"] / (t["eval_every"] * t["iteration_s"] * speed + t["eval_s"]) for t in tasks.values())
+        text += (f" at one thread, and about {100 * at2:.1f} % at two, where the population's iterations are "
+                 f"{speed:.2f}× as long (`benchmarks/es_stage.py`) and an overlapped evaluation would take one of "
+                 "the two cores from them")
+    lines += [text + ". It is not built: the saving is inside the machine's run-to-run noise, and it would add "
+              "a second process to every run's resume path.", ""]
+    return lines
+
+
 def main() -> None:
     lines = ["# Performance", "", "Produced by `python benchmarks/report.py` from `benchmarks/results/*.json` "
              "(do not edit by hand). Medians over repeats; the machine is shared, so compare ratios measured "
@@ -327,6 +354,7 @@ def main() -> None:
                      f"this {by[f'this@{threads[-1]}'] / by['this@1']:.2f}×. " if len(threads) > 1 and 1 in threads else "")
                   + "", ""]
     lines += _es_profile(_load("es_profile"), stage)
+    lines += _eval_share(_load("eval_share"), stage)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))

@@ -22,3 +22,25 @@ def test_every_note_the_report_includes_exists_and_is_a_section():
     for where, names in report.NOTES.items():
         for text in report._notes(where):
             assert text.startswith("### ") and text.endswith("\n")
+
+
+def test_eval_share_reads_the_evaluations_cost_from_a_runs_metrics(tmp_path):
+    from eval_share import by_task
+
+    run = tmp_path / "hopper-medium" / "bies" / "seed0"
+    run.mkdir(parents=True)
+    wall, lines = 0.0, ["iteration,wall_time_s,eval_score"]
+    for it in range(40):  # 2 s an iteration, 3 s more when it ends with a real-env evaluation (every 10th)
+        wall += 2.0 + (3.0 if (it + 1) % 10 == 0 else 0.0)
+        lines.append(f"{it},{wall},{'50.0' if (it + 1) % 10 == 0 else ''}")
+    (run / "metrics.csv").write_text("\n".join(lines) + "\n")
+    (run / "summary.json").write_text('{"machine": "m", "threads": 1}')
+    tasks = by_task([run])
+    t = tasks["hopper-medium"]
+    assert (t["runs"], t["eval_s"], t["iteration_s"], t["eval_every"]) == (1, 3.0, 2.0, 10)
+    assert abs(t["share"] - 3 / 23) < 1e-12
+    stage = {"s_per_iteration": {"this@1": 6.0, "this@2": 3.0}}
+    text = "\n".join(report._eval_share({"runs_glob": "g", "tasks": tasks}, stage))
+    assert "| hopper-medium | 1 | 10 | 3.00 | 2.00 | 13.0 % | m | 1 |" in text
+    assert "13.0 % of the stage at most at one thread, and about 23.1 % at two" in text  # 3 / (10·2·0.5 + 3)
+    assert report._eval_share(None, stage) == []
