@@ -144,6 +144,22 @@ def _es_profile(prof, stage) -> list[str]:
     return lines
 
 
+def _mkl_dispatch(res) -> list[str]:
+    """MKL's Intel path on an AMD CPU against its own choice (``benchmarks/mkl_dispatch.py``)."""
+    if not res:
+        return []
+    rows = [[name, f"{w['off_ms']:.2f}", f"{w['auto_ms']:.2f}", f"{w['ratio']:.2f}×"]
+            for name, w in res["workloads"].items()]
+    return ["## MKL's Intel path on an AMD CPU (`benchmarks/mkl_dispatch.py`)", "",
+            f"{res['machines']['auto']} against {res['machines']['off']} (`TORCHRL_BIES_MKL_DISPATCH=off`), "
+            f"{res['cpus']} CPUs, torch threads {res['threads']}, load average {res['loadavg_1min'][0]:.1f} → "
+            f"{res['loadavg_1min'][1]:.1f}, {res['date']}; each cell its own process, the two alternating, "
+            f"{res['rounds']} rounds × {res['steps']} repetitions; median of the per-round medians [ms]. The step "
+            "is the S-MDP training step of a 7 × 4×200 hopper-sized ensemble at batch 256; `bmm` one of its "
+            "layers' batched matmuls, `[7, 256, 201] × [7, 201, 200]`.", "",
+            *_table(["workload", "MKL's own [ms]", "Intel path [ms]", "Intel path / own"], rows), ""]
+
+
 def _eval_share(share, stage) -> list[str]:
     """What the real-env evaluations between iterations cost the ES stage (``benchmarks/eval_share.py``)."""
     if not share or not share["tasks"]:
@@ -355,6 +371,7 @@ def main() -> None:
                   + "", ""]
     lines += _es_profile(_load("es_profile"), stage)
     lines += _eval_share(_load("eval_share"), stage)
+    lines += _mkl_dispatch(_load("mkl_dispatch"))
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))

@@ -27,6 +27,7 @@ sys.path.insert(0, str(REPO))
 
 from omegaconf import OmegaConf  # noqa: E402
 
+import torchrl_bies  # noqa: F401, E402  (before torch: MKL's Intel path on an AMD CPU, torchrl_bies.mkl_dispatch)
 import torch  # noqa: E402
 
 from torchrl_bies.builders import make_policy  # noqa: E402

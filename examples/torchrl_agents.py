@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 
+import torchrl_bies  # noqa: F401  (before torch: MKL's Intel path on an AMD CPU, torchrl_bies.mkl_dispatch)
 import torch
 from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import hydra
+import torchrl_bies  # noqa: F401  (before torch: MKL's Intel path on an AMD CPU, torchrl_bies.mkl_dispatch)
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig

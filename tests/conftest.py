@@ -2,7 +2,9 @@
 import os
 
 import pytest
-import torch
+
+import torchrl_bies  # noqa: F401  (before torch: MKL's dispatch, torchrl_bies.mkl_dispatch, as in every script)
+import torch  # noqa: E402
 
 torch.set_num_threads(1)
 

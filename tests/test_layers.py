@@ -8,6 +8,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_bies"
 
 #: bottom to top; a package may import its own layer's ground modules and anything below
 LAYERS = [
+    {"mkl_dispatch"},  # runs before torch is imported (by the package's first line): imports nothing of ours
     {"tasks", "runtime", "checkpoint", "digests", "seeding", "validation", "deploy", "sweep", "config", "loggers"},
     {"policies"},  # the MLP policy, BC, the SAC actor
     {"agents"},  # SAC (TorchRL losses) on that actor
@@ -24,6 +25,7 @@ LAYERS = [
     {"__init__"},  # the package's names for users
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+GROUND = RANK["runtime"]  # the ground floor: its modules import only what lies below it
 
 
 def _module_name(path: Path, package: Path = PACKAGE) -> str:
@@ -121,7 +123,8 @@ def test_every_package_imports_only_the_layers_below():
         assert here in RANK, f"{here} is in no layer: add it to LAYERS"
         for there in sorted({_package_of(t) for t in targets} - {here}):
             assert there in RANK, f"{there} is in no layer: add it to LAYERS"
-            if RANK[here] in (0, RANK["evaluation"]) and RANK[there] > 0:  # these import the ground floor only
+            if RANK[here] in (GROUND, RANK["evaluation"]) and RANK[there] >= GROUND + (RANK[here] != GROUND):
+                # the ground floor imports only what lies below it; evaluation the ground floor and below
                 wrong.append(f"{module} imports torchrl_bies.{there} (ground floor only)")
             elif RANK[there] >= RANK[here]:
                 wrong.append(f"{module} imports torchrl_bies.{there}")

@@ -37,6 +37,8 @@ from pathlib import Path
 
 import torch
 
+from torchrl_bies import mkl_dispatch
+
 log = logging.getLogger(__name__)
 
 __all__ = ["flush_denormals", "available_cpus", "configure_threads", "busy_cpus", "intra_op_threads", "launcher_jobs", "machine_name",
@@ -79,11 +81,12 @@ def available_cpus() -> int:
 
 def machine_name() -> str:
     """The CPU model (``/proc/cpuinfo``'s ``model name``, else :func:`platform.processor`, else the
-    architecture) and the vector instructions torch's CPU kernels use (e.g. ``"AMD EPYC, torch AVX2"``):
-    where a run ran, recorded because a generated dataset is the same bit for bit only on the same CPU
-    and library versions (float rounding differs between CPUs; a virtual machine may hide the model).
+    architecture), the vector instructions torch's CPU kernels use (e.g. ``"AMD EPYC, torch AVX2"``) and,
+    where :mod:`torchrl_bies.mkl_dispatch` made MKL take its Intel path on an AMD CPU, ``", MKL Intel path"``:
+    where a run ran, recorded because float rounding differs between CPUs and kernels (a virtual machine may
+    hide the model).
 
-    >>> machine_name().endswith(f", torch {torch.backends.cpu.get_cpu_capability()}")
+    >>> f", torch {torch.backends.cpu.get_cpu_capability()}" in machine_name()
     True
     """
     model = None
@@ -93,7 +96,8 @@ def machine_name() -> str:
     except OSError:
         pass
     model = model or platform.processor() or platform.machine() or "unknown"
-    return f"{model}, torch {torch.backends.cpu.get_cpu_capability()}"
+    mkl = ", MKL Intel path" if mkl_dispatch.STATE["active"] else ""
+    return f"{model}, torch {torch.backends.cpu.get_cpu_capability()}{mkl}"
 
 
 def has_bfloat16_units(device: torch.device | str = "cpu", cpuinfo: str | None = None) -> bool:

@@ -44,3 +44,14 @@ def test_eval_share_reads_the_evaluations_cost_from_a_runs_metrics(tmp_path):
     assert "| hopper-medium | 1 | 10 | 3.00 | 2.00 | 13.0 % | m | 1 |" in text
     assert "13.0 % of the stage at most at one thread, and about 23.1 % at two" in text  # 3 / (10·2·0.5 + 3)
     assert report._eval_share(None, stage) == []
+
+
+def test_mkl_dispatch_section_tabulates_both_paths():
+    from mkl_dispatch import summarise
+
+    rounds = [{"auto": {"bmm": 1.0, "fused step": 30.0}, "off": {"bmm": 2.0, "fused step": 60.0}}] * 3
+    res = {"machines": {"auto": "A, MKL Intel path", "off": "A"}, "cpus": 2, "threads": 1, "rounds": 3, "steps": 5,
+           "loadavg_1min": [1.0, 2.0], "date": "d", "workloads": summarise(rounds)}
+    text = "\n".join(report._mkl_dispatch(res))
+    assert "| bmm | 2.00 | 1.00 | 0.50× |" in text and "| fused step | 60.00 | 30.00 | 0.50× |" in text
+    assert "A, MKL Intel path against A" in text and report._mkl_dispatch(None) == []

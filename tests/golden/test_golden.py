@@ -11,6 +11,10 @@ a CPU without one the test skips, saying so and how to record one (only valid on
 the record of a machine that has one). ``TORCHRL_BIES_GOLDEN_MACHINE`` overrides the machine name (to
 check the skip).
 
+An AMD EPYC whose MKL takes its Intel path (``torchrl_bies.mkl_dispatch``, the default there) matched the
+Intel Xeon's record bit for bit (2026-12-24: the data, the S-MDP training and all four runs), so its entry
+names the Xeon's (``same_as``); with ``TORCHRL_BIES_MKL_DISPATCH=off`` it has a record of its own.
+
 Regenerate this machine's record (after an intended change, stated in the commit message; regenerate
 every recorded machine's then, or drop the records that can no longer be checked):
 
@@ -65,8 +69,12 @@ def _updating() -> bool:
 
 
 def golden_record(machine: str) -> dict | None:
-    """The record of ``machine``, or ``None`` when golden.json has none for it."""
-    return json.loads(GOLDEN.read_text()).get(machine)
+    """The record of ``machine``, or ``None`` when golden.json has none for it. An entry ``{"same_as": other}``
+    is a machine measured to reproduce ``other``'s record bit for bit (an AMD CPU whose MKL takes its Intel
+    path, :mod:`torchrl_bies.mkl_dispatch`, reproduces an Intel CPU with the same torch kernels)."""
+    recorded = json.loads(GOLDEN.read_text())
+    record = recorded.get(machine)
+    return recorded[record["same_as"]] if record is not None and set(record) == {"same_as"} else record
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +120,13 @@ def test_quick_preset_reproduces_the_golden_run(records, algo):
         a = {k: v for k, v in a.items() if k in b}
         assert a == b, f"{algo}: metrics.csv row {i + 1} changed: {set(k for k in b if a.get(k) != b.get(k))}" + hint
     assert got["final_score"] == golden["final_score"]
+
+
+def test_every_alias_names_a_full_record():
+    recorded = json.loads(GOLDEN.read_text())
+    for machine, record in recorded.items():
+        if "same_as" in record:
+            assert set(record) == {"same_as"} and "same_as" not in recorded[record["same_as"]], machine
 
 
 def test_a_cpu_without_a_record_skips_with_the_command():
