@@ -61,9 +61,10 @@ def test_without_a_compiler_nothing_is_loaded_and_the_reason_is_kept(monkeypatch
 def test_the_preload_library_builds_for_an_older_checkout(tmp_path):
     if not any(mkl_dispatch.shutil.which(c) for c in ("cc", "gcc")):
         pytest.skip("no C compiler on this machine")
-    out = subprocess.run([sys.executable, "-m", "torchrl_bies.mkl_dispatch", str(tmp_path / "lib.so")],
+    out = subprocess.run([sys.executable, str(REPO / "scripts" / "build_mkl_preload.py"), str(tmp_path / "lib.so")],
                          capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(REPO)})
     assert out.returncode == 0 and (tmp_path / "lib.so").stat().st_size > 0, out.stderr[-2000:]
+    assert "Warning" not in out.stderr, out.stderr[-2000:]
     nm = subprocess.run(["nm", "-D", str(tmp_path / "lib.so")], capture_output=True, text=True)
     if nm.returncode == 0:
         assert "mkl_serv_intel_cpu_true" in nm.stdout

@@ -20,7 +20,7 @@ changes a run's bits on that machine.
 For a process that cannot import ``torchrl_bies`` first (an older checkout regenerating the first edition's
 data), build the library and preload it::
 
-    python -m torchrl_bies.mkl_dispatch /tmp/libmkl_intel_dispatch.so
+    python scripts/build_mkl_preload.py /tmp/libmkl_intel_dispatch.so
     LD_PRELOAD=/tmp/libmkl_intel_dispatch.so python examples/generate_datasets.py --env hopper --level medium
 
 This module imports nothing heavy (no torch): it must run before torch is loaded.
@@ -98,9 +98,3 @@ def enable() -> dict:
             reason = f"could not build the library: {err}"
     STATE.update(active=reason is None, reason=reason or "AMD CPU: MKL dispatches as on an Intel CPU")
     return STATE
-
-
-if __name__ == "__main__":
-    if len(sys.argv) != 2 or sys.argv[1].startswith("-"):
-        raise SystemExit("usage: python -m torchrl_bies.mkl_dispatch OUT.so  (a library for LD_PRELOAD)")
-    print(build(sys.argv[1]))
