@@ -68,7 +68,7 @@ def _targets(roll, peer, e2e) -> list[str]:
     return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
 
 
-def _targets_45(train, peer, levers=None, stage=None, prof=None) -> list[str]:
+def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None) -> list[str]:
     """Issue #45's targets on the training step, the rollout step and the ES stage, old and new side by side
     (one run each)."""
     rows = []
@@ -91,6 +91,13 @@ def _targets_45(train, peer, levers=None, stage=None, prof=None) -> list[str]:
                     f"| ≥ 70 % | {100 * old['fraction_of_peak']:.0f} % → {100 * new['fraction_of_peak']:.0f} % "
                     f"| `step: autograd` {old['ms_per_step']:.2f} ms → `step: fused` {new['ms_per_step']:.2f} ms "
                     f"({new['ms_per_step'] / old['ms_per_step']:.2f}×) |")
+    if mkl and "fused step" in mkl["workloads"]:
+        w = mkl["workloads"]["fused step"]
+        rows.append(f"| S-MDP training step at batch 256 on an AMD CPU, MKL's Intel path against its own "
+                    f"(`benchmarks/mkl_dispatch.py`, {mkl['machines']['off']}, torch threads {mkl['threads']}) | – | "
+                    f"{w['off_ms']:.2f} → {w['auto_ms']:.2f} ms ({w['ratio']:.2f}×) | the default from this version "
+                    "on (`torchrl_bies.mkl_dispatch`); the fractions of the peak above are MKL's own path's, step "
+                    "and peak alike; the MKL section below |")
     if peer and any("floor_noalloc_ms" in v for v in peer["rows"].values()):
         for k, v in peer["rows"].items():
             if k in ("512", "4096") and "floor_noalloc_ms" in v:
@@ -193,7 +200,8 @@ def main() -> None:
              "in one run.", ""]
     roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
     lines += _targets(roll, peer, e2e)
-    lines += _targets_45(_load("train"), peer, _load("train_levers"), _load("es_stage"), _load("es_profile"))
+    lines += _targets_45(_load("train"), peer, _load("train_levers"), _load("es_stage"), _load("es_profile"),
+                         _load("mkl_dispatch"))
     if roll:
         peak = max(roll["bmm_gflops"].values())
         lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",
