@@ -138,8 +138,10 @@ def test_every_block_runs_at_one_torch_thread_on_its_own_thread(monkeypatch):
                                                              real(n))[1])
     before = torch.get_num_threads()
     problem.evaluate(theta)
-    pool = {name for name, n in calls if name.startswith("smdp-block") and n == 1}
-    assert len(pool) == 2, calls  # the two pool threads, each setting its own count
+    pool = [n for name, n in calls if name.startswith("smdp-block")]
+    # each of the two blocks given to the pool sets its thread's count to 1 (one pool thread may run both: a
+    # thread that finished its block before the next was submitted is reused, as on a loaded machine)
+    assert pool == [1, 1], calls
     assert torch.get_num_threads() == before
 
 
