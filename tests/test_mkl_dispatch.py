@@ -41,8 +41,9 @@ def test_an_amd_cpu_gets_mkls_intel_path_unless_turned_off():
 
 @amd_mkl
 def test_torch_imported_first_is_too_late_and_says_so():
-    late = _probe(first="torch")
+    late = _probe(first="logging; logging.basicConfig(level='INFO'); import torch")
     assert "STATE False torch was imported before torchrl_bies" in late.stdout, late.stderr[-2000:]
+    assert "import torchrl_bies before torch for MKL's Intel path" in late.stderr  # logged, at INFO
     assert "Intel(R) Architecture processors" in _banner(late.stdout)
 
 

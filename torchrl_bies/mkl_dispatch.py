@@ -28,6 +28,7 @@ This module imports nothing heavy (no torch): it must run before torch is loaded
 from __future__ import annotations
 
 import ctypes
+import logging
 import os
 import platform
 import shutil
@@ -35,6 +36,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 #: ``auto`` (the default: on an AMD CPU) or ``off``
 ENV_VAR = "TORCHRL_BIES_MKL_DISPATCH"
@@ -97,4 +100,7 @@ def enable() -> dict:
         except (RuntimeError, OSError) as err:
             reason = f"could not build the library: {err}"
     STATE.update(active=reason is None, reason=reason or "AMD CPU: MKL dispatches as on an Intel CPU")
+    if reason is not None and cpu_vendor() == "AuthenticAMD" and choice != "off":
+        log.info("MKL keeps its generic code path on this AMD CPU (%s): import torchrl_bies before torch for "
+                 "MKL's Intel path (about 1.6x faster float32 training, the same bits as an Intel CPU)", reason)
     return STATE
