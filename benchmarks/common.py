@@ -6,6 +6,7 @@ import platform
 import statistics
 import time
 
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 
 __all__ = ["median_time", "alternating_medians", "bmm_peak_gflops", "machine_info"]

@@ -37,6 +37,7 @@ from common import write_result  # noqa: E402
 #: overrides (JSON); defines ``cfg, data, policy, searcher, problem, evaluate`` (``benchmarks/es_profile.py`` too)
 BUILD = r'''
 import inspect, json, sys
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 from torchrl_bies.builders import make_evaluator, make_experiment_env, make_policy
 from torchrl_bies.config import experiment_config
@@ -72,6 +73,7 @@ ESLoop(searcher, problem, policy, evaluate, run_dir, score=data.stats.normalized
 #: the behaviour clone every cell starts from, fitted once by this checkout
 CLONE = r'''
 import sys
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 from torchrl_bies.builders import make_initial_policy
 from torchrl_bies.config import experiment_config

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 from tensordict import TensorDict
 from hydra import compose, initialize

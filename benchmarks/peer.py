@@ -42,6 +42,7 @@ import types
 from pathlib import Path
 
 import numpy as np
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 
 REPO = Path(__file__).resolve().parents[1]

@@ -21,6 +21,7 @@ import argparse
 import sys
 from pathlib import Path
 
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))

@@ -36,6 +36,7 @@ import sys
 import time
 from pathlib import Path
 
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 
 sys.path.insert(0, str(Path(__file__).parent))

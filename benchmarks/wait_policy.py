@@ -24,7 +24,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from common import machine_info, write_result  # noqa: E402
 
 CELL = r"""
-import json, sys, torch
+import json, sys
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
+import torch
 sys.path.insert(0, {bench!r})
 from common import median_time
 from train import train_step
@@ -37,7 +39,7 @@ idx = torch.randint(20000, (model.num_members, 256))
 print(json.dumps(median_time(lambda: train_step(model, opt, x[idx], y[idx]), {repeats}, torch.device("cpu"))))
 """
 
-LOAD = "import torch\ntorch.set_num_threads(1)\na = torch.randn(400, 400)\nwhile True:\n    a = (a @ a).tanh()\n"
+LOAD = "import torchrl_bies\nimport torch\ntorch.set_num_threads(1)\na = torch.randn(400, 400)\nwhile True:\n    a = (a @ a).tanh()\n"
 
 
 def cell(threads: int, policy: str | None, repeats: int) -> float:

@@ -82,16 +82,34 @@ def _first_line_importing(tree, names: tuple[str, ...]) -> int | None:
     return None
 
 
-def test_every_script_imports_torchrl_bies_before_torch():
-    """The dispatch is decided when torch loads: a script that imports torch (or torchrl, tensordict) first
-    would run MKL's generic path on an AMD CPU and record the machine as such."""
+def _programs(path):
+    """A file's module, and each module-level string constant that is a Python program importing torch (the code
+    the benchmarks run in their subprocesses, e.g. ``benchmarks/es_stage.py``'s ``BUILD``): ``(label, tree)``."""
     import ast
 
+    tree = ast.parse(path.read_text())
+    yield str(path.relative_to(REPO)), tree
+    for node in tree.body:
+        value = getattr(node, "value", None)
+        if isinstance(node, ast.Assign) and isinstance(value, ast.Constant) and isinstance(value.value, str):
+            try:
+                code = ast.parse(value.value)
+            except SyntaxError:
+                continue
+            if _first_line_importing(code, ("torch",)) is not None:
+                yield f"{path.relative_to(REPO)}:{node.targets[0].id}", code
+
+
+def test_every_script_imports_torchrl_bies_before_torch():
+    """The dispatch is decided when torch loads: a script (an example, a script, a benchmark or a program a
+    benchmark runs) that imports torch (or torchrl, tensordict) first would run MKL's generic path on an AMD CPU
+    and record the machine as such."""
     late = []
-    for path in sorted([*(REPO / "examples").glob("*.py"), *(REPO / "scripts").glob("*.py")]):
-        tree = ast.parse(path.read_text())
-        torch_at = _first_line_importing(tree, ("torch", "torchrl", "tensordict"))
-        ours_at = _first_line_importing(tree, ("torchrl_bies",))
-        if torch_at is not None and (ours_at is None or ours_at > torch_at):
-            late.append(f"{path.relative_to(REPO)}:{torch_at}")
+    files = [*(REPO / "examples").glob("*.py"), *(REPO / "scripts").glob("*.py"), *(REPO / "benchmarks").glob("*.py")]
+    for path in sorted(files):
+        for label, tree in _programs(path):
+            torch_at = _first_line_importing(tree, ("torch", "torchrl", "tensordict"))
+            ours_at = _first_line_importing(tree, ("torchrl_bies",))
+            if torch_at is not None and (ours_at is None or ours_at > torch_at):
+                late.append(f"{label}:{torch_at}")
     assert not late, f"import torchrl_bies before torch in: {', '.join(late)}"
