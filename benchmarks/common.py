@@ -4,8 +4,11 @@ from __future__ import annotations
 import os
 import platform
 import statistics
+import sys
 import time
+from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's package, installed or not
 import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 

@@ -42,12 +42,12 @@ import types
 from pathlib import Path
 
 import numpy as np
-import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
-import torch
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(Path(__file__).parent))
+import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
+import torch
+
 
 from common import machine_info, write_result  # noqa: E402
 from torchrl_bies.envs.smdp import SMDPWorldModel  # noqa: E402

@@ -21,10 +21,11 @@ import argparse
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's package, installed or not
+sys.path.insert(0, str(Path(__file__).parent))
 import torchrl_bies  # noqa: F401  (first: MKL's dispatch is decided before torch loads)
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
 from common import bmm_peak_gflops, machine_info, median_time, print_header, write_result  # noqa: E402
 
 from torchrl_bies.envs.smdp import SMDPEnv
