@@ -327,3 +327,38 @@ def test_parallel_picks_the_rollout_workers_and_is_checked():
     assert experiment_config("hopper", "medium").parallel == "intra_op"  # the default: the faster one measured
     with pytest.raises(ConfigError, match="parallel"):
         validate_run_config(experiment_config("hopper", "medium", overrides=["parallel=processes"]))
+
+
+@pytest.mark.parametrize("crn,next_state,diag_starts,workers", [
+    ("none", "sample", None, 1), ("pairs", "sample", None, 2), ("population", "sample", None, 1),
+    ("none", "mean", None, 1), ("none", "sample", 6, 1), ("pairs", "sample", 3, 2), ("none", "mean", 6, 1),
+    ("none", "sample", 4, 1)])
+def test_theta_beside_the_population_is_the_two_calls_bit_for_bit(crn, next_state, diag_starts, workers):
+    """``evaluate_with_theta`` (θ's rows in the population's rollout) gives exactly ``evaluate_theta`` then
+    ``evaluate``: every objective, θ's every diagnostic and the generators' end state; a ``diag_starts`` that
+    is no multiple of ``num_starts`` (4 against 3) takes the two calls' own path."""
+    problem, theta = _setup(next_state=next_state, horizon=40, crn=crn, diag_starts=diag_starts,
+                            workers=workers)
+    centre = theta[0] + 0.01
+    state = problem.state_dict()
+    model = problem.evaluate_theta(centre)
+    out = problem.evaluate(theta)
+    rng = str(problem.env.rng_state())
+    problem.load_state_dict(state)
+    out2, model2 = problem.evaluate_with_theta(theta, centre)
+    assert str(problem.env.rng_state()) == rng
+    assert model2 == model  # floats, exactly
+    assert out2.keys() == out.keys()
+    for k in out:
+        assert torch.equal(out[k], out2[k]), k
+    assert out["length"].min() < 40  # some rows fell: the comparison covers compaction
+
+
+def test_theta_beside_the_population_runs_one_rollout(monkeypatch):
+    """The merged call steps H times once, not once for the population and again for θ."""
+    problem, theta = _setup(next_state="sample", horizon=40, diag_starts=6)
+    calls = []
+    run = problem._run
+    monkeypatch.setattr(problem, "_run", lambda *a: calls.append(a[1].shape) or run(*a))
+    problem.evaluate_with_theta(theta, theta[0])
+    assert len(calls) == 1 and calls[0][0] == 6 + 2 + 2 * 2  # the population, θ's 6 starts, its 2 × 6 member rows

@@ -13,10 +13,11 @@ from torchrl_bies.trainers.loop import ESLoop
 
 @pytest.fixture
 def make_loop():
-    """``make_loop(run_dir, log=None, config_key=None)``: a fresh tiny :class:`ESLoop` (the same one each call)."""
-    def make(run_dir, log=None, config_key=None):
+    """``make_loop(run_dir, log=None, config_key=None, hidden=(8,))``: a fresh tiny :class:`ESLoop` (the same one
+    each call; ``hidden``: the ensemble's layers)."""
+    def make(run_dir, log=None, config_key=None, hidden=(8,)):
         torch.manual_seed(0)
-        model = GaussianEnsemble(4, 2, num_members=3, num_elites=2, hidden=(8,), weight_decay=(0.0, 0.0))
+        model = GaussianEnsemble(4, 2, num_members=3, num_elites=2, hidden=hidden, weight_decay=(0.0,) * (len(hidden) + 1))
         env = SMDPEnv(model, torch.randn(10, 4), halfcheetah, -1.0, 1.0, seed=0)
         policy = MLPPolicy(4, 2, hidden=(4,))
         problem = SMDPProblem(env, PolicyPopulation(policy), horizon=5, num_starts=2)

@@ -1,9 +1,11 @@
 """ESLoop's metrics.csv: one line appended per iteration, never the whole file again; a resume after a kill
 between the checkpoint and the CSV line (or during the line) leaves every iteration in it exactly once."""
 import csv
+import functools
 import os
 
 import pytest
+import torch
 
 from torchrl_bies.checkpoint import AppendedCsv, write_csv
 from torchrl_bies.trainers.loop import CSV_FIELDS
@@ -150,3 +152,38 @@ def test_ask_and_tell_alternate(tmp_path, make_loop):
     assert row["iteration"] == 1 and loop.step(2)["iteration"] == 2
     with pytest.raises(RuntimeError, match="already has 2 of 2 iterations"):
         loop.ask(2)
+
+
+def _numbers(loop):
+    """A run's record without its wall times, and its θ."""
+    return [{k: v for k, v in row.items() if k != "wall_time_s"} for row in loop.history], loop.searcher.theta.clone()
+
+
+def test_theta_beside_the_next_population_keeps_every_number_and_the_exact_resume(tmp_path, make_loop, monkeypatch):
+    """Each tell scores θ in the next population's rollout (``SMDPProblem.evaluate_with_theta``): θ alone only
+    at the last iteration; the record and θ are those of θ scored alone; a run killed with the next population
+    evaluated and not told resumes from before its draws, to the same numbers. (Layers 16 wide: at 8, MKL's
+    small-matrix kernels give a tile other bits in a larger batch, and the loop scores θ alone.)"""
+    make = functools.partial(make_loop, hidden=(16,))
+    merged = make(tmp_path / "merged")
+    alone_calls = []
+    evaluate_theta = merged.problem.evaluate_theta
+    monkeypatch.setattr(merged.problem, "evaluate_theta", lambda t: alone_calls.append(1) or evaluate_theta(t))
+    merged.run(5)
+    assert len(alone_calls) == 1  # the last iteration's θ: there is no next population
+
+    killed = make(tmp_path / "killed")
+    killed.step(5), killed.step(5)  # iteration 3's population evaluated by the second tell, then the kill
+    assert killed._ahead is not None
+    resumed = make(tmp_path / "killed")
+    resumed.run(5)
+
+    from torchrl_bies.es.problem import SMDPProblem
+    monkeypatch.setattr(SMDPProblem, "merges_theta", property(lambda self: False))
+    alone = make(tmp_path / "alone")
+    alone.run(5)
+    rows, theta = _numbers(alone)
+    for loop in (merged, resumed):
+        got_rows, got_theta = _numbers(loop)
+        assert got_rows == rows and torch.equal(got_theta, theta)
+    assert merged.clouds == alone.clouds

@@ -66,6 +66,7 @@ Example:
 from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
+from typing import Callable
 
 import torch
 from tensordict import TensorDict
@@ -75,7 +76,8 @@ from torchrl_bies.envs.smdp import SMDPEnv
 from torchrl_bies.policies.mlp import PolicyPopulation
 from torchrl_bies.runtime import intra_op_threads
 
-__all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES", "CRN_MODES", "TILE", "tiled_rows", "lower_confidence_bound"]
+__all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES", "CRN_MODES", "TILE", "tiled_rows", "tiles_are_independent",
+           "lower_confidence_bound"]
 
 ROLLOUT_MODES = ("fused", "env")
 Q_AVERAGES = ("horizon", "alive")
@@ -107,6 +109,28 @@ def tiled_rows(total: int, rows: torch.Tensor | None = None, device=None) -> tup
     if n == total and total % TILE == 0:
         return None
     return torch.cat([rows, rows[:1].expand(-n % TILE)]), n
+
+
+@torch.inference_mode()
+def tiles_are_independent(ensemble, states: torch.Tensor, tiles: int = 33) -> bool:
+    """Whether ``ensemble`` gives a tile of :data:`TILE` rows the same bits alone and at either end of a batch of
+    ``tiles`` tiles, on this machine's kernels: what running θ's rows beside the population's rests on. It
+    holds for the project's ensembles on the CPUs tested (``tests/es/test_problem.py``); MKL's small-matrix
+    kernels can break it for layers a few units wide.
+
+    Example:
+        >>> from torchrl_bies.models.ensemble import GaussianEnsemble
+        >>> tiles_are_independent(GaussianEnsemble(11, 3, num_members=3, num_elites=2), torch.zeros(5, 11))
+        True
+    """
+    gen = torch.Generator(device=states.device).manual_seed(0)
+    rows = tiles * TILE
+    obs = states[torch.randint(states.shape[0], (rows,), device=states.device, generator=gen)]
+    obs = obs + 0.01 * torch.randn(obs.shape, device=states.device, generator=gen)
+    action = torch.rand(rows, ensemble.act_dim, device=states.device, generator=gen) * 2 - 1
+    full = ensemble.head_output(obs, action)
+    return all(torch.equal(full[:, span], ensemble.head_output(obs[span], action[span]))
+               for span in (slice(0, TILE), slice(rows - TILE, rows)))
 
 
 def lower_confidence_bound(j_members: torch.Tensor, k: float) -> torch.Tensor:
@@ -190,6 +214,7 @@ class SMDPProblem:
         self._pool: ThreadPoolExecutor | None = None  # the blocks' threads beside the caller's, made once
         self.compact = compact and not compile  # row subsets would recompile the graph at every size
         self._step = torch.compile(self._step_eager) if compile else self._step_eager
+        self._tiles_independent: bool | None = None  # merges_theta's check of the kernels, made once
 
     def _step_eager(self, theta: torch.Tensor, s: torch.Tensor, live: torch.Tensor | None = None,
                     draws: tuple[torch.Tensor, torch.Tensor] | None = None):
@@ -290,11 +315,17 @@ class SMDPProblem:
         rows = starts.unsqueeze(2).expand(P, M, K, obs_dim).reshape(P, M * K, obs_dim)
         r, q, u, alive = self._fused(candidates, rows, self._member_draws(P, M, generator))
         out = self._objectives(r, q, u, alive, P, M * K)
+        out["J_r_members"] = self._member_returns(r, q, u, alive, P, M)
+        return out
+
+    def _member_returns(self, r, q, u, alive, P: int, M: int) -> torch.Tensor:
+        """``J_r_members [P, K]`` of member-wise rollouts laid out ``(p, m, k)`` (:meth:`_member_draws`): each
+        member's return averaged over the M starts, ``−inf`` where one of its rollouts diverged."""
         live = alive.bool()
+        K = r.shape[0] // (P * M)
         j = torch.where(live, r, torch.zeros_like(r)).sum(-1).reshape(P, M, K)
         bad = (live & torch.isneginf(q)).any(-1).reshape(P, M, K).any(1)
-        out["J_r_members"] = torch.where(bad, torch.full_like(bad, -float("inf"), dtype=j.dtype), j.mean(1))
-        return out
+        return torch.where(bad, torch.full_like(bad, -float("inf"), dtype=j.dtype), j.mean(1))
 
     @torch.inference_mode()
     def member_returns(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> torch.Tensor:
@@ -318,20 +349,98 @@ class SMDPProblem:
         if self.diag_starts is None:
             out = self.evaluate(theta.unsqueeze(0), self.env.sample_start_states(1, self.num_starts))
             return {k: float(v[0]) for k, v in out.items() if v.dim() == 1}
+        segments, finish = self._theta_segments(theta)
+        return finish([self._run(*segment) for segment in segments])
+
+    def _theta_segments(self, theta: torch.Tensor):
+        """θ's diagnostic rollouts with their draws made, in the order :meth:`evaluate_theta` makes them:
+        ``(segments, finish)``, ``segments`` a list of ``(theta [p, d], starts [p, m, obs], pre)`` to run
+        (:meth:`_run`), ``finish`` the map from their ``(r, q, u, alive)`` to :meth:`evaluate_theta`'s dict."""
         theta = theta.to(self.env.device).unsqueeze(0)
+        M = self.num_starts
+        if self.diag_starts is None:  # evaluate()'s fused path for θ alone, from the env's generators
+            starts = self.env.sample_start_states(1, M)
+            segment = (theta, starts, self._all_draws(self._population_draws(1, M), M))
+
+            def finish(parts):
+                out = self._objectives(*parts[0], 1, M)
+                return {k: float(v[0]) for k, v in out.items() if v.dim() == 1}
+            return [segment], finish
+        D = self.diag_starts
         gen = torch.Generator(device=self.env.device).manual_seed(self.diag_seed)
         init = self.env.init_states
-        starts = init[torch.randint(init.shape[0], (1, self.diag_starts), device=self.env.device, generator=gen)]
+        starts = init[torch.randint(init.shape[0], (1, D), device=self.env.device, generator=gen)]
         world = self.env.world
-        draws = (lambda t: world.draw(self.diag_starts, gen)) if world.next_state == "sample" else None
-        r, q, u, alive = self._fused(theta, starts, draws)
-        out = {k: float(v[0]) for k, v in self._objectives(r, q, u, alive, 1, self.diag_starts).items()}
-        j = self._member_objectives(theta, starts, gen)["J_r_members"][0]
-        k = 1.0 if self.lcb_k is None else self.lcb_k
-        out.update(J_r_member_min=float(j.min()), J_r_member_max=float(j.max()),
-                   J_r_member_std=float(j.std(unbiased=False)),
-                   J_r_lcb=float(lower_confidence_bound(j.unsqueeze(0), k)[0]))
-        return out
+        draws = (lambda t: world.draw(D, gen)) if world.next_state == "sample" else None
+        own = (theta, starts, self._all_draws(draws, D))
+        K = world.ensemble.elites.numel()
+        rows = starts.unsqueeze(2).expand(1, D, K, starts.shape[-1]).reshape(1, D * K, -1)
+        members = (theta, rows, self._all_draws(self._member_draws(1, D, gen), D * K))
+
+        def finish(parts):
+            (r, q, u, alive), member_parts = parts
+            out = {k: float(v[0]) for k, v in self._objectives(r, q, u, alive, 1, D).items()}
+            j = self._member_returns(*member_parts, 1, D)[0]
+            k = 1.0 if self.lcb_k is None else self.lcb_k
+            out.update(J_r_member_min=float(j.min()), J_r_member_max=float(j.max()),
+                       J_r_member_std=float(j.std(unbiased=False)),
+                       J_r_lcb=float(lower_confidence_bound(j.unsqueeze(0), k)[0]))
+            return out
+        return [own, members], finish
+
+    @property
+    def merges_theta(self) -> bool:
+        """Whether :meth:`evaluate_with_theta` runs θ's rows in the population's rollout: the fused path
+        without ``compile`` or ``lcb_k``, ``diag_starts`` a multiple of ``num_starts``, and an ensemble whose
+        rows get the same bits in batches of any number of whole tiles on this machine's kernels (checked
+        once: :func:`tiles_are_independent`)."""
+        if not (self.rollout == "fused" and not self.compile and self.lcb_k is None
+                and (self.diag_starts is None or self.diag_starts % self.num_starts == 0)):
+            return False
+        if self._tiles_independent is None:
+            self._tiles_independent = tiles_are_independent(self.env.world.ensemble, self.env.init_states)
+        return self._tiles_independent
+
+    @torch.inference_mode()
+    def evaluate_with_theta(self, candidates: torch.Tensor, theta: torch.Tensor,
+                            after_theta_draws: Callable[[], None] | None = None
+                            ) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
+        """``(evaluate(candidates), evaluate_theta(theta))`` with θ's draws made first, as a loop that scores
+        θ and then evaluates the next population makes them, in one batched rollout: θ's rows ride beside
+        the population's instead of stepping alone through H latency-bound steps. Every row is computed in
+        whole tiles (:data:`TILE`), so each number is what the two calls give one after the other, and the
+        generators end where theirs do (tested). ``after_theta_draws()`` is called between θ's draws and
+        the population's (:class:`~torchrl_bies.trainers.loop.ESLoop` saves its resume point there). Where
+        the rows cannot share one rollout (not :attr:`merges_theta`, an odd population, draws for some rows
+        only) it is the two calls.
+
+        Example:
+            >>> objectives, model = problem.evaluate_with_theta(searcher.ask(), theta)  # doctest: +SKIP
+            >>> objectives["J_r"].shape, model["J_r"]  # doctest: +SKIP
+            (torch.Size([64]), 3121.4)
+        """
+        P, M = candidates.shape[0], self.num_starts
+        if not (self.merges_theta and P % 2 == 0):
+            model = self.evaluate_theta(theta)
+            if after_theta_draws is not None:
+                after_theta_draws()
+            return self.evaluate(candidates), model
+        segments, finish = self._theta_segments(theta)
+        if after_theta_draws is not None:
+            after_theta_draws()
+        candidates = candidates.to(self.env.device)
+        starts = self.start_states(P // 2)
+        segments = [(candidates, starts, self._all_draws(self._population_draws(P, M), P * M)), *segments]
+        if len({seg[2] is None for seg in segments}) > 1:  # some rows with draws, some the world's mean
+            parts = [self._run(*seg) for seg in segments]
+        else:  # every segment as candidates of M rows (θ's own repeated), one rollout
+            sizes = [seg[1].shape[0] * seg[1].shape[1] for seg in segments]
+            thetas = torch.cat([seg[0].repeat_interleave(seg[1].shape[1] // M, 0) for seg in segments])
+            rows = torch.cat([seg[1].reshape(-1, M, seg[1].shape[-1]) for seg in segments])
+            pre = None if segments[0][2] is None else tuple(
+                torch.cat([seg[2][i] for seg in segments], 1) for i in range(2))
+            parts = list(zip(*(x.split(sizes) for x in self._run(thetas, rows, pre))))
+        return self._objectives(*parts[0], P, M), finish(parts[1:])
 
     @torch.inference_mode()
     def evaluate(self, candidates: torch.Tensor, starts: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
@@ -361,8 +470,12 @@ class SMDPProblem:
         (``draws(t)``, or the world's own for every row), so the generators end where the env path's do,
         whenever the rollouts end; the candidates then run as :attr:`workers` blocks, each on its own
         thread with its own early stop and compaction."""
+        return self._run(theta, starts, self._all_draws(draws, starts.shape[0] * starts.shape[1]))
+
+    def _run(self, theta, starts, pre):
+        """:meth:`_fused` with its draws made: ``pre`` is :meth:`_all_draws`' (``None``: the world draws
+        nothing)."""
         P, M, _ = starts.shape
-        pre = self._all_draws(draws, P * M)
         bounds = torch.linspace(0, P, min(self.workers, P) + 1).round().long().tolist()
         blocks = [(b, e) for b, e in zip(bounds[:-1], bounds[1:]) if e > b]
 

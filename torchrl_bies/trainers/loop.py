@@ -105,6 +105,8 @@ class ESLoop:
         self.extra = dict(extra or {})
         self.iterations: int | None = None  # the run's length, set by ask / step / run
         self._pending: Population | None = None  # the population asked for and not told yet
+        self._ahead: Population | None = None  # the next population, evaluated beside θ by the last tell
+        self._resume_point: dict = {}  # with it: the searcher's and problem's states from before it was drawn
         self._resumed: bool | None = None  # resume()'s answer, once the checkpoint has been looked at
 
     # -- checkpointing -----------------------------------------------------------------------------
@@ -118,7 +120,7 @@ class ESLoop:
         return {**extra, "theta": self.searcher.theta.detach().cpu(), "searcher": self.searcher.state_dict(),
                 "problem": self.problem.state_dict(), "rows": len(self.history), "clouds": self.clouds,
                 "initial_eval": self.initial_eval, "elapsed": self.elapsed, "config_key": self.config_key,
-                "extra": self.extra}
+                "extra": self.extra, **self._resume_point}
 
     def load_state_dict(self, state: dict) -> None:
         """Restores :meth:`state_dict`'s state (its rows from ``history.jsonl`` unless it holds them, as a
@@ -129,6 +131,7 @@ class ESLoop:
         self.clouds = state["clouds"]
         self.initial_eval, self.elapsed = state["initial_eval"], state["elapsed"]
         self.extra = state.get("extra", {})
+        self._ahead, self._resume_point = None, {}
         self._csv = AppendedCsv(self._csv.path, CSV_FIELDS)  # another history: the next write rewrites the file
         self._rows = JsonLines(self._rows.path)
 
@@ -171,6 +174,9 @@ class ESLoop:
         self.iterations = iterations
         if self.initial_eval is None:
             self.initial_eval = self._real_eval(self.searcher.theta)
+        if self._ahead is not None and self._ahead.iteration == self.searcher.iteration:
+            self._pending, self._ahead, self._resume_point = self._ahead, None, {}  # evaluated by the last tell
+            return self._pending
         started = time.perf_counter()
         candidates = self.searcher.ask()
         self._pending = Population(self.searcher.iteration, candidates, self.problem.evaluate(candidates), started)
@@ -189,7 +195,22 @@ class ESLoop:
             if f"{key}_mean" not in info and finite.numel():
                 info.update({f"{key}_mean": float(finite.mean()), f"{key}_max": float(finite.max())})
         theta = self.searcher.theta
-        model = self.problem.evaluate_theta(theta)
+        cloud_due = it % self.cloud_every == 0 or it + 1 == iterations
+        front = self.searcher.front() if cloud_due else None  # multi-objective searchers: their current front
+        ahead, resume_point, ahead_s = None, None, 0.0
+        if it + 1 < (iterations or 0) and getattr(self.problem, "merges_theta", False):
+            # θ's diagnostic rollouts ride in the next population's (SMDPProblem.evaluate_with_theta: the same
+            # bits as θ's alone, then the population's); the checkpoint keeps the states from before the
+            # population was drawn, so a resumed run draws and evaluates it again, to the same numbers
+            t0 = time.perf_counter()
+            resume_point = {"searcher": self.searcher.state_dict()}
+            candidates = self.searcher.ask()
+            next_objectives, model = self.problem.evaluate_with_theta(
+                candidates, theta, after_theta_draws=lambda: resume_point.update(problem=self.problem.state_dict()))
+            ahead_s = time.perf_counter() - t0
+            ahead = Population(self.searcher.iteration, candidates, next_objectives, t0)
+        else:
+            model = self.problem.evaluate_theta(theta)
         row = {k: info.get(k) for k in CSV_FIELDS if k in info}
         row.update(iteration=it + 1, model_return=model["J_r"], model_score=float(self.score(model["J_r"])),
                    model_J_q=model["J_q"], model_length=model["length"], eval_return=None, eval_score=None,
@@ -203,18 +224,21 @@ class ESLoop:
             ev = self._real_eval(theta)
             row.update(eval_return=float(sum(ev["returns"]) / len(ev["returns"])), eval_score=ev["score_mean"],
                        eval_score_std=ev["score_std"], eval_length=mean_length(ev))
-        if it % self.cloud_every == 0 or it + 1 == iterations:
+        if cloud_due:
             cloud = {"iteration": it + 1, "J_r": objectives["J_r"].tolist(), "J_q": objectives["J_q"].tolist(),
                      "theta_J_r": model["J_r"], "theta_J_q": model["J_q"]}
-            front = self.searcher.front()  # multi-objective searchers: their current front
             if front is not None:
                 cloud.update(front_J_r=front["J_r"].tolist(), front_J_q=front["J_q"].tolist())
             self.clouds.append(cloud)
-        self.elapsed += time.perf_counter() - asked.started
+        self.elapsed += time.perf_counter() - asked.started - ahead_s  # the next population's time is its own
         row["wall_time_s"] = self.elapsed
         self.history.append(row)
         self._record_rows()  # the row's lines first, then the checkpoint that counts them
+        if ahead is not None:  # its time runs from when its evaluation started, less this iteration's rest
+            self._ahead, self._resume_point = ahead, resume_point
         self.save()
+        if ahead is not None:
+            self._ahead = dataclasses.replace(ahead, started=time.perf_counter() - ahead_s)
         if self.log is not None:
             self.log({k: v for k, v in row.items() if v is not None}, it + 1)
         return row
