@@ -69,6 +69,9 @@ def machine_info(device: torch.device) -> dict:
         pass
     if device.type == "cuda":
         name = torch.cuda.get_device_name(device)
+    else:  # the project's name for the CPU: with torch's kernel level and MKL's code path, which change timings
+        from torchrl_bies.runtime import machine_name
+        name = machine_name()
     return {"machine": name, "cpus": os.cpu_count(), "threads": torch.get_num_threads(), "device": str(device),
             "torch": torch.__version__}
 

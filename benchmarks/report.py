@@ -96,8 +96,9 @@ def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None) -> li
         rows.append(f"| S-MDP training step at batch 256 on an AMD CPU, MKL's Intel path against its own "
                     f"(`benchmarks/mkl_dispatch.py`, {mkl['machines']['off']}, torch threads {mkl['threads']}) | – | "
                     f"{w['off_ms']:.2f} → {w['auto_ms']:.2f} ms ({w['ratio']:.2f}×) | the default from this version "
-                    "on (`torchrl_bies.mkl_dispatch`); the fractions of the peak above are MKL's own path's, step "
-                    "and peak alike; the MKL section below |")
+                    "on (`torchrl_bies.mkl_dispatch`); the fractions of the peak above are "
+                    + ("the Intel path's" if train and "MKL Intel path" in train.get("machine", "") else
+                       "MKL's own path's") + ", step and peak alike; the MKL section below |")
     if peer and any("floor_noalloc_ms" in v for v in peer["rows"].values()):
         for k, v in peer["rows"].items():
             if k in ("512", "4096") and "floor_noalloc_ms" in v:
@@ -145,7 +146,9 @@ def _es_profile(prof, stage) -> list[str]:
                      "the work across the two cores reaches the target." if target < bound else
                      "So the target needs every op but the matmuls nearly free and the matmuls scaling perfectly: in "
                      "float32, with the ensemble's FLOPs as they are (every member is needed for q), a split of the work "
-                     "across the two cores alone cannot get there.") + " (The share is one population evaluation's, "
+                     "across the two cores alone cannot get there." if target < 1.1 * bound else
+                     f"The bound leaves the rest of the iteration room; measured at 2 threads: {sp['this@2']:.2f} s "
+                     f"({sp['this@2'] / sp['baseline@2']:.2f}× the baseline).") + " (The share is one population evaluation's, "
                   "measured under the load stated; the 1-thread time is `benchmarks/es_stage.py`'s whole iteration.)",
                   ""]
     return lines
@@ -377,12 +380,35 @@ def main() -> None:
                   + (f"At {threads[-1]} threads against 1: baseline {by[f'baseline@{threads[-1]}'] / by['baseline@1']:.2f}×, "
                      f"this {by[f'this@{threads[-1]}'] / by['this@1']:.2f}×. " if len(threads) > 1 and 1 in threads else "")
                   + "", ""]
+    lines += _es_stage_changes(sorted((HERE / "results").glob("es_stage_*.json")))
     lines += _es_profile(_load("es_profile"), stage)
     lines += _eval_share(_load("eval_share"), stage)
     lines += _mkl_dispatch(_load("mkl_dispatch"))
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines))
     print("\n".join(lines))
+
+
+def _es_stage_changes(paths) -> list[str]:
+    """One row per further ``benchmarks/es_stage.py`` run (``results/es_stage_<name>.json``, each ``--out``): this
+    checkout against a recent commit, which isolates one change; each row's own machine, load and date."""
+    rows = []
+    for path in paths:
+        r = json.loads(path.read_text())
+        for key, value in sorted(r["s_per_iteration"].items()):
+            if key.startswith("this@"):
+                t = key.split("@")[1]
+                base = r["s_per_iteration"][f"baseline@{t}"]
+                rows.append([f"`{path.stem}`", f"`{r['baseline']}`", " ".join(r.get("overrides") or []) or "–", t,
+                             f"{base:.2f}", f"{value:.2f}", f"{value / base:.2f}",
+                             f"{r['loadavg_1min'][0]:.1f} → {r['loadavg_1min'][1]:.1f}", f"{r['machine']}, {r['date']}"])
+    if not rows:
+        return []
+    return ["### One change at a time", "",
+            "The same benchmark against a later baseline commit, so a row measures only what changed since it "
+            "(`--out benchmarks/results/es_stage_<name>.json`); median seconds per iteration.", "",
+            *_table(["result", "baseline", "overrides", "threads", "baseline [s/it]", "this [s/it]", "this / baseline",
+                     "load average", "machine, date"], rows), ""]
 
 
 if __name__ == "__main__":
