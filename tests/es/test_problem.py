@@ -362,3 +362,24 @@ def test_theta_beside_the_population_runs_one_rollout(monkeypatch):
     monkeypatch.setattr(problem, "_run", lambda *a: calls.append(a[1].shape) or run(*a))
     problem.evaluate_with_theta(theta, theta[0])
     assert len(calls) == 1 and calls[0][0] == 6 + 2 + 2 * 2  # the population, θ's 6 starts, its 2 × 6 member rows
+
+
+@pytest.mark.parametrize("num_starts,diag_starts", [(2, 8), (1, 4), (4, 8)])
+def test_theta_rides_along_only_where_its_policy_rows_keep_their_bits(num_starts, diag_starts):
+    """With ``diag_starts``, θ's rows run as candidates of ``num_starts`` rows: where the policy's kernels give
+    them other bits at that shape (MKL's Intel path at 1 or 2 rows per candidate), ``merges_theta`` says no and
+    ``evaluate_with_theta`` is the two calls; wherever it merges, θ's numbers are the two calls' bits."""
+    torch.manual_seed(0)
+    model = GaussianEnsemble(11, 3, num_members=7, num_elites=5, hidden=(64, 64), weight_decay=(0.0,) * 3)
+    env = SMDPEnv(model, torch.randn(30, 11) * 0.1, hopper, -1.0, 1.0, next_state="sample", seed=0)
+    policy = MLPPolicy(11, 3, hidden=(64, 64))
+    problem = SMDPProblem(env, PolicyPopulation(policy), horizon=30, num_starts=num_starts, crn="pairs",
+                          diag_starts=diag_starts)
+    theta = policy.flat_parameters() + 0.1 * torch.randn(16, policy.num_parameters)
+    state = problem.state_dict()
+    model_alone, out = problem.evaluate_theta(theta[0]), problem.evaluate(theta)
+    problem.load_state_dict(state)
+    out2, model2 = problem.evaluate_with_theta(theta, theta[0])
+    assert model2 == model_alone
+    for k in out:
+        assert torch.equal(out[k], out2[k]), k

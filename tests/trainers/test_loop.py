@@ -187,3 +187,17 @@ def test_theta_beside_the_next_population_keeps_every_number_and_the_exact_resum
         got_rows, got_theta = _numbers(loop)
         assert got_rows == rows and torch.equal(got_theta, theta)
     assert merged.clouds == alone.clouds
+
+
+def test_an_iteration_evaluated_ahead_does_not_count_the_time_before_its_ask(tmp_path, make_loop):
+    """The next population is evaluated by tell(); its iteration's wall time still starts at ask(): the caller's
+    time between the two (a logger, a trainer's hooks) is nobody's iteration."""
+    import time
+
+    loop = make_loop(tmp_path / "run", hidden=(16,))
+    loop.step(4)
+    assert loop._ahead is not None
+    time.sleep(1.0)
+    loop.step(4)
+    per_iteration = loop.history[1]["wall_time_s"] - loop.history[0]["wall_time_s"]
+    assert 0 < per_iteration < 0.5

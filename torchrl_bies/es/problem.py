@@ -51,7 +51,8 @@ spread that shows a policy exploiting one member. With ``lcb_k`` set, :meth:`eva
 every candidate that way and adds ``J_r_lcb = mean_i J^r_i − k · std_i J^r_i`` (a pessimistic
 model return) and ``J_r`` becomes the mean over members.
 
-θ's diagnostics (:meth:`evaluate_theta`, read every iteration by the loop): with
+θ's diagnostics (:meth:`evaluate_theta`, read every iteration by the loop, which runs them beside the next
+population's rollout where it can: :meth:`evaluate_with_theta`): with
 ``diag_starts`` set, θ is scored from that many start states with draws that are the same at
 every call (a fixed generator), so the iteration-to-iteration change of θ's model score and
 disagreement is θ's, not the sampling's; member-wise returns of θ come with it. Without it, θ
@@ -77,7 +78,7 @@ from torchrl_bies.policies.mlp import PolicyPopulation
 from torchrl_bies.runtime import intra_op_threads
 
 __all__ = ["SMDPProblem", "ROLLOUT_MODES", "Q_AVERAGES", "CRN_MODES", "TILE", "tiled_rows", "tiles_are_independent",
-           "lower_confidence_bound"]
+           "regrouping_is_exact", "lower_confidence_bound"]
 
 ROLLOUT_MODES = ("fused", "env")
 Q_AVERAGES = ("horizon", "alive")
@@ -131,6 +132,40 @@ def tiles_are_independent(ensemble, states: torch.Tensor, tiles: int = 33) -> bo
     full = ensemble.head_output(obs, action)
     return all(torch.equal(full[:, span], ensemble.head_output(obs[span], action[span]))
                for span in (slice(0, TILE), slice(rows - TILE, rows)))
+
+
+@torch.inference_mode()
+def regrouping_is_exact(population: PolicyPopulation, states: torch.Tensor, num_starts: int,
+                        rows: list[int], candidates: int = 65) -> bool:
+    """Whether the policy acts on θ's rows with the same bits when :meth:`SMDPProblem.evaluate_with_theta` runs
+    them as candidates of ``num_starts`` rows: for ``1`` in ``rows``, θ as one more candidate beside
+    ``candidates − 1`` others (``[1, M]`` alone against the last of ``[P, M]``); for ``n`` rows of θ's own
+    (``diag_starts`` and its member rows), ``[1, n]`` against ``[n / M, M]``. The kernels a shape gets, not the
+    values, decide it, so one draw of random parameters and states checks it.
+
+    Example:
+        >>> from torchrl_bies.policies.mlp import MLPPolicy
+        >>> regrouping_is_exact(PolicyPopulation(MLPPolicy(11, 3, hidden=(64, 64))), torch.zeros(5, 11), 4, [1, 8])
+        True
+    """
+    gen = torch.Generator(device=states.device).manual_seed(0)
+    d = population.policy.num_parameters
+    theta = 0.3 * torch.randn(candidates, d, device=states.device, generator=gen)
+    M = num_starts
+    for n in rows:
+        n = M if n == 1 else n
+        idx = torch.randint(states.shape[0], (n,), device=states.device, generator=gen)
+        s = states[idx] + 0.01 * torch.randn(n, states.shape[1], device=states.device, generator=gen)
+        alone = population(theta[-1:], s.unsqueeze(0))[0]
+        if n == M:
+            others = states[torch.randint(states.shape[0], ((candidates - 1) * M,), device=states.device,
+                                          generator=gen)].reshape(candidates - 1, M, -1)
+            beside = population(theta, torch.cat([others, s.unsqueeze(0)]))[-1]
+        else:
+            beside = population(theta[-1:].expand(n // M, d), s.reshape(n // M, M, -1)).reshape(n, -1)
+        if not torch.equal(alone, beside):
+            return False
+    return True
 
 
 def lower_confidence_bound(j_members: torch.Tensor, k: float) -> torch.Tensor:
@@ -391,14 +426,19 @@ class SMDPProblem:
     @property
     def merges_theta(self) -> bool:
         """Whether :meth:`evaluate_with_theta` runs θ's rows in the population's rollout: the fused path
-        without ``compile`` or ``lcb_k``, ``diag_starts`` a multiple of ``num_starts``, and an ensemble whose
-        rows get the same bits in batches of any number of whole tiles on this machine's kernels (checked
-        once: :func:`tiles_are_independent`)."""
+        without ``compile`` or ``lcb_k``, ``diag_starts`` a multiple of ``num_starts``, and kernels that give θ's
+        rows the bits they get alone, checked once on this machine for this model's shapes: the ensemble's on
+        one tile alone and inside 33 (:func:`tiles_are_independent`), the policy's on θ's rows regrouped as
+        candidates of ``num_starts`` rows (:func:`regrouping_is_exact`; at 1 or 2 rows per candidate MKL's
+        Intel path gives other bits, so a quick preset with ``diag_starts`` scores θ alone)."""
         if not (self.rollout == "fused" and not self.compile and self.lcb_k is None
                 and (self.diag_starts is None or self.diag_starts % self.num_starts == 0)):
             return False
         if self._tiles_independent is None:
-            self._tiles_independent = tiles_are_independent(self.env.world.ensemble, self.env.init_states)
+            groups = [1] if self.diag_starts is None else [self.diag_starts, self.diag_starts * self.env.world.ensemble.elites.numel()]
+            self._tiles_independent = (tiles_are_independent(self.env.world.ensemble, self.env.init_states)
+                                       and regrouping_is_exact(self.population, self.env.init_states,
+                                                               self.num_starts, groups))
         return self._tiles_independent
 
     @torch.inference_mode()
@@ -407,9 +447,10 @@ class SMDPProblem:
                             ) -> tuple[dict[str, torch.Tensor], dict[str, float]]:
         """``(evaluate(candidates), evaluate_theta(theta))`` with θ's draws made first, as a loop that scores
         θ and then evaluates the next population makes them, in one batched rollout: θ's rows ride beside
-        the population's instead of stepping alone through H latency-bound steps. Every row is computed in
-        whole tiles (:data:`TILE`), so each number is what the two calls give one after the other, and the
-        generators end where theirs do (tested). ``after_theta_draws()`` is called between θ's draws and
+        the population's instead of stepping alone through H latency-bound steps. The ensemble computes every
+        row in whole tiles (:data:`TILE`) and :attr:`merges_theta` checks that the kernels give θ's rows their
+        bits alone, so each number is what the two calls give one after the other, and the generators end where
+        theirs do (tested). ``after_theta_draws()`` is called between θ's draws and
         the population's (:class:`~torchrl_bies.trainers.loop.ESLoop` saves its resume point there). Where
         the rows cannot share one rollout (not :attr:`merges_theta`, an odd population, draws for some rows
         only) it is the two calls.

@@ -9,7 +9,10 @@ evaluates θ in the real environment (E).
 One protocol drives it: :meth:`ESLoop.ask` draws the next population and evaluates it in the
 S-MDP, :meth:`ESLoop.tell` updates θ from its objectives and records the iteration (TorchRL's
 ``Trainer`` calls the two from its collector and its hook, :mod:`torchrl_bies.trainers.hook`);
-:meth:`ESLoop.step` is one ``tell(ask())`` and :meth:`ESLoop.run` steps to the end.
+:meth:`ESLoop.step` is one ``tell(ask())`` and :meth:`ESLoop.run` steps to the end. Before a run's last
+iteration, ``tell`` evaluates the next population already, in the same batched rollout as θ's own
+diagnostics (``SMDPProblem.evaluate_with_theta``: the same numbers, one latency-bound rollout fewer),
+and ``ask`` returns it.
 
 Every iteration appends its row to ``history.jsonl`` (the loop's own record, exact JSON) and
 ``metrics.csv`` (the same rows for people and tools), then writes ``checkpoint.pt`` atomically
@@ -105,7 +108,8 @@ class ESLoop:
         self.extra = dict(extra or {})
         self.iterations: int | None = None  # the run's length, set by ask / step / run
         self._pending: Population | None = None  # the population asked for and not told yet
-        self._ahead: Population | None = None  # the next population, evaluated beside θ by the last tell
+        self._ahead: tuple[Population, float] | None = None  # the next population, evaluated beside θ by the
+        # last tell, and the seconds that took
         self._resume_point: dict = {}  # with it: the searcher's and problem's states from before it was drawn
         self._resumed: bool | None = None  # resume()'s answer, once the checkpoint has been looked at
 
@@ -174,8 +178,11 @@ class ESLoop:
         self.iterations = iterations
         if self.initial_eval is None:
             self.initial_eval = self._real_eval(self.searcher.theta)
-        if self._ahead is not None and self._ahead.iteration == self.searcher.iteration:
-            self._pending, self._ahead, self._resume_point = self._ahead, None, {}  # evaluated by the last tell
+        if self._ahead is not None and self._ahead[0].iteration == self.searcher.iteration:
+            # evaluated by the last tell: its clock starts now, less the time that evaluation took
+            ahead, ahead_s = self._ahead
+            self._pending = dataclasses.replace(ahead, started=time.perf_counter() - ahead_s)
+            self._ahead, self._resume_point = None, {}
             return self._pending
         started = time.perf_counter()
         candidates = self.searcher.ask()
@@ -184,7 +191,10 @@ class ESLoop:
 
     def tell(self, objectives: dict[str, torch.Tensor]) -> dict:
         """Updates θ from the asked population's ``objectives`` (``J_r``, ``J_q``, … per candidate, as
-        :meth:`ask` gave them), evaluates θ, records and checkpoints the iteration; returns its row."""
+        :meth:`ask` gave them), evaluates θ, records and checkpoints the iteration; returns its row.
+
+        Before the last iteration of the run, where the problem can (``SMDPProblem.merges_theta``), it also asks
+        for the next population and evaluates it in the same rollout as θ; the next :meth:`ask` returns it."""
         if self._pending is None:
             raise RuntimeError("nothing to tell: ask() for a population first")
         asked, self._pending = self._pending, None
@@ -234,11 +244,9 @@ class ESLoop:
         row["wall_time_s"] = self.elapsed
         self.history.append(row)
         self._record_rows()  # the row's lines first, then the checkpoint that counts them
-        if ahead is not None:  # its time runs from when its evaluation started, less this iteration's rest
-            self._ahead, self._resume_point = ahead, resume_point
+        if ahead is not None:  # the next ask() returns it
+            self._ahead, self._resume_point = (ahead, ahead_s), resume_point
         self.save()
-        if ahead is not None:
-            self._ahead = dataclasses.replace(ahead, started=time.perf_counter() - ahead_s)
         if self.log is not None:
             self.log({k: v for k, v in row.items() if v is not None}, it + 1)
         return row
@@ -292,7 +300,8 @@ class Population:
         iteration: the iteration it belongs to (0-based: the searcher's count when asked).
         candidates: ``[2N, d]`` parameter vectors.
         objectives: ``{"J_r", "J_q", "J_pen", "length", …}``, one value per candidate.
-        started: ``time.perf_counter()`` when it was asked (the iteration's wall time starts there).
+        started: ``time.perf_counter()`` when it was asked, less the seconds its evaluation took where the
+            previous :meth:`ESLoop.tell` evaluated it beside θ (the iteration's wall time starts there).
     """
 
     iteration: int
