@@ -249,7 +249,7 @@ class SMDPProblem:
         self._pool: ThreadPoolExecutor | None = None  # the blocks' threads beside the caller's, made once
         self.compact = compact and not compile  # row subsets would recompile the graph at every size
         self._step = torch.compile(self._step_eager) if compile else self._step_eager
-        self._tiles_independent: bool | None = None  # merges_theta's check of the kernels, made once
+        self._kernels_exact: bool | None = None  # merges_theta's check of the kernels, made once
 
     def _step_eager(self, theta: torch.Tensor, s: torch.Tensor, live: torch.Tensor | None = None,
                     draws: tuple[torch.Tensor, torch.Tensor] | None = None):
@@ -434,12 +434,13 @@ class SMDPProblem:
         if not (self.rollout == "fused" and not self.compile and self.lcb_k is None
                 and (self.diag_starts is None or self.diag_starts % self.num_starts == 0)):
             return False
-        if self._tiles_independent is None:
-            groups = [1] if self.diag_starts is None else [self.diag_starts, self.diag_starts * self.env.world.ensemble.elites.numel()]
-            self._tiles_independent = (tiles_are_independent(self.env.world.ensemble, self.env.init_states)
-                                       and regrouping_is_exact(self.population, self.env.init_states,
-                                                               self.num_starts, groups))
-        return self._tiles_independent
+        if self._kernels_exact is None:
+            ensemble, init = self.env.world.ensemble, self.env.init_states
+            D = self.diag_starts
+            rows = [1] if D is None else [D, D * ensemble.elites.numel()]  # θ's own rows, its member rows
+            self._kernels_exact = (tiles_are_independent(ensemble, init)
+                                   and regrouping_is_exact(self.population, init, self.num_starts, rows))
+        return self._kernels_exact
 
     @torch.inference_mode()
     def evaluate_with_theta(self, candidates: torch.Tensor, theta: torch.Tensor,
