@@ -91,3 +91,27 @@ def test_cgroup_quota_caps_the_cpus(tmp_path):
     assert _cgroup_cpu_quota(tmp_path) == 1.5
     (tmp_path / "cpu.max").write_text("max 100000\n")
     assert _cgroup_cpu_quota(tmp_path) is None
+
+
+def test_child_threads_sets_every_library_for_children_and_restores_the_parent(monkeypatch):
+    import os
+    import subprocess
+    import sys
+
+    from torchrl_bies.runtime import THREAD_VARIABLES, child_threads
+
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    show = "import os; print(' '.join(os.environ.get(n, '-') for n in %r))" % (THREAD_VARIABLES,)
+    with child_threads(1):
+        inside = subprocess.run([sys.executable, "-c", show], capture_output=True, text=True, check=True).stdout
+    assert inside.split() == ["1"] * len(THREAD_VARIABLES)
+    assert os.environ["OMP_NUM_THREADS"] == "2"  # restored
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and "MKL_NUM_THREADS" not in os.environ  # unset again
+    with pytest.raises(RuntimeError), child_threads(3):  # restored when the block raises, too
+        raise RuntimeError
+    assert os.environ["OMP_NUM_THREADS"] == "2" and "OPENBLAS_NUM_THREADS" not in os.environ
+    for bad in (0, -1, 1.5, True, "1"):
+        with pytest.raises(ValueError, match="positive integer"), child_threads(bad):
+            pass

@@ -41,7 +41,8 @@ from torchrl_bies import mkl_dispatch
 
 log = logging.getLogger(__name__)
 
-__all__ = ["flush_denormals", "available_cpus", "configure_threads", "busy_cpus", "intra_op_threads", "launcher_jobs", "machine_name",
+__all__ = ["flush_denormals", "available_cpus", "configure_threads", "busy_cpus", "intra_op_threads", "child_threads",
+           "launcher_jobs", "machine_name",
            "has_bfloat16_units",
            "library_versions", "provenance", "show_bars", "module_device"]
 
@@ -258,6 +259,42 @@ def intra_op_threads(n: int):
     finally:
         if torch.get_num_threads() != before:
             torch.set_num_threads(before)
+
+
+#: the variables a numeric library reads its thread count from when it loads (OpenMP, which torch's CPU ops
+#: use, numpy's OpenBLAS and MKL): a child process's must be set before it starts
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def child_threads(n: int):
+    """Processes started inside the block run every numeric library at ``n`` threads; this process's
+    environment is restored after (its own libraries, loaded already, are not affected).
+
+    For worker pools that split the cores between them: each worker's torch *and* numpy must stay at one
+    thread. Left alone, a spawned worker's OpenBLAS takes every core (or the ``OMP_NUM_THREADS`` that
+    :func:`configure_threads` exports), and on 2 cores two data-collection workers whose small float64
+    GEMMs each spread over both cores generated 400k hopper transitions 3.8× slower (272 s against 71 s).
+
+    Example:
+        >>> import subprocess, sys
+        >>> with child_threads(1):
+        ...     subprocess.run([sys.executable, "-c", "import os; print(os.environ['OPENBLAS_NUM_THREADS'])"],
+        ...                    capture_output=True, text=True).stdout.strip()
+        '1'
+    """
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    before = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update({name: str(n) for name in THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for name, value in before.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 #: ``$OMP_NUM_THREADS`` as the process started with it: the user's or the scheduler's choice, which

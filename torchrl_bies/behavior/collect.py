@@ -37,7 +37,7 @@ from tqdm.auto import tqdm
 
 from torchrl_bies.behavior.exact import ExactTanhNormalActor, rounded_affine
 from torchrl_bies.tasks import gym_make
-from torchrl_bies.runtime import show_bars
+from torchrl_bies.runtime import child_threads, show_bars
 
 __all__ = ["RandomBehavior", "PolicyBehavior", "LinearBehavior", "collect_episodes", "collect_sharded",
            "collect_history", "episode_rng", "EPISODE_SEED_STRIDE"]
@@ -265,6 +265,7 @@ def collect_sharded(env: str, behavior, num_steps: int, seed: int = 0, num_envs:
         parts = [_shard_worker(job, in_pool=False) for job in jobs]
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        # one thread per worker for numpy's BLAS too (the behaviour's float64 GEMMs), set before they start
+        with child_threads(1), ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             parts = list(pool.map(_shard_worker, jobs))
     return [ep for part in parts for ep in part]
