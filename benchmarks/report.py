@@ -242,7 +242,7 @@ def main() -> None:
                   f"Machine: {train['machine']}, {train['cpus']} CPUs, torch threads {train['threads']}, "
                   f"device {train['device']}; bmm peak {peak:.1f} GFLOP/s.", ""]
         if train.get("train_step_fused"):
-            lines += [f"Both training steps of `fit_ensemble` (`model.train.step`), timed alternately in one run"
+            lines += ["Both training steps of `fit_ensemble` (`model.train.step`), timed alternately in one run"
                       + (f" ({train['label']}; " if train.get("label") else " (")
                       + f"load average {train.get('loadavg', float('nan')):.1f}): `autograd` (the original, "
                       "PyTorch's default Adam) and `fused` (hand-written gradients, fused Adam).", ""]

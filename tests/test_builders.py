@@ -1,6 +1,4 @@
 """Config factories: every algo config builds its searcher; unknown choices name the valid ones."""
-from pathlib import Path
-
 import pytest
 import torch
 from omegaconf import OmegaConf
@@ -34,8 +32,6 @@ def test_every_algo_config_composes_and_builds_its_searcher(algo):
 def test_the_parts_of_a_method_are_groups_a_user_swaps():
     """``algo/bc=none`` is Table 4's ablation as a swap: the same config as ``algo=bies_no_bc`` but the name;
     a choice that does not exist is refused naming the valid ones."""
-    from pathlib import Path
-
     from hydra import compose, initialize_config_dir
     from hydra.errors import MissingConfigException
 
@@ -60,8 +56,6 @@ def test_the_parts_of_a_method_are_groups_a_user_swaps():
 def test_the_ablations_of_the_default_differ_from_it_in_their_one_part():
     """``bies_no_bc`` and ``bies_fixed_alpha`` ablate the default ``bies`` (not the literal reading): each
     differs from it only in its name and the part it removes."""
-    from pathlib import Path
-
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
@@ -77,8 +71,6 @@ def test_the_ablations_of_the_default_differ_from_it_in_their_one_part():
 def test_es_wp_sgd_is_es_wp_stepped_like_the_default():
     """The optimiser ablation (docs/results_preamble.md): ``es_wp``'s config with the default's optimiser, lr and
     gradient scaling, nothing else."""
-    from pathlib import Path
-
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 

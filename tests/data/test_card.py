@@ -6,7 +6,7 @@ import torch
 from torchrl_bies.data import load_offline_data
 import pytest
 
-from torchrl_bies.data.card import (CardRow, DigestCheck, archived_scores, card_digests, card_row, card_rows,
+from torchrl_bies.data.card import (CardRow, archived_scores, card_digests, card_row, card_rows,
                                     card_with_checks,
                                     check_digests, cut_episodes, d4rl_transitions, edition_comparison, read_checks,
                                     record_checks, render_card)
@@ -84,7 +84,7 @@ def test_digest_check_reads_the_card_back_and_tells_other_bits(root, tmp_path):
     assert read_checks(csv_path) == rows and len(rows) == 2
     text = card_with_checks("# Card\n\n## Protocol: D4RL's, and where ours differs\n\n- text\n", rows, "checks.csv")
     assert "- cpu A (" in text and "halfcheetah-random: every digest as above." in text
-    assert f"- cpu B (" in text and "OTHER BITS: halfcheetah-random (`" + row.digest + "`)" in text
+    assert "- cpu B (" in text and "OTHER BITS: halfcheetah-random (`" + row.digest + "`)" in text
     assert text.index("## Checked on other machines") < text.index("## Protocol") and text.endswith("- text\n")
     again = card_with_checks(text, rows[:1], "checks.csv")  # the section is replaced, not added again
     assert again.count("## Checked on other machines") == 1 and "cpu B" not in again

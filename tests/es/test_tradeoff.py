@@ -213,7 +213,6 @@ def test_bad_tradeoff_config():
 def test_es_wp_faces_each_variant_in_its_own_optimiser_family(variant):
     """Table 3's comparison is between objectives: the ES w/p a variant faces steps with the same optimiser,
     step size and decay, the same perturbations, and (for the CRN variants) the same common random numbers."""
-    from pathlib import Path
 
     from hydra import compose, initialize_config_dir
 

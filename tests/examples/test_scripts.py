@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from torchrl_bies.config import CONFIG_DIR
 from tests.logger_files import wandb_history
 
 REPO = Path(__file__).resolve().parents[2]

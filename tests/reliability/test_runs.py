@@ -1,7 +1,6 @@
 """A run directory has one run at a time, its logger files follow its checkpoint, and the scripts refuse
 bad input in one line (issue 46, items 12-14 and 16)."""
 import fcntl
-import json
 import os
 import shutil
 import subprocess

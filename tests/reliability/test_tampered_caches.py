@@ -1,7 +1,5 @@
 """Caches and stores that were edited after they were built: no code runs, no tampered number is used."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
