@@ -408,3 +408,89 @@ def test_two_threads_stepping_one_world_model_get_their_own_buffers():
         t.join()
     for got, want in zip(results, alone):
         assert all(torch.equal(x, y) for x, y in zip(got, want))
+
+
+def _fixed_policy():
+    class _Policy(torch.nn.Module):
+        def forward(self, obs):
+            return torch.tanh(3 * obs[..., :ACT] + 0.3)
+
+    return TensorDictModule(_Policy(), in_keys=["observation"], out_keys=["action"])
+
+
+@pytest.mark.parametrize("max_steps", [None, 20])
+def test_a_batched_env_takes_torchrls_partial_steps(max_steps):
+    """``rollout(break_when_all_done=True)`` steps only the rows not done yet (TorchRL's ``"_step"`` mask): a
+    batched env is batch-locked, so TorchRL hands it the mask instead of slicing its tensordicts to fewer
+    rows than its specs have; each row's transitions are those of a rollout that steps every row."""
+    def env():
+        return _env((4,), termination_fn=lambda s, a, n: n[..., 1:2] > 0.6, max_steps=max_steps)
+
+    assert env().batch_locked and not _env(()).batch_locked
+    partial = env().rollout(30, _fixed_policy(), break_when_any_done=False, break_when_all_done=True)
+    full = env().rollout(30, _fixed_policy(), break_when_any_done=False)
+    done = full["next", "done"][..., 0]
+    lasts = [int(d.nonzero()[0]) if d.any() else 29 for d in done]  # each row's first done (or the end)
+    assert len(set(lasts)) > 1 and partial.shape == (4, max(lasts) + 1)  # rows end at different steps
+    for i, last in enumerate(lasts):
+        for key in (("next", "observation"), ("next", "reward"), ("next", "q"), ("next", "u")):
+            assert torch.equal(partial[key][i, :last + 1], full[key][i, :last + 1]), (i, key)
+
+    e = env()
+    td = e.reset()
+    td["action"] = torch.zeros(4, ACT)
+    td["_step"] = torch.tensor([True, False, True, True])
+    out = e.step(td)["next"]
+    assert torch.equal(out["observation"][1], td["observation"][1]) and not out["done"][1].any()
+    assert out["reward"][1].item() == 0.0 and out["q"][1].item() == 0.0
+    if max_steps is not None:
+        assert out["step_count"].squeeze(-1).tolist() == [1, 0, 1, 1]
+
+
+def test_a_step_without_the_envs_own_entries_names_them():
+    e = _env((4,), max_steps=10)
+    with pytest.raises(KeyError, match="smdp_state.*step_count.*start_state"):
+        e.step(TensorDict(observation=torch.zeros(4, OBS), action=torch.zeros(4, ACT), batch_size=[4]))
+
+
+@pytest.mark.parametrize("penalty,u_key", [(-1.0, "q"), (0.0, "q"), (1.0, "u")])
+def test_penalized_reward_of_a_diverged_row_is_finite_and_chosen(penalty, u_key):
+    """A NaN action makes its row diverge (terminated, q = −inf, r̂ = u = 0): ``r̂ + λq`` would be −inf (λ > 0)
+    or NaN (λ = 0); the row gets ``diverged_reward`` instead, the other rows ``r̂ − penalty · u`` as before."""
+    from torchrl.envs import TransformedEnv
+
+    from torchrl_bies.envs import PenalizedReward
+
+    action = torch.tensor([[0.0, 0.0, 0.0], [float("nan"), 0.0, 0.0], [0.5, 0.0, 0.0]])
+    raw = _env((3,)).reset()
+    raw["action"] = action
+    ref = _env((3,)).step(raw)["next"]
+    for diverged_reward, want in ((None, 0.0), (-7.5, -7.5)):
+        kw = {} if diverged_reward is None else {"diverged_reward": diverged_reward}
+        env = TransformedEnv(_env((3,)), PenalizedReward(penalty, u_key=u_key, **kw))
+        td = env.reset()
+        td["action"] = action
+        out = env.step(td)["next"]
+        assert torch.isfinite(out["reward"]).all() and out["terminated"][1].item()
+        assert out["reward"][1].item() == want
+        keep = torch.tensor([0, 2])
+        torch.testing.assert_close(out["reward"][keep], ref["reward"][keep] - penalty * ref[u_key][keep], rtol=0, atol=0)
+    with pytest.raises(ValueError, match="finite"):
+        PenalizedReward(1.0, diverged_reward=float("-inf"))
+
+
+def test_penalized_reward_penalises_a_replay_buffers_samples():
+    from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+    from torchrl_bies.envs import PenalizedReward
+
+    rollout = _env((4,)).rollout(5, _fixed_policy(), break_when_any_done=False).reshape(-1)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=20, transform=PenalizedReward(
+        2.0, reward_key=("next", "reward"), u_key=("next", "u"), q_key=("next", "q")))
+    buffer.extend(rollout.clone())
+    sample, info = buffer.sample(return_info=True)
+    plain = rollout[info["index"]]
+    assert torch.equal(sample["observation"], plain["observation"])
+    torch.testing.assert_close(sample["next", "reward"], plain["next", "reward"] - 2.0 * plain["next", "u"])
+    with pytest.raises(KeyError, match=r"reward_key=\('next', 'reward'\)"):
+        PenalizedReward(1.0)(rollout.clone())  # root keys on stored transitions: the message says what to pass

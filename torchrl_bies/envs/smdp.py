@@ -9,8 +9,8 @@ and writes, under ``"next"``:
 - ``q``: the ensemble disagreement ``−max_{i,j} ||μ_i − μ_j||²`` over the members'
   predicted means of ``[Δs, r]`` (the paper's uncertainty signal, ``q ≤ 0``);
 - ``u`` (``penalty=True``): MOPO's penalty ``max_i ||σ_i||₂``;
-- ``terminated`` from the task's termination function, ``truncated`` (always
-  false: horizons are the caller's), ``done``.
+- ``terminated`` from the task's termination function, ``truncated`` (after
+  ``max_steps`` steps; never without it), ``done``.
 
 A row whose prediction is non-finite (a diverging member) terminates, keeps its
 current observation and gets ``reward = u = 0`` and ``q = −inf``: the members
@@ -28,6 +28,11 @@ does not produce, like a physics parameter), so a state there would never advanc
 ``"observation"``; exclude it from what you store, not from the env's spec.
 ``q`` and ``u`` at reset are 0: placeholders (no transition has happened), not a
 measurement; for ``q`` that is the best value, so never read a reset row's ``q``.
+
+A batched env (``batch_size=[B]``) is ``batch_locked``: its specs have the batch, and a step with TorchRL's
+``"_step"`` mask (``rollout(break_when_all_done=True)``) computes only the rows it names; the others keep their
+state, step count and done flags, with zero reward, ``q`` and ``u``. An unbatched env takes tensordicts of
+any batch.
 
 ``reset`` resets: every row (or the rows of ``"_reset"``) gets a start state from
 ρ₀ (``init_states``, e.g. the dataset's episode starts). To start from states of
@@ -204,7 +209,8 @@ class SMDPEnv(ModelBasedEnvBase):
     ===========================  ===========  ==============================================================
     ``"observation"``            [B, obs]     the state, for the policy (transforms may rewrite it freely)
     ``"smdp_state"``             [B, obs]     the same state, read by the dynamics (the env owns it)
-    ``"action"``                 [B, act]     bounded by the task's action space
+    ``"action"``                 [B, act]     the task's action bounds (the spec's; an action outside them
+                                              is not clipped: the model extrapolates)
     ``("next", "reward")``       [B, 1]       r̂, the mean of the members' predicted rewards
     ``("next", "q")``            [B, 1]       ``−max_ij ||μ_i − μ_j||²`` over the members' means (≤ 0; the
                                               paper's uncertainty signal; ``−inf`` for a diverged row)
@@ -215,8 +221,14 @@ class SMDPEnv(ModelBasedEnvBase):
     ``"step_count"``             [B, 1]       steps since the row's reset (``max_steps`` only)
     ===========================  ===========  ==============================================================
 
+    ``q``, ``u``, ``step_count`` and ``"smdp_state"`` are entries of ``observation_spec`` beside
+    ``"observation"``: a policy that concatenates every observation entry would read the uncertainty signals
+    and the step count too; give it ``"observation"`` only.
+
     Reproducibility: the env draws from its own two generators (start states; transitions), seeded by
-    ``seed`` or :meth:`set_seed`; ``torch.manual_seed`` does not reach them.
+    ``seed`` or :meth:`set_seed`; ``torch.manual_seed`` does not reach them. Workers of a ``SerialEnv`` or
+    ``ParallelEnv`` built from one ``seed`` draw alike: give each its own seed, or call the batched env's
+    ``set_seed(k)``, which seeds worker ``i`` with a seed of its own.
 
     Args:
         ensemble: the trained :class:`GaussianEnsemble`.
@@ -241,6 +253,7 @@ class SMDPEnv(ModelBasedEnvBase):
 
     Example:
         >>> import torch
+        >>> from tensordict import TensorDict
         >>> from torchrl.envs import ObservationNorm, TransformedEnv
         >>> from torchrl_bies.models.ensemble import GaussianEnsemble
         >>> from torchrl_bies.models.termination import halfcheetah  # never terminates
@@ -293,6 +306,9 @@ class SMDPEnv(ModelBasedEnvBase):
         self._reset_generator = torch.Generator(device=self.device)  # start states
         self._set_seed(seed)
         world.generator = self._generator
+        # a batched env's specs carry its batch: TorchRL must not slice its tensordicts to the rows it steps
+        # (its partial steps hand this env the "_step" mask instead); an unbatched one takes any batch
+        self._batch_locked = len(self.batch_size) > 0
 
     @property
     def world(self) -> SMDPWorldModel:
@@ -325,7 +341,16 @@ class SMDPEnv(ModelBasedEnvBase):
         return self.init_states[idx]
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        out = self.world(tensordict.get(STATE_KEY), tensordict.get("action"))
+        keys = tensordict.keys()
+        needed = [STATE_KEY, "action"] + (["step_count"] if self.max_steps is not None else [])
+        if missing := [k for k in needed if k not in keys]:
+            raise KeyError(f"SMDPEnv.step needs {missing} in the tensordict: {STATE_KEY!r} is the env's state and "
+                           f"'step_count' its time limit's count, both written by reset and by every step (do not "
+                           f"exclude them); to step from states of your own, reset with {START_KEY!r}")
+        partial = tensordict.get("_step", None)  # TorchRL's partial step (batch-locked env): only these rows
+        stepped = None if partial is None else partial.reshape(*tensordict.batch_size, 1).to(self.device)
+        rows = None if stepped is None else stepped.reshape(-1).nonzero().squeeze(-1)
+        out = self.world(tensordict.get(STATE_KEY), tensordict.get("action"), *(() if rows is None else (rows,)))
         nxt, reward, q, terminated = out[:4]
         td = {STATE_KEY: nxt, "observation": nxt.clone(), "reward": reward, self.q_key: q,
               "terminated": terminated}
@@ -333,11 +358,17 @@ class SMDPEnv(ModelBasedEnvBase):
             td[self.u_key] = out[4]
         truncated = torch.zeros_like(terminated)
         if self.max_steps is not None:
-            count = tensordict.get("step_count") + 1
+            count = tensordict.get("step_count")
+            count = count + 1 if stepped is None else torch.where(stepped, count + 1, count)
             td["step_count"] = count
             truncated = count >= self.max_steps
         td["truncated"] = truncated
-        td["done"] = terminated | truncated
+        if stepped is not None:  # the rows not stepped keep their done flags (as TorchRL's skipped steps do)
+            for flag in ("terminated", "truncated"):
+                before = tensordict.get(flag, None)
+                before = torch.zeros_like(td[flag]) if before is None else before.to(self.device)
+                td[flag] = torch.where(stepped, td[flag], before)
+        td["done"] = td["terminated"] | td["truncated"]
         return TensorDict(td, batch_size=tensordict.batch_size, device=self.device)
 
     def _reset(self, tensordict: TensorDictBase | None = None, seed: int | None = None, **kwargs) -> TensorDictBase:
