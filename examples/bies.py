@@ -26,7 +26,8 @@ from torchrl_bies.builders import make_evaluator, make_experiment_env, make_init
 from torchrl_bies.data import make_offline_data
 from torchrl_bies.es.from_config import make_problem, make_searcher, rollout_workers, search_iterations
 from torchrl_bies.loggers import (log_config, log_summary, logger_callback, make_logger, replay_history,
-                                  restart_logger_files, run_hparams, wandb_run_id)
+                                  restart_logger_files, run_hparams, wandb_next_step,
+                                  wandb_run_id_of)
 from torchrl_bies.run_identity import group_config_key, method_name, register_resolvers, run_config_key
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.summary import RunSummary
@@ -78,7 +79,8 @@ def main(cfg: DictConfig) -> dict:
     exp_name = f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}"
     restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
     logger = make_logger(cfg.logger, run_dir, exp_name=exp_name,  # resume=false: a new W&B run too
-                         run_id=wandb_run_id(run_dir, run_config_key(cfg)) if cfg.resume else None)
+                         run_id=wandb_run_id_of(run_dir, run_config_key(cfg), restart=not cfg.resume)
+                         if cfg.logger.backend == "wandb" else None)
     hparams = run_hparams(cfg)
     log_config(logger, hparams)  # the run's config, in its logger's files (TensorBoard: with the summary, at the end)
     ref = data.stats.ref_scores
@@ -94,11 +96,12 @@ def main(cfg: DictConfig) -> dict:
     # A resumed run under another logger (logger=wandb after a csv run) replays its history into it first,
     # so the new logger's run holds the whole curve, not only the iterations still to come
     loop.resume()  # a fresh run has no history: nothing replayed, its logger recorded
-    if replayed := replay_history(loop.history, loop.log, "iteration", loop.extra, cfg.logger.backend):
-        log.info("replayed %d logged iterations into the %s logger", replayed, cfg.logger.backend)
-
     # A rerun of a finished run (the README's advice after a kill) changes nothing: its summary's facts stay
     finished = loop.searcher.iteration >= search_iterations(cfg.algo) and (run_dir / "summary.json").is_file()
+    # (a resumed W&B run also gets the iterations its killed process had not written: W&B buffers them)
+    if replayed := replay_history(loop.history, loop.log, "iteration", loop.extra, cfg.logger.backend,
+                                  from_step=None if finished else wandb_next_step(logger)):
+        log.info("replayed %d logged iterations into the %s logger", replayed, cfg.logger.backend)
     # stage times add up over the processes a run took (kept in its checkpoint); the first S-MDP answer stays
     times = accumulate_times(loop.extra, times)
     loop.extra.setdefault("smdp_cache_hit", smdp_info["cache_hit"])

@@ -32,7 +32,8 @@ from torchrl_bies.policies.actor import ActorSpec
 from torchrl_bies.builders import make_smdp_model
 from torchrl_bies.data import make_offline_data
 from torchrl_bies.loggers import (log_config, log_summary, logger_callback, make_logger, replay_history,
-                                  restart_logger_files, run_hparams, wandb_run_id)
+                                  restart_logger_files, run_hparams, wandb_next_step,
+                                  wandb_run_id_of)
 from torchrl_bies.run_identity import group_config_key, register_resolvers, run_config_key
 from torchrl_bies.refusals import guarded_run, start_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
@@ -83,7 +84,8 @@ def main(cfg: DictConfig) -> dict:
     exp_name = f"{cfg.env.name}-{cfg.data.level}-{algo}-s{cfg.seed}"
     restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
     logger = make_logger(cfg.logger, run_dir, exp_name=exp_name,  # resume=false: a new W&B run too
-                         run_id=wandb_run_id(run_dir, run_config_key(cfg)) if cfg.resume else None)
+                         run_id=wandb_run_id_of(run_dir, run_config_key(cfg), restart=not cfg.resume)
+                         if cfg.logger.backend == "wandb" else None)
     hparams = run_hparams(cfg)
     log_config(logger, hparams)  # the run's config, in its logger's files (TensorBoard: with the summary, at the end)
     trainer = MOPOTrainer(agent, collector, data.buffer, smdp, loop_cfg, evaluate, run_dir,
@@ -92,7 +94,9 @@ def main(cfg: DictConfig) -> dict:
     if not cfg.resume:
         trainer.checkpoint_path.unlink(missing_ok=True)
     trainer.resume()  # from the last finished epoch, if the run directory has a checkpoint
-    replay_history(trainer.history, trainer.log, "epoch", trainer.extra, cfg.logger.backend)  # (a fresh run: none)
+    unfinished = len(trainer.history) < cfg.mopo.epochs  # a W&B run gets what a kill -9 kept from it
+    replay_history(trainer.history, trainer.log, "epoch", trainer.extra, cfg.logger.backend,  # (a fresh run: none)
+                   from_step=wandb_next_step(logger) if unfinished else None)
 
     # Train
     history = trainer.run()

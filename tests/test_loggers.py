@@ -53,3 +53,37 @@ def test_logger_callback_on_csv_writes_every_metric(tmp_path):
 def test_an_unknown_backend_names_the_valid_ones():
     with pytest.raises(ValueError, match="valid choices: csv, wandb, tensorboard"):
         make_logger(OmegaConf.create({"backend": "mlflow"}), "/tmp", "x")
+
+
+def test_jobs_of_one_process_log_into_wandb_runs_of_their_own(tmp_path, monkeypatch):
+    """A sequential multirun makes one logger per job in one process: each job's metrics go to its own W&B run
+    (W&B would hand the second job the first job's run, still open, and log both curves into it)."""
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    cfg = OmegaConf.create({"backend": "wandb", "project": "t", "mode": "offline"})
+    ids = []
+    for job in range(2):
+        logger = make_logger(cfg, tmp_path / f"job{job}", f"exp{job}", run_id=wandb_run_id(tmp_path / f"job{job}", "k"))
+        logger_callback(logger)({"alpha": float(job)}, 1)
+        ids.append(logger.experiment.id)
+    logger.experiment.finish()
+    assert ids == [wandb_run_id(tmp_path / f"job{j}", "k") for j in range(2)]
+    for job in range(2):
+        rows = [row for row in wandb_history(tmp_path / f"job{job}") if "alpha" in row]
+        assert [(row["step"], row["alpha"]) for row in rows] == [(1, float(job))], (job, rows)
+    assert "WANDB_MODE" not in os.environ  # nothing left for the next job to read
+
+
+def test_the_configured_wandb_mode_wins_over_the_environment(monkeypatch):
+    from torchrl_bies.loggers import wandb_mode
+
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    assert wandb_mode("disabled") == "disabled" and wandb_mode("online") == "online"
+    assert wandb_mode(None) == "offline"
+    monkeypatch.setenv("WANDB_MODE", "dryrun")  # W&B's old name (TorchRL's offline logger sets it)
+    assert wandb_mode(None) == "offline"
+    monkeypatch.delenv("WANDB_MODE")
+    assert wandb_mode(None) == "offline"
+    monkeypatch.setenv("WANDB_MODE", "sometimes")
+    with pytest.raises(ValueError, match="valid choices: online, offline, disabled"):
+        wandb_mode(None)

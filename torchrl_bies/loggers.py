@@ -6,16 +6,40 @@ from __future__ import annotations
 
 from omegaconf import DictConfig, OmegaConf
 
-__all__ = ["make_logger", "wandb_run_id", "RESTARTED_LOGGERS", "restart_logger_files", "logger_callback",
-           "replay_history", "run_hparams", "log_config", "SUMMARY_SKIPPED", "summary_scalars", "write_summary",
+__all__ = ["make_logger", "wandb_mode", "WANDB_MODES", "wandb_run_id", "wandb_run_id_of", "WANDB_ID_FILE",
+           "RESTARTED_LOGGERS", "restart_logger_files", "logger_callback",
+           "replay_history", "wandb_next_step", "run_hparams", "log_config", "SUMMARY_SKIPPED", "summary_scalars", "write_summary",
            "log_summary"]
+
+
+#: W&B's modes (``wandb.init(mode=...)``); ``dryrun`` and ``run`` are ``WANDB_MODE``'s old names
+WANDB_MODES = ("online", "offline", "disabled")
+_WANDB_MODE_ALIASES = {"dryrun": "offline", "run": "online"}
+
+
+def wandb_mode(configured: str | None) -> str:
+    """The W&B mode a run uses: ``logger.mode`` when set, else ``$WANDB_MODE``, else ``offline``.
+
+    >>> wandb_mode("disabled"), wandb_mode(None) in WANDB_MODES
+    ('disabled', True)
+    """
+    import os
+
+    mode = configured or os.environ.get("WANDB_MODE") or "offline"
+    mode = _WANDB_MODE_ALIASES.get(mode, mode)
+    if mode not in WANDB_MODES:
+        raise ValueError(f"W&B mode {mode!r} (logger.mode or $WANDB_MODE) is not valid; valid choices: "
+                         + ", ".join(WANDB_MODES))
+    return mode
 
 
 def make_logger(cfg: DictConfig, run_dir, exp_name: str, run_id: str | None = None):
     """A ``torchrl.record.loggers`` logger from ``cfg.logger`` (csv | wandb | tensorboard); ``run_id`` (W&B)
-    resumes that W&B run instead of starting another (:func:`wandb_run_id`)."""
-    import os
+    resumes that W&B run instead of starting another (:func:`wandb_run_id`).
 
+    W&B runs in :func:`wandb_mode` (passed to ``wandb.init``, so no environment variable is changed for the
+    runs after this one), and a W&B run still open in this process (the previous job of a sequential
+    multirun) is finished first: every job logs into a run of its own."""
     from torchrl.record.loggers import CSVLogger, TensorboardLogger, WandbLogger
 
     if cfg.backend == "csv":
@@ -23,10 +47,9 @@ def make_logger(cfg: DictConfig, run_dir, exp_name: str, run_id: str | None = No
     if cfg.backend == "tensorboard":
         return TensorboardLogger(exp_name=exp_name, log_dir=str(run_dir))
     if cfg.backend == "wandb":
-        mode = os.environ.get("WANDB_MODE", cfg.mode)
         extra = {"id": run_id, "resume": "allow"} if run_id else {}
-        return WandbLogger(exp_name=exp_name, save_dir=str(run_dir), project=cfg.project, offline=mode == "offline",
-                           **extra)
+        return WandbLogger(exp_name=exp_name, save_dir=str(run_dir), project=cfg.project, offline=False,
+                           mode=wandb_mode(cfg.get("mode")), reinit="finish_previous", **extra)
     raise ValueError(f"unknown logger backend {cfg.backend!r}; valid choices: csv, wandb, tensorboard")
 
 
@@ -41,6 +64,40 @@ def wandb_run_id(run_dir, config_key: str) -> str:
     from pathlib import Path
 
     return hashlib.sha256(f"{Path(run_dir).resolve()}|{config_key}".encode()).hexdigest()[:16]
+
+
+#: where a run directory keeps its W&B run id (a text file): :func:`wandb_run_id_of`
+WANDB_ID_FILE = ".wandb_run_id"
+
+
+def wandb_run_id_of(run_dir, config_key: str, restart: bool) -> str:
+    """The W&B run id of the run in ``run_dir``, kept in its :data:`WANDB_ID_FILE`: a run that resumes (or
+    reruns) logs into the W&B run it started; one started over (``restart``: ``resume=false``) gets a new id,
+    which its later resumes use, so they never write into the W&B run of the run it discarded. A run's first
+    id is :func:`wandb_run_id`'s.
+
+    >>> import tempfile
+    >>> d = tempfile.mkdtemp()
+    >>> first = wandb_run_id_of(d, "k1", restart=False)
+    >>> first == wandb_run_id(d, "k1") == wandb_run_id_of(d, "k1", restart=False)
+    True
+    >>> again = wandb_run_id_of(d, "k1", restart=True)
+    >>> again != first and wandb_run_id_of(d, "k1", restart=False) == again
+    True
+    """
+    import re
+    import secrets
+    from pathlib import Path
+
+    path = Path(run_dir) / WANDB_ID_FILE
+    if not restart and path.is_file():
+        stored = path.read_text().strip()
+        if re.fullmatch(r"[0-9a-f]{16}", stored):
+            return stored
+    run_id = secrets.token_hex(8) if restart else wandb_run_id(run_dir, config_key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(run_id + "\n")
+    return run_id
 
 
 #: loggers whose files start afresh every time a run starts (:func:`restart_logger_files`); a resumed run
@@ -68,6 +125,14 @@ def restart_logger_files(cfg: DictConfig, run_dir, exp_name: str) -> None:
             f.unlink()
 
 
+def wandb_next_step(logger) -> int | None:
+    """The step a W&B ``logger``'s run goes on from (W&B's ``run.step``: 0 for a new or offline run), for
+    :func:`replay_history`'s ``from_step``; ``None`` for the other loggers."""
+    from torchrl.record.loggers import WandbLogger
+
+    return int(getattr(logger.experiment, "step", 0) or 0) if isinstance(logger, WandbLogger) else None
+
+
 def logger_callback(logger):
     """``(metrics: dict, step: int) -> None`` writing one row of metrics to a TorchRL ``logger`` in one call
     (``log_metrics``: one W&B history row per iteration, not one per metric): the ``log`` of
@@ -75,11 +140,17 @@ def logger_callback(logger):
     return lambda metrics, step: logger.log_metrics({k: float(v) for k, v in metrics.items()}, step=step)
 
 
-def replay_history(history: list[dict], log, step_key: str, extra: dict, backend: str) -> int:
+def replay_history(history: list[dict], log, step_key: str, extra: dict, backend: str, from_step: int | None = None
+                   ) -> int:
     """A resumed run replays its ``history`` (metrics rows, ``row[step_key]`` the step) into ``log`` first,
     when its logger's files were restarted (:data:`RESTARTED_LOGGERS`) or it is now logged to another
     backend (``logger=wandb`` after a csv run), so the logger holds the whole curve, not only what is still
     to come; ``extra`` (kept in the run's checkpoint) records the backend. Returns the number of rows replayed.
+
+    ``from_step``: the rows from that step on are replayed even into the same backend. W&B buffers what it is
+    given, so a ``kill -9`` loses the iterations it had not written yet although the checkpoint has them: a
+    resumed W&B run passes its run's next step (0 offline, where W&B cannot know it; ``wandb sync`` then
+    keeps what the earlier process's file lacks and drops the steps it has).
 
     >>> logged, extra = [], {"logger": "csv"}
     >>> replay_history([{"epoch": 1, "loss": 0.5, "score": None}], lambda m, s: logged.append((s, m)), "epoch",
@@ -87,12 +158,17 @@ def replay_history(history: list[dict], log, step_key: str, extra: dict, backend
     (1, [(1, {'epoch': 1, 'loss': 0.5})], {'logger': 'wandb'})
     >>> replay_history([{"epoch": 1, "loss": 0.5}], lambda m, s: logged.append((s, m)), "epoch", extra, "wandb")
     0
+    >>> replay_history([{"epoch": 1}, {"epoch": 2}], lambda m, s: logged.append((s, m)), "epoch", extra, "wandb",
+    ...                from_step=2), logged[-1]
+    (1, (2, {'epoch': 2}))
     """
     replayed = 0
-    if backend in RESTARTED_LOGGERS or extra.get("logger") != backend:
+    start = None if backend in RESTARTED_LOGGERS or extra.get("logger") != backend else from_step
+    if backend in RESTARTED_LOGGERS or extra.get("logger") != backend or from_step is not None:
         for row in history:
-            log({k: v for k, v in row.items() if v is not None}, row[step_key])
-            replayed += 1
+            if start is None or row[step_key] >= start:
+                log({k: v for k, v in row.items() if v is not None}, row[step_key])
+                replayed += 1
     extra["logger"] = backend
     return replayed
 

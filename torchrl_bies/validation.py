@@ -160,7 +160,8 @@ RULES: dict[str, tuple[Callable, str]] = {
     "algo.como.diagonal": (_bool, "must be true or false"),
     "algo.como.select": _one_of("knee", "max_return", "max_certainty"),
     "logger.backend": _one_of("csv", "wandb", "tensorboard"),
-    "logger.mode": _one_of("online", "offline", "disabled"),
+    "logger.mode": (lambda x: x is None or x in ("online", "offline", "disabled"),
+                    "must be null ($WANDB_MODE, else offline), online, offline or disabled"),
     "device": (lambda x: isinstance(x, str) and (x == "cpu" or x == "cuda" or (x.startswith("cuda:") and
                                                                             x[5:].isdigit())),
                "must be cpu, cuda or cuda:<index>"),

@@ -1,4 +1,4 @@
-# torchrl.record.loggers.WandbLogger; offline unless WANDB_MODE says otherwise
+# torchrl.record.loggers.WandbLogger; mode null: $WANDB_MODE if set, else offline (an explicit mode wins)
 backend: wandb
 project: torchrl_bies
-mode: offline
+mode: null
