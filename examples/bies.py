@@ -32,7 +32,7 @@ from torchrl_bies.run_identity import group_config_key, method_name, register_re
 from torchrl_bies.evaluation.plots import plot_learning_curves, plot_population_cloud
 from torchrl_bies.evaluation.summary import RunSummary
 from torchrl_bies.runtime import provenance
-from torchrl_bies.refusals import guarded_run, start_run
+from torchrl_bies.refusals import check_resume, guarded_run, start_run
 from torchrl_bies.trainers.loop import ESLoop, mean_length
 
 register_resolvers()  # hydra.run.dir's run_tag, resolved as the app starts
@@ -47,9 +47,7 @@ def main(cfg: DictConfig) -> dict:
     threads, seeds = start_run(cfg)  # config checked, threads, denormals flushed, every random stream seeded
     method = method_name(cfg.algo)  # algo.name, '_no_bc' added when algo/bc=none turned BC off
     times = {}
-    if not cfg.resume:
-        (run_dir / "checkpoint.pt").unlink(missing_ok=True)
-    resuming = (run_dir / "checkpoint.pt").is_file()
+    resuming = check_resume(run_dir, run_config_key(cfg), cfg.resume)  # refused now, not after the data and S-MDP
 
     # Create the dataset
     t0 = time.perf_counter()

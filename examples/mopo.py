@@ -35,7 +35,7 @@ from torchrl_bies.loggers import (log_config, log_summary, logger_callback, make
                                   restart_logger_files, run_hparams, wandb_next_step,
                                   wandb_run_id_of)
 from torchrl_bies.run_identity import group_config_key, register_resolvers, run_config_key
-from torchrl_bies.refusals import guarded_run, start_run
+from torchrl_bies.refusals import check_resume, guarded_run, start_run
 from torchrl_bies.envs import PenalizedReward, make_smdp_env
 from torchrl_bies.evaluation.real_env import evaluate_policy
 from torchrl_bies.evaluation.summary import RunSummary
@@ -56,6 +56,7 @@ def mopo_task_choice(cfg: DictConfig, env: str, level: str) -> tuple[int, float]
 def main(cfg: DictConfig) -> dict:
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     threads, seeds = start_run(cfg)  # config checked, threads, denormals flushed, every random stream seeded
+    check_resume(run_dir, run_config_key(cfg), cfg.resume)  # refused now, not after the data and S-MDP
     m = cfg.mopo
     horizon, penalty = mopo_task_choice(cfg, cfg.env.name, cfg.data.level)
 
@@ -91,8 +92,6 @@ def main(cfg: DictConfig) -> dict:
     trainer = MOPOTrainer(agent, collector, data.buffer, smdp, loop_cfg, evaluate, run_dir,
                           config_key=run_config_key(cfg), device=cfg.device, progress=cfg.progress,
                           log=logger_callback(logger))
-    if not cfg.resume:
-        trainer.checkpoint_path.unlink(missing_ok=True)
     trainer.resume()  # from the last finished epoch, if the run directory has a checkpoint
     unfinished = len(trainer.history) < cfg.mopo.epochs  # a W&B run gets what a kill -9 kept from it
     replay_history(trainer.history, trainer.log, "epoch", trainer.extra, cfg.logger.backend,  # (a fresh run: none)

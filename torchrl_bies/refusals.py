@@ -23,14 +23,14 @@ from pathlib import Path
 
 import torch
 
-from torchrl_bies.checkpoint import CheckpointError, RunDirBusy, lock_run_dir, remove_abandoned_builds
+from torchrl_bies.checkpoint import CheckpointError, RunDirBusy, load_checkpoint, lock_run_dir, remove_abandoned_builds
 from torchrl_bies.data.errors import OfflineDataError
 from torchrl_bies.models.cache import EnsembleFileError, SMDPNotTrainedError, SMDPTrainingError
 from torchrl_bies.runtime import configure_threads, flush_denormals, launcher_jobs
 from torchrl_bies.seeding import run_seeds
 from torchrl_bies.validation import ConfigError, validate_run_config
 
-__all__ = ["USER_ERRORS", "one_line", "one_line_errors", "guarded_run", "start_run"]
+__all__ = ["USER_ERRORS", "one_line", "one_line_errors", "guarded_run", "start_run", "check_resume", "RUN_HYDRA_DIR"]
 
 log = logging.getLogger(__name__)
 
@@ -105,3 +105,48 @@ def start_run(cfg):
     seeds = run_seeds(cfg.seed)
     torch.manual_seed(seeds.run)
     return threads, seeds
+
+
+#: a run directory's copy of the ``.hydra/`` of the last command that ran there (:func:`check_resume`)
+RUN_HYDRA_DIR = ".hydra.run"
+
+
+def check_resume(run_dir, config_key: str, resume: bool) -> bool:
+    """Whether the run in ``run_dir`` resumes from its ``checkpoint.pt``, decided before any data or model
+    work: ``resume=false`` removes the checkpoint; a checkpoint another configuration wrote is refused now
+    (:class:`~torchrl_bies.checkpoint.CheckpointError`), not after the dataset and the S-MDP. Hydra has
+    already rewritten the directory's ``.hydra/`` with the refused command's config by then, so a refusal
+    puts back the one of the command that last ran there (kept in :data:`RUN_HYDRA_DIR`): the directory's
+    config describes its results. A command that goes on is kept there as the last one.
+
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> check_resume(d, "k1", resume=True)  # nothing to resume
+    False
+    >>> _ = torch.save({"config_key": "k1"}, d / "checkpoint.pt")
+    >>> check_resume(d, "k1", resume=True)
+    True
+    >>> try:
+    ...     check_resume(d, "k2", resume=True)
+    ... except CheckpointError as err:
+    ...     "another configuration" in str(err)
+    True
+    """
+    import shutil
+
+    run_dir = Path(run_dir)
+    checkpoint, hydra_dir, kept = run_dir / "checkpoint.pt", run_dir / ".hydra", run_dir / RUN_HYDRA_DIR
+    if not resume:
+        checkpoint.unlink(missing_ok=True)
+    if checkpoint.is_file():
+        try:
+            load_checkpoint(checkpoint, config_key=config_key)
+        except CheckpointError:
+            if kept.is_dir():
+                shutil.rmtree(hydra_dir, ignore_errors=True)
+                shutil.copytree(kept, hydra_dir)
+            raise
+    if hydra_dir.is_dir():
+        shutil.rmtree(kept, ignore_errors=True)
+        shutil.copytree(hydra_dir, kept)
+    return checkpoint.is_file()

@@ -83,6 +83,20 @@ def test_logger_files_follow_the_checkpoint(finished, tmp_path):
 
 
 @pytest.mark.xdist_group("finished_run")  # one worker builds the module's finished run
+def test_a_resume_of_another_config_is_refused_before_the_data_and_keeps_the_runs_config(finished, tmp_path):
+    """A rerun with another σ in a finished run's directory: refused in one line before the data stage (not
+    after the dataset and the S-MDP), and the directory's .hydra/ (which Hydra rewrote) describes its results
+    again."""
+    run_dir, root = _copy(finished, tmp_path)
+    before = (run_dir / ".hydra" / "config.yaml").read_text()
+    proc = _script("bies.py", [*TINY, "algo.sigma=0.0456", f"hydra.run.dir={run_dir}"], root, tmp_path, ok=False)
+    assert "another configuration" in _refusal(proc)
+    assert " - data: " not in proc.stdout + proc.stderr  # the data stage never started
+    assert (run_dir / ".hydra" / "config.yaml").read_text() == before and "0.0456" not in before
+    assert "algo.sigma=0.0456" not in (run_dir / ".hydra" / "overrides.yaml").read_text()
+
+
+@pytest.mark.xdist_group("finished_run")  # one worker builds the module's finished run
 def test_evaluate_refuses_a_config_edited_after_the_run(finished, tmp_path):
     run_dir, root = _copy(finished, tmp_path)
     config = run_dir / ".hydra" / "config.yaml"
