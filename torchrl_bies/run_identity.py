@@ -18,7 +18,8 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_bies.models.trainer import holdout_unit, omit_original_values
 
-__all__ = ["RESULT_NEUTRAL", "RESUMABLE_CHANGES", "RUN_DIR_NAMED", "RUN_DIR_IGNORED", "GROUP_IGNORED", "run_tag",
+__all__ = ["RESULT_NEUTRAL", "RESUMABLE_CHANGES", "RUN_DIR_NAMED", "RUN_DIR_IGNORED", "GROUP_IGNORED", "run_tag", "sweep_subdir",
+           "SWEEP_NAME_BYTES",
            "register_resolvers", "run_config_key", "group_config_key", "method_name"]
 
 #: config entries that change no result of a run (dotted keys, their sub-keys too): the one list of them
@@ -61,10 +62,40 @@ def run_tag(override_dirname: str) -> str:
     return "-" + hashlib.sha1(",".join(sorted(kept)).encode()).hexdigest()[:8]
 
 
+#: the longest sweep subdirectory name kept as it is, in bytes (file systems allow 255 per name)
+SWEEP_NAME_BYTES = 200
+
+
+def sweep_subdir(override_dirname: str) -> str:
+    """A multirun job's subdirectory: Hydra's ``override_dirname`` (``algo.sigma=0.05,seed=1``) while it is
+    at most :data:`SWEEP_NAME_BYTES` long, else its first characters and a hash of all of it, so a job with
+    many overrides still gets a name the file system takes (not ``File name too long``), the same one on
+    every rerun. Used as ``${sweep_subdir:${hydra:job.override_dirname}}`` in ``hydra.sweep.subdir``.
+
+    >>> sweep_subdir("algo=bies,seed=1")
+    'algo=bies,seed=1'
+    >>> long = ",".join(f"algo.key{i}=0.{i:04d}" for i in range(40))
+    >>> name = sweep_subdir(long)
+    >>> len(name.encode()) <= SWEEP_NAME_BYTES, name == sweep_subdir(long), name.startswith("algo.key0=0.0000,")
+    (True, True, True)
+    """
+    import hashlib
+
+    text = override_dirname or ""
+    if len(text.encode()) <= SWEEP_NAME_BYTES:
+        return text
+    digest = "-" + hashlib.sha1(text.encode()).hexdigest()[:12]
+    head = text.encode()[:SWEEP_NAME_BYTES - len(digest)].decode(errors="ignore")
+    return head + digest
+
+
 def register_resolvers() -> None:
-    """Registers the ``run_tag`` resolver the configs' ``hydra.run.dir`` uses (idempotent)."""
+    """Registers the resolvers the configs' ``hydra.run.dir`` (``run_tag``) and ``hydra.sweep.subdir``
+    (``sweep_subdir``) use (idempotent)."""
     if not OmegaConf.has_resolver("run_tag"):
         OmegaConf.register_new_resolver("run_tag", run_tag)
+    if not OmegaConf.has_resolver("sweep_subdir"):
+        OmegaConf.register_new_resolver("sweep_subdir", sweep_subdir)
 
 
 def run_config_key(cfg: DictConfig, ignore: tuple[str, ...] = RESUMABLE_CHANGES) -> str:

@@ -213,6 +213,18 @@ def test_bies_multirun_two_jobs(root, tmp_path):
     assert [s["threads"] for s in summaries] == [max(1, available_cpus() // 2)] * 2
 
 
+def test_a_multirun_job_with_many_overrides_gets_a_directory(root, tmp_path):
+    """Hydra names a job's subdirectory by its overrides; past the file system's 255 bytes a name fails
+    (``File name too long``) before any job runs: a long one is cut and hashed (``sweep_subdir``)."""
+    sweep = tmp_path / "sweep"
+    many = ["algo.sigma=0.0201", "algo.lr=0.0101", "model.train.lr=0.00101", "algo.policy.hidden=[16,16]",
+            "data.seed=0", "model.train.patience=5", "algo.num_pairs=4", "algo.eval.episodes=1"]
+    _run([str(REPO / "examples" / "bies.py"), "-m", *TINY_BIES, "algo.iterations=1", *many, "seed=0",
+          f"hydra.sweep.dir={sweep}"], root, tmp_path)
+    (job,) = [p.parent for p in sweep.glob("*/summary.json")]
+    assert len(job.name.encode()) <= 200 and len(",".join(TINY_BIES + many).encode()) > 255
+
+
 def test_mopo_script_tiny_and_resumed(root, tmp_path):
     """A tiny MOPO run end to end; the same command with more epochs continues the finished run."""
     run_dir = tmp_path / "mopo"

@@ -24,7 +24,7 @@ hydra:
   sweep:
     # fixed (no timestamp): rerunning a killed sweep finds each job's checkpoint and resumes it
     dir: multirun/${hydra.job.name}
-    subdir: ${hydra:job.override_dirname}
+    subdir: ${sweep_subdir:${hydra:job.override_dirname}}  # long ones: a prefix and a hash
   job:
     config:
       override_dirname:
