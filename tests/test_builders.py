@@ -43,6 +43,10 @@ def test_the_parts_of_a_method_are_groups_a_user_swaps():
         from torchrl_bies.run_identity import method_name
 
         assert method_name(swapped.algo) == method_name(ablation.algo) == "bies_no_bc"  # grouped as the ablation
+        from torchrl_bies.run_identity import group_config_key
+
+        assert group_config_key(swapped) == group_config_key(ablation)  # one column of the tables, not two
+        assert group_config_key(compose("config", overrides=["algo=bies"])) != group_config_key(ablation)
         swapped.algo.name = ablation.algo.name
         assert swapped == ablation
         with pytest.raises(MissingConfigException, match="Available options in 'algo/bc'"):

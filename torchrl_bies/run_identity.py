@@ -134,7 +134,8 @@ GROUP_IGNORED = ("seed", "env", "data.level") + RESULT_NEUTRAL + ("model.cache",
 def group_config_key(cfg) -> str:
     """The configuration a run's seed is one of: :func:`run_config_key` of ``cfg``
     without :data:`GROUP_IGNORED`, so the seeds of a method share it, on every task, and a quick preset or
-    ``model=tiny`` does not.
+    ``model=tiny`` does not. ``algo.name`` enters as :func:`method_name`, so ``algo=bies algo/bc=none`` and
+    ``algo=bies_no_bc``, the same config under two names, are one group.
 
     >>> cfg = OmegaConf.create({"seed": 0, "env": {"name": "hopper"}, "data": {"level": "medium"},
     ...                         "model": {"ensemble": {"hidden": [200, 200]}}, "device": "cpu"})
@@ -143,6 +144,9 @@ def group_config_key(cfg) -> str:
     >>> group_config_key(cfg) == group_config_key(other_seed_task) != group_config_key(tiny)
     True
     """
+    algo = cfg.get("algo") if isinstance(cfg, DictConfig) else None
+    if algo is not None and {"name", "bc", "searcher"} <= set(algo.keys()):
+        cfg = OmegaConf.merge(cfg, {"algo": {"name": method_name(algo)}})
     return run_config_key(cfg, ignore=GROUP_IGNORED)
 
 
