@@ -1,5 +1,7 @@
 # @package _global_
 # A few-minute smoke run: python examples/bies.py env=hopper data=medium +experiment=quick
+# It sets the ensemble's layers, weight decay and epochs below itself: beside model=tiny these win (the
+# members and holdout stay tiny's); `--cfg job -p model` prints the mix a command gets
 data:
   num_steps: 20000
 model:
