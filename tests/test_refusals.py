@@ -26,3 +26,18 @@ def test_start_run_checks_the_config_then_sets_threads_denormals_and_seeds(monke
     finally:
         torch.set_num_threads(before)
         torch.set_flush_denormal(False)
+
+
+def test_an_added_key_is_refused_unless_a_shipped_config_of_its_group_has_it():
+    import pytest
+
+    from torchrl_bies.config import experiment_config
+    from torchrl_bies.refusals import refuse_added_keys
+    from torchrl_bies.validation import ConfigError
+
+    cfg = experiment_config("hopper", "medium", overrides=["algo=bies_paper"])
+    # lcb_k: set by the LCB variants; bc.steps, eval.every: the algo's sub-groups; a group; Hydra's own
+    refuse_added_keys(["+algo.lcb_k=1.0", "+algo.bc.steps=5", "+experiment=quick", "+hydra.job.chdir=false"], cfg)
+    for typo in ("+algo.sigmaa=0.1", "+model.train.lrr=1e-3", "+data.num_step=10"):
+        with pytest.raises(ConfigError, match=r"which the config does not have \(a typo\?\)"):
+            refuse_added_keys([typo], cfg)  # (Hydra would have added the key: the check reads the override)

@@ -98,6 +98,7 @@ def start_run(cfg):
     """
     try:
         validate_run_config(cfg)
+        refuse_added_keys(_task_overrides(), cfg)
     except ConfigError as err:
         raise SystemExit(f"error: {err}") from None
     threads = configure_threads(cfg.threads, launcher_jobs())
@@ -150,3 +151,65 @@ def check_resume(run_dir, config_key: str, resume: bool) -> bool:
         shutil.rmtree(kept, ignore_errors=True)
         shutil.copytree(hydra_dir, kept)
     return checkpoint.is_file()
+
+
+def _task_overrides() -> list[str]:
+    """This Hydra job's command-line overrides (none outside a Hydra app)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return list(HydraConfig.get().overrides.task) if HydraConfig.initialized() else []
+
+
+def _group_keys(section: str) -> set[str]:
+    """Every dotted key the shipped configs of group ``section`` (``algo``, ``model``, ...) define, its
+    sub-groups' (``algo/bc``: ``bc.steps``) too, read from their YAML files."""
+    from omegaconf import OmegaConf
+
+    from torchrl_bies.config import CONFIG_DIR
+
+    def leaves(node, prefix):
+        for k, v in node.items():
+            if k == "defaults":
+                continue
+            yield f"{prefix}{k}"
+            if OmegaConf.is_dict(v):
+                yield from leaves(v, f"{prefix}{k}.")
+
+    root, keys = Path(CONFIG_DIR) / section, set()
+    for path in root.rglob("*.yaml") if root.is_dir() else ():
+        sub = path.parent.relative_to(root).parts
+        keys.update(leaves(OmegaConf.load(path), "".join(f"{part}." for part in sub)))
+    return keys
+
+
+def refuse_added_keys(overrides: list[str], cfg) -> None:
+    """Refuses (:class:`~torchrl_bies.validation.ConfigError`) a ``+key=value`` override that adds a key no
+    shipped config of its group has: ``+algo.sigmaa=0.1`` would run the default σ under a typo's name, while
+    ``+algo.crn=pairs`` (an option other algo configs set) passes. Config groups (``+experiment=quick``),
+    Hydra's own keys and ``++key=value`` (add or override, on purpose) pass too.
+
+    >>> from omegaconf import OmegaConf
+    >>> cfg = OmegaConf.create({"algo": {"sigma": 0.02, "lr": 0.01, "sigmaa": 0.1}})
+    >>> refuse_added_keys(["+experiment=quick", "algo.sigma=0.05", "++algo.sigmaa=0.1", "+algo.crn=pairs"], cfg)
+    >>> refuse_added_keys(["+algo.sigmaa=0.1"], cfg)
+    Traceback (most recent call last):
+    ...
+    torchrl_bies.validation.ConfigError: +algo.sigmaa=0.1 adds 'algo.sigmaa', which the config does not have (a typo?); the keys of algo are: lr, sigma
+    """
+    from omegaconf import OmegaConf
+
+    for override in overrides:
+        if not override.startswith("+") or override.startswith("++"):
+            continue
+        key = override[1:].split("=", 1)[0]
+        if "." not in key or key.startswith("hydra.") or "/" in key:  # a group, or Hydra's own
+            continue
+        section, rest = key.split(".", 1)
+        if rest in _group_keys(section):
+            continue
+        parent, leaf = key.rsplit(".", 1)
+        node = OmegaConf.select(cfg, parent)
+        known = sorted(k for k in node.keys() if k != leaf) if OmegaConf.is_dict(node) else []
+        raise ConfigError(f"{override} adds {key!r}, which the config does not have (a typo?); "
+                          + (f"the keys of {parent} are: {', '.join(known)}" if known else
+                             f"{parent} is not a section of the config"))
