@@ -77,8 +77,8 @@ def main(cfg: DictConfig) -> dict:
     exp_name = f"{cfg.env.name}-{cfg.data.level}-{method}-s{cfg.seed}"
     restart_logger_files(cfg.logger, run_dir, exp_name)  # csv/tensorboard: rewritten from the checkpoint below
     logger = make_logger(cfg.logger, run_dir, exp_name=exp_name,  # resume=false: a new W&B run too
-                         run_id=wandb_run_id_of(run_dir, run_config_key(cfg), restart=not cfg.resume)
-                         if cfg.logger.backend == "wandb" else None)
+                         # (kept for every backend: a later logger=wandb resume of a restarted run gets a new id)
+                         run_id=wandb_run_id_of(run_dir, run_config_key(cfg), restart=not cfg.resume))
     hparams = run_hparams(cfg)
     log_config(logger, hparams)  # the run's config, in its logger's files (TensorBoard: with the summary, at the end)
     ref = data.stats.ref_scores

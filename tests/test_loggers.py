@@ -87,3 +87,21 @@ def test_the_configured_wandb_mode_wins_over_the_environment(monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "sometimes")
     with pytest.raises(ValueError, match="valid choices: online, offline, disabled"):
         wandb_mode(None)
+
+
+def test_wandb_next_step_is_one_past_the_last_logged_iteration(tmp_path, monkeypatch):
+    """Not W&B's row counter (``run.step``, which a summary row moves too): the iteration TorchRL logs as
+    ``step``; a resumed run replays its history from there (:func:`replay_history`'s ``from_step``)."""
+    from torchrl_bies.loggers import wandb_next_step
+
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    logger = make_logger(OmegaConf.create({"backend": "wandb", "project": "t", "mode": "offline"}), tmp_path, "exp")
+    assert wandb_next_step(logger) == 1
+    for step in (1, 2, 3):
+        logger_callback(logger)({"alpha": 0.5}, step)
+    for _ in range(2):  # summary rows at the last iteration's step (a rerun's, a longer run's)
+        logger.log_metrics({"summary/final_score": 1.0}, step=3)
+    assert wandb_next_step(logger) == 4 and logger.experiment.step == 5  # W&B's counter: 5 rows
+    logger.experiment.finish()
+    assert wandb_next_step(make_logger(OmegaConf.create({"backend": "csv"}), tmp_path, "exp")) is None

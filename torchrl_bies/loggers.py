@@ -126,11 +126,16 @@ def restart_logger_files(cfg: DictConfig, run_dir, exp_name: str) -> None:
 
 
 def wandb_next_step(logger) -> int | None:
-    """The step a W&B ``logger``'s run goes on from (W&B's ``run.step``: 0 for a new or offline run), for
-    :func:`replay_history`'s ``from_step``; ``None`` for the other loggers."""
+    """The first step a W&B ``logger``'s run does not have, for :func:`replay_history`'s ``from_step``: one
+    past the ``step`` its summary holds (TorchRL logs the iteration as the metric ``step``; W&B's own row
+    counter ``run.step`` is another number, moved by every row the summary adds too); 1 for a new or offline
+    run, whose summary W&B cannot know; ``None`` for the other loggers."""
     from torchrl.record.loggers import WandbLogger
 
-    return int(getattr(logger.experiment, "step", 0) or 0) if isinstance(logger, WandbLogger) else None
+    if not isinstance(logger, WandbLogger):
+        return None
+    last = logger.experiment.summary.get("step", 0)
+    return int(last) + 1 if isinstance(last, (int, float)) else 1
 
 
 def logger_callback(logger):
@@ -149,8 +154,8 @@ def replay_history(history: list[dict], log, step_key: str, extra: dict, backend
 
     ``from_step``: the rows from that step on are replayed even into the same backend. W&B buffers what it is
     given, so a ``kill -9`` loses the iterations it had not written yet although the checkpoint has them: a
-    resumed W&B run passes its run's next step (0 offline, where W&B cannot know it; ``wandb sync`` then
-    keeps what the earlier process's file lacks and drops the steps it has).
+    resumed W&B run passes its run's first missing step (:func:`wandb_next_step`; 1 offline, where W&B
+    cannot know it: ``wandb sync`` then keeps what the earlier process's file lacks).
 
     >>> logged, extra = [], {"logger": "csv"}
     >>> replay_history([{"epoch": 1, "loss": 0.5, "score": None}], lambda m, s: logged.append((s, m)), "epoch",

@@ -74,10 +74,15 @@ def guarded_run(task):
 
         run_dir = Path(HydraConfig.get().runtime.output_dir)
         with one_line_errors():
-            lock_run_dir(run_dir)
-            if removed := remove_abandoned_builds(run_dir, held=True):
-                log.info("removed %d temporary file(s) a killed run left in %s", removed, run_dir)
-            return task(cfg)
+            try:
+                lock_run_dir(run_dir)
+                if removed := remove_abandoned_builds(run_dir, held=True):
+                    log.info("removed %d temporary file(s) a killed run left in %s", removed, run_dir)
+                return task(cfg)
+            except (*USER_ERRORS, SystemExit) as err:
+                if not isinstance(err, SystemExit) or err.code not in (0, None):
+                    _restore_run_config(run_dir)  # a refused command does not stay the directory's config
+                raise
     return run
 
 
@@ -115,10 +120,11 @@ RUN_HYDRA_DIR = ".hydra.run"
 def check_resume(run_dir, config_key: str, resume: bool) -> bool:
     """Whether the run in ``run_dir`` resumes from its ``checkpoint.pt``, decided before any data or model
     work: ``resume=false`` removes the checkpoint; a checkpoint another configuration wrote is refused now
-    (:class:`~torchrl_bies.checkpoint.CheckpointError`), not after the dataset and the S-MDP. Hydra has
-    already rewritten the directory's ``.hydra/`` with the refused command's config by then, so a refusal
-    puts back the one of the command that last ran there (kept in :data:`RUN_HYDRA_DIR`): the directory's
-    config describes its results. A command that goes on is kept there as the last one.
+    (:class:`~torchrl_bies.checkpoint.CheckpointError`), not after the dataset and the S-MDP. A command that
+    goes on is kept as the directory's last one (its ``.hydra/`` copied to :data:`RUN_HYDRA_DIR`): Hydra
+    rewrites ``.hydra/`` with every command, and :func:`guarded_run` puts this copy back when one is refused
+    (here, by the config check, or because the directory is busy), so the directory's config describes its
+    results.
 
     >>> import tempfile
     >>> d = Path(tempfile.mkdtemp())
@@ -140,17 +146,21 @@ def check_resume(run_dir, config_key: str, resume: bool) -> bool:
     if not resume:
         checkpoint.unlink(missing_ok=True)
     if checkpoint.is_file():
-        try:
-            load_checkpoint(checkpoint, config_key=config_key)
-        except CheckpointError:
-            if kept.is_dir():
-                shutil.rmtree(hydra_dir, ignore_errors=True)
-                shutil.copytree(kept, hydra_dir)
-            raise
+        load_checkpoint(checkpoint, config_key=config_key)  # a refusal: guarded_run puts .hydra/ back
     if hydra_dir.is_dir():
         shutil.rmtree(kept, ignore_errors=True)
         shutil.copytree(hydra_dir, kept)
     return checkpoint.is_file()
+
+
+def _restore_run_config(run_dir: Path) -> None:
+    """``.hydra/`` back to the copy of the command that last ran in ``run_dir`` (:func:`check_resume`), if any."""
+    import shutil
+
+    kept, hydra_dir = run_dir / RUN_HYDRA_DIR, run_dir / ".hydra"
+    if kept.is_dir():
+        shutil.rmtree(hydra_dir, ignore_errors=True)
+        shutil.copytree(kept, hydra_dir)
 
 
 def _task_overrides() -> list[str]:

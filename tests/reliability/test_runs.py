@@ -58,10 +58,12 @@ def test_a_second_run_on_a_busy_directory_refuses_in_one_line(finished, tmp_path
     try:
         assert holder.stdout.readline().strip() == "held"
         before = _alpha_steps(run_dir)
+        overrides = (run_dir / ".hydra" / "overrides.yaml").read_text()
         proc = _script("bies.py", [*TINY, "algo.iterations=3", f"hydra.run.dir={run_dir}"], root, tmp_path, ok=False)
         assert _refusal(proc) == f"error: {run_dir} is in use by another run (pid {holder.pid}): wait for it to " \
                                  "end, or give this run another directory (hydra.run.dir=...)"
         assert _alpha_steps(run_dir) == before  # nothing written
+        assert (run_dir / ".hydra" / "overrides.yaml").read_text() == overrides  # the refused command's is not kept
     finally:
         holder.kill()
         holder.wait()
@@ -94,6 +96,9 @@ def test_a_resume_of_another_config_is_refused_before_the_data_and_keeps_the_run
     assert " - data: " not in proc.stdout + proc.stderr  # the data stage never started
     assert (run_dir / ".hydra" / "config.yaml").read_text() == before and "0.0456" not in before
     assert "algo.sigma=0.0456" not in (run_dir / ".hydra" / "overrides.yaml").read_text()
+    proc = _script("bies.py", [*TINY, "+algo.sigmaa=0.1", f"hydra.run.dir={run_dir}"], root, tmp_path, ok=False)
+    assert "which the config does not have (a typo?)" in _refusal(proc)  # refused by start_run: .hydra/ too
+    assert (run_dir / ".hydra" / "config.yaml").read_text() == before
 
 
 @pytest.mark.xdist_group("finished_run")  # one worker builds the module's finished run

@@ -31,8 +31,9 @@ measurement; for ``q`` that is the best value, so never read a reset row's ``q``
 
 A batched env (``batch_size=[B]``) is ``batch_locked``: its specs have the batch, and a step with TorchRL's
 ``"_step"`` mask (``rollout(break_when_all_done=True)``) computes only the rows it names; the others keep their
-state, step count and done flags, with zero reward, ``q`` and ``u``. An unbatched env takes tensordicts of
-any batch.
+state, step count and done flags, with zero reward, ``q`` and ``u``. A stepped row gets the random draws and,
+up to 512 rows (the ensemble's block, ``chunk_rows``), the bits of a step of every row; in a larger batch the
+blocks regroup and the last bits may differ. An unbatched env takes tensordicts of any batch.
 
 ``reset`` resets: every row (or the rows of ``"_reset"``) gets a start state from
 ρ₀ (``init_states``, e.g. the dataset's episode starts). To start from states of
