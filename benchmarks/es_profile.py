@@ -60,6 +60,12 @@ def summarise(ops: dict[str, dict], top: int = 12) -> dict:
                     for k, v in ranked]}
 
 
+def print_top(top: list[dict]) -> None:
+    """The ``top`` rows of :func:`summarise`, one op per line."""
+    for row in top:
+        print(f"  {row['op']:<32} {100 * row['share']:5.1f} %  {row['calls']:>7} calls")
+
+
 def main() -> None:
     argv = sys.argv[1:]
     overrides = argv[argv.index("--") + 1:] if "--" in argv else []
@@ -84,8 +90,7 @@ def main() -> None:
         raise SystemExit("error: the profiler recorded no op (no self time): nothing to report")
     print(f"one population evaluation: {measured['evaluate_s']:.2f} s at {args.threads} thread(s); "
           f"matmuls {100 * summary['matmul_share']:.1f} % of the profiled self time")
-    for row in summary["top"]:
-        print(f"  {row['op']:<28} {100 * row['share']:5.1f} %  {row['calls']:>7} calls")
+    print_top(summary["top"])
     write_result(result, args.out)
 
 

@@ -68,7 +68,7 @@ def _targets(roll, peer, e2e) -> list[str]:
     return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
 
 
-def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None) -> list[str]:
+def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None, prof_t=None) -> list[str]:
     """Issue #45's targets on the training step, the rollout step and the ES stage, old and new side by side
     (one run each)."""
     rows = []
@@ -84,6 +84,11 @@ def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None) -> li
                     + (f"{floor['ms_per_step']:.2f} ms ({100 * floor['fraction_of_peak']:.0f} % of the peak), so the "
                        f"rest of the fused step costs {new['ms_per_step'] - floor['ms_per_step']:.2f} ms" if floor
                        else "not measured")
+                    + (f"; the matmuls, SiLU passes and Adam alone cap it at "
+                       f"{100 * prof_t['fraction_of_peak']['eager_floor']:.0f} %, leaving "
+                       f"{prof_t['rest']['allowed_at_70_ms']:.2f} ms at 70 % for the rest, which takes "
+                       f"{prof_t['rest']['measured_ms']:.2f} ms (`benchmarks/train_profile.py`, the step "
+                       f"{prof_t['fraction_of_peak']['step'] * 100:.0f} % there)" if prof_t else "")
                     + ". `matmul_dtype: bfloat16` (opt-in, another model): the bfloat16 section below |")
     elif train and train.get("train_step_fused"):
         old, new = train["train_step"]["256"], train["train_step_fused"]["256"]
@@ -154,6 +159,57 @@ def _es_profile(prof, stage) -> list[str]:
     return lines
 
 
+def _train_profile(res) -> list[str]:
+    """What bounds the fused training step below 70 % of the bmm peak (``benchmarks/train_profile.py``)."""
+    if not res:
+        return []
+    ms, frac, sh = res["ms"], res["fraction_of_peak"], res["profile_shares"]
+    load = res["loadavg_1min"]
+    rows = [["step (gather, forward, loss, gradients, Adam)", f"{ms['step']:.2f}", f"{100 * frac['step']:.0f} %"],
+            ["gradients (the step without Adam)", f"{ms['gradients']:.2f}", "–"],
+            ["Adam alone (its state in the caches)", f"{ms['adam']:.2f}", "–"],
+            *([["Adam alone, its state evicted from the caches first", f"{ms['adam, caches evicted']:.2f}", "–"]]
+              if "adam, caches evicted" in ms else []),
+            ["Adam in the step (step − gradients)", f"{res['adam_in_step_ms']:.2f}", "–"],
+            ["Adam's memory floor (7 × 4 bytes per parameter at the stream rate)", f"{res['adam_floor_ms']:.2f}", "–"],
+            ["the 14 matmuls alone", f"{ms['matmuls alone']:.2f}", f"{100 * frac['matmuls_alone']:.0f} %"],
+            ["the SiLU passes (3 forward, 3 backward)", f"{ms['SiLU passes']:.2f}", "–"]]
+    bound_rows = [["the matmuls alone", f"{100 * frac['matmuls_alone']:.0f} %"],
+                  ["the matmuls and Adam at its memory floor", f"{100 * frac['matmuls_and_adam_floor']:.0f} %"],
+                  ["the matmuls at the peak and Adam at its memory floor",
+                   f"{100 * frac['peak_matmuls_and_adam_floor']:.0f} %"],
+                  ["the eager kernels no step of this model leaves out: the matmuls, the SiLU passes, Adam at its "
+                   "best (alone)", f"**{100 * frac['eager_floor']:.0f} %**"],
+                  ["the same, Adam as it runs in the step", f"{100 * frac['eager_floor_adam_in_step']:.0f} %"]]
+    rest = res["rest"]
+    bound_ms = rest["measured_ms"] + rest["adam_cache_misses_ms"] + res["ms"]["SiLU passes"]
+    verdict = (f"At 70 % of the peak the step takes {rest['target_ms']:.2f} ms; it takes {res['ms']['step']:.2f} ms. The "
+               f"matmuls, the SiLU passes and Adam at its best take {rest['target_ms'] - rest['allowed_at_70_ms']:.2f} ms, "
+               + (f"which leaves {rest['allowed_at_70_ms']:.2f} ms for everything else (the gather, the loss and its "
+                  f"log-variance bounds, their gradients, the bias rows' decay); that takes {rest['measured_ms']:.2f} ms, "
+                  f"and inside the step Adam takes {rest['adam_cache_misses_ms']:.2f} ms more than alone (the gradient "
+                  "pass evicts its state from the caches). Reaching 70 % means removing Adam's cache misses (Adam on each "
+                  "block while the block is in the caches) and cutting the rest by "
+                  f"{max(rest['measured_ms'] - rest['allowed_at_70_ms'], 0):.2f} ms (fewer elementwise passes, or "
+                  "elementwise work fused into the matmuls); neither is built"
+                  if rest["allowed_at_70_ms"] > 0 else
+                  "more than the whole budget, so no step built from these eager kernels reaches 70 %")
+               + f". The matmuls themselves run at {100 * frac['matmuls_alone']:.0f} % of the peak: what bounds the step is "
+               f"the memory-bound work around them, {bound_ms:.1f} ms of SiLU passes, other elementwise work and Adam's "
+               "cache misses")
+    return ["### What bounds the training step (`benchmarks/train_profile.py`)", "",
+            f"{res['machine']}, {res['cpus']} CPUs, torch threads {res['threads']}, load average {load[0]:.1f} → "
+            f"{load[1]:.1f}" + (f" ({res['load']})" if res.get("load") else "") + f", {res['date']}; the fused step "
+            f"(`step: fused`, fused Adam) of a fresh hopper-sized ensemble ({res['params']:,} parameters) at batch "
+            f"{res['batch']}; bmm peak {res['bmm_peak_gflops']:.0f} GFLOP/s, stream (add) {res['stream_gb_per_s']:.0f} "
+            f"GB/s; cells alternating, median of {res['rounds']} rounds × {res['steps']} calls.", "",
+            *_table(["part", "ms", "fraction of the bmm peak"], rows), "",
+            "The step's fraction of the peak if everything but these parts cost nothing:", "",
+            *_table(["bound", "fraction of the bmm peak"], bound_rows), "",
+            f"Under the profiler (20 steps, self CPU time) the matmuls are {100 * sh['matmuls']:.0f} %, Adam "
+            f"{100 * sh['adam']:.0f} % and everything else {100 * sh['rest']:.0f} %. {verdict}.", ""]
+
+
 def _mkl_dispatch(res) -> list[str]:
     """MKL's Intel path on an AMD CPU against its own choice (``benchmarks/mkl_dispatch.py``)."""
     if not res:
@@ -204,7 +260,7 @@ def main() -> None:
     roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
     lines += _targets(roll, peer, e2e)
     lines += _targets_45(_load("train"), peer, _load("train_levers"), _load("es_stage"), _load("es_profile"),
-                         _load("mkl_dispatch"))
+                         _load("mkl_dispatch"), _load("train_profile"))
     if roll:
         peak = max(roll["bmm_gflops"].values())
         lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",
@@ -288,6 +344,7 @@ def main() -> None:
         lines += ["", "The holdout evaluation runs once per epoch (~3,900 default steps on 1M rows): a negligible "
                   "share. What the levers buy, at most ~1.5× per sample, cannot turn the 40-epoch budget into the "
                   "issue's target by itself; shorter trainings are a model change: `docs/smdp_budget.md`.", ""]
+    lines += _train_profile(_load("train_profile"))
     lines += _notes("after_train_levers")
     if e2e:
         lines += ["## End to end (`benchmarks/end_to_end.py`)", "",

@@ -55,3 +55,29 @@ def test_mkl_dispatch_section_tabulates_both_paths():
     text = "\n".join(report._mkl_dispatch(res))
     assert "| bmm | 2.00 | 1.00 | 0.50× |" in text and "| fused step | 60.00 | 30.00 | 0.50× |" in text
     assert "A, MKL Intel path against A" in text and report._mkl_dispatch(None) == []
+
+
+def test_train_profile_section_states_what_is_left_for_the_rest_at_70_percent():
+    from train_profile import bounds
+
+    ms = {"step": 8.0, "gradients": 7.0, "adam": 0.3, "adam, caches evicted": 0.5, "matmuls alone": 5.0,
+          "SiLU passes": 0.5, "stream add": 0.1}
+    flop, peak = 1.4e9, 320.0
+    frac = bounds(flop, peak, ms["step"], ms["matmuls alone"], 0.2)
+    eager = ms["matmuls alone"] + ms["SiLU passes"] + ms["adam"]
+    frac["eager_floor"] = flop / (eager / 1e3) / 1e9 / peak
+    frac["eager_floor_adam_in_step"] = flop / ((eager + 0.7) / 1e3) / 1e9 / peak
+    target = flop / (0.7 * peak * 1e9) * 1e3  # 6.25 ms
+    res = {"machine": "m", "cpus": 2, "threads": 2, "loadavg_1min": [1.0, 1.0], "date": "d", "params": 10,
+           "batch": 256, "bmm_peak_gflops": peak, "stream_gb_per_s": 100.0, "rounds": 3, "steps": 5, "ms": ms,
+           "adam_in_step_ms": 1.0, "adam_floor_ms": 0.2, "fraction_of_peak": frac,
+           "rest": {"target_ms": target, "allowed_at_70_ms": target - eager, "measured_ms": 1.5,
+                    "adam_cache_misses_ms": 0.7},
+           "profile_shares": {"matmuls": 0.6, "adam": 0.1, "rest": 0.3}}
+    text = "\n".join(report._train_profile(res))
+    assert "At 70 % of the peak the step takes 6.25 ms; it takes 8.00 ms" in text
+    assert "which leaves 0.45 ms for everything else" in text and "cutting the rest by 1.05 ms" in text
+    assert "| Adam alone, its state evicted from the caches first | 0.50 | – |" in text
+    res["rest"]["allowed_at_70_ms"] = -0.1
+    assert "no step built from these eager kernels reaches 70 %" in "\n".join(report._train_profile(res))
+    assert report._train_profile(None) == []
