@@ -98,13 +98,27 @@ def test_paper_numbers_reproduce_the_papers_table2_means_and_fill_its_columns():
 def test_rule3_takes_the_top_two_and_waits_for_their_held_out_runs():
     finals = {1: {"a_sgd": {"t": 50.0, "u": 10.0}, "b_sgd": {"t": 40.0, "u": 30.0}, "c_sgd": {"t": 99.0, "u": 99.0}},
               2: {"a_sgd": {"t": 52.0, "u": 12.0}, "b_sgd": {"t": 38.0}}}
+    for s in (1, 2):  # every (task, seed) also needs BC's and the same-family ES w/p's run
+        finals[s].update({"bc": {"t": 1.0, "u": 1.0}, "es_wp_sgd_decay": {"t": 2.0, "u": 2.0}})
     out = held_out(finals, ["a_sgd", "b_sgd", "c_sgd"], ["t", "u"])  # c is third: its scores do not count
-    assert out["top_two"] == ["a_sgd", "b_sgd"] and out["missing"] == {"a_sgd": [], "b_sgd": [("u", 2)]}
+    assert out["top_two"] == ["a_sgd", "b_sgd"]
+    assert out["missing"] == {"a_sgd": [], "b_sgd": [("u", 2)], "es_wp_sgd_decay": [], "bc": []}
     assert out["winner"] is None
     finals[2]["b_sgd"]["u"] = 28.0
     out = held_out(finals, ["a_sgd", "b_sgd", "c_sgd"], ["t", "u"])
     assert out["means"] == {"a_sgd": 31.0, "b_sgd": 34.0} and out["winner"] == "b_sgd"
     assert held_out(finals, [], ["t"])["winner"] is None  # rule 2 has not ranked
+
+
+def test_rule3_names_no_winner_while_a_pair_lacks_bc_or_es_wp():
+    """The note of 2026-12-25 00:55: until all 14 (task, seed) pairs have their four runs, no winner."""
+    finals = {s: {"a_sgd": {"t": 50.0}, "b_adam": {"t": 40.0}, "bc": {"t": 1.0}, "es_wp_sgd_decay": {"t": 2.0},
+                  "es_wp_adam_crn": {"t": 3.0}} for s in (1, 2)}
+    assert held_out(finals, ["a_sgd", "b_adam"], ["t"])["winner"] == "a_sgd"
+    for missing in ("bc", "es_wp_sgd_decay", "es_wp_adam_crn"):  # each variant's own family, and BC
+        partial = {s: {k: v for k, v in f.items() if not (s == 2 and k == missing)} for s, f in finals.items()}
+        out = held_out(partial, ["a_sgd", "b_adam"], ["t"])
+        assert out["winner"] is None and out["missing"][missing] == [("t", 2)]
 
 
 def test_acceptance_reads_means_over_seeds_the_guard_bc_trends_and_collapse():
@@ -156,7 +170,9 @@ def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_pa
     assert "## Held-out seeds 1–2 (rule 3)" in text and "**Winner (rule 3): `bies_con_sgd`.**" in text
     assert "`bies_smf_sgd`: mean -inf over 14 of 14 runs" in text  # the worst, not a crash or a missing run
     assert "| hopper-medium | 57.0 | 50.0 | 10.0 | 3/3/3 | v1, v1, v1 | yes |" in text  # (51 + 60 + 60) / 3; 2 of 3 trend
-    assert "- beats ES w/p in the mean on ≥ 5 of the 6 tasks other than hopper-medium: yes (6)" in text
+    assert "- beats ES w/p in the mean on ≥ 5 of the 6 tasks other than hopper-medium: yes (6; winner − ES w/p: " \
+           "ahead walker2d-medium +7.00, hopper-random +7.00" in text and "+7.00; behind none)" in text
+    assert "- hopper-medium at most 2 below ES w/p: yes (hopper-medium +7.00)" in text
     assert "- its weight trends on at least half the tasks: yes" in text
     assert "- on the noisy-linear dataset (`none`), ≥ BC in the mean and on every seed: not yet (seed 0: – vs –" in text
 
@@ -167,3 +183,27 @@ def test_linear_check_needs_every_seed_at_or_above_bc_and_the_mean():
     low_seed = linear_check({"w": {0: 90.0, 1: 35.9, 2: 90.0}, "bc": bc}, "w")
     assert low_seed["mean_ok"] and low_seed["every_seed_ok"] is False and low_seed["passes"] is False
     assert linear_check({"w": {0: 40.0, 1: 40.0}, "bc": bc}, "w")["passes"] is None  # seed 2 missing
+
+
+def test_a_winner_run_without_a_model_score_leaves_the_collapse_check_open():
+    f = {s: {"w_sgd": {"a": 60.0}, "es_wp_sgd_decay": {"a": 50.0}, "bc": {"a": 10.0}} for s in (0, 1, 2)}
+    scored = {s: {"w_sgd": {"a": 5.0}} for s in (0, 1, 2)}
+    assert acceptance(f, scored, {}, "w_sgd", ["a"])["no_collapse"] is True
+    del scored[1]["w_sgd"]["a"]  # seed 1 has no final model score: M − E cannot be read, so it cannot pass
+    out = acceptance(f, scored, {}, "w_sgd", ["a"])
+    assert out["no_collapse"] is None and out["unscored"] == [("a", 1)]
+    scored[2]["w_sgd"]["a"] = 41.0  # a collapse seen is a failure whatever is missing
+    assert acceptance(f, scored, {}, "w_sgd", ["a"])["no_collapse"] is False
+
+
+def test_rule3_refuses_runs_of_another_edition_or_of_mixed_datasets():
+    from torchrl_bies.evaluation.tradeoff import held_out_data
+
+    v1 = "torchrl_bies/hopper/medium-v1"
+    runs = [("hopper-medium", 1, c, v1, "d") for c in ("bc", "es_wp_sgd_decay", "a_sgd")]
+    assert held_out_data(runs, ["bc", "es_wp_sgd_decay", "a_sgd"]) == []
+    assert held_out_data(runs + [("hopper-medium", 0, "a_sgd", "torchrl_bies/hopper/medium-v0", "e")],
+                         ["a_sgd"]) == []  # seed 0 is the screening's, not rule 3's
+    assert held_out_data(runs + [("hopper-medium", 2, "other", "x", "e")], ["a_sgd"]) == []  # not a rule-3 config
+    bad = held_out_data(runs[:2] + [("hopper-medium", 1, "a_sgd", v1, "e")], ["bc", "es_wp_sgd_decay", "a_sgd"])
+    assert bad == ["hopper-medium seed 1: data digests differ (d, e)"]

@@ -9,7 +9,10 @@ information"), written before the runs. This module applies them to archived run
   factor ≥ 2);
 - :func:`exploitation`: a run's final model score minus its final real score (M − E);
 - :func:`select`: eligibility, wins against the same-family ES w/p, and the ranking of rule 2;
-- :func:`held_out`: rule 3, the winner of the top two by their mean final score over seeds 1–2;
+- :func:`held_out`: rule 3, the winner of the top two by their mean final score over seeds 1–2, once every
+  (task, seed) has both, their ES w/p and BC;
+- :func:`held_out_data`: what would make those runs unreadable (another edition's data, or a task and seed
+  whose runs do not share one dataset);
 - :func:`acceptance`: issue #50's acceptance for a winner over seeds 0–2 (means per task against its
   ES w/p and BC, the hopper-medium guard, weight trends, exploitation);
 - :func:`linear_check`: its last item, the winner against BC on the noisy-linear dataset, seeds 0–2.
@@ -25,7 +28,8 @@ from __future__ import annotations
 import math
 import statistics
 
-__all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "held_out", "acceptance", "linear_check",
+__all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "held_out", "held_out_data", "acceptance",
+           "linear_check",
            "ALPHA_TREND", "MULTIPLIER_TREND",
            "BC_MARGIN", "EXPLOITATION_LIMIT", "WIN_MARGIN", "SGD_BASELINE", "ADAM_BASELINE"]
 
@@ -169,26 +173,59 @@ def _mean(values: list[float]) -> float | None:
 
 def held_out(finals: Scores, ranking: list[str], tasks: list[str], seeds: tuple[int, ...] = HELD_OUT_SEEDS) -> dict:
     """Rule 3: the top two of rule 2's ``ranking`` (``select``'s), each with its mean final score over ``tasks`` ×
-    ``seeds``; the winner is the higher mean (a tie: rule 2's order), declared only when both have every run.
+    ``seeds``; the winner is the higher mean (a tie: rule 2's order, which no rule declares: say so where it
+    decides), declared only when every ``(task, seed)`` has its four runs: both variants, their same-family ES
+    w/p and BC (the note of 2026-12-25 00:55).
 
-    Returns ``{"top_two", "means", "missing", "winner"}``; ``missing`` lists each variant's absent
-    ``(task, seed)``; ``winner`` is ``None`` while any is missing or before rule 2 ranks.
+    Returns ``{"top_two", "means", "missing", "winner"}``; ``missing`` lists each config's absent
+    ``(task, seed)`` (the two variants, their ES w/p and ``bc``); ``winner`` is ``None`` while any is missing or
+    before rule 2 ranks.
 
-    >>> f = {1: {"a": {"t": 50.0}, "b": {"t": 60.0}}, 2: {"a": {"t": 70.0}, "b": {"t": 40.0}}}
-    >>> out = held_out(f, ["b", "a", "c"], ["t"]); out["means"], out["winner"]
-    ({'b': 50.0, 'a': 60.0}, 'a')
-    >>> held_out({1: f[1]}, ["b", "a"], ["t"])["winner"] is None
-    True
+    >>> f = {s: {"a_sgd": {"t": a}, "b_sgd": {"t": b}, "es_wp_sgd_decay": {"t": 1.0}, "bc": {"t": 0.0}}
+    ...      for s, a, b in ((1, 50.0, 60.0), (2, 70.0, 40.0))}
+    >>> out = held_out(f, ["b_sgd", "a_sgd", "c_sgd"], ["t"]); out["means"], out["winner"]
+    ({'b_sgd': 50.0, 'a_sgd': 60.0}, 'a_sgd')
+    >>> del f[2]["bc"]; out = held_out(f, ["b_sgd", "a_sgd"], ["t"]); out["winner"], out["missing"]["bc"]
+    (None, [('t', 2)])
     """
     top = ranking[:2]
+    companions = list(dict.fromkeys([*(same_family_baseline(None, v) for v in top), "bc"])) if top else []
     means, missing = {}, {}
-    for v in top:
+    for v in [*top, *companions]:
         have = [(t, s) for t in tasks for s in seeds if t in finals.get(s, {}).get(v, {})]
         missing[v] = [(t, s) for t in tasks for s in seeds if (t, s) not in have]
-        means[v] = _mean([finals[s][v][t] for t, s in have])
+        if v in top:
+            means[v] = _mean([finals[s][v][t] for t, s in have])
     done = bool(top) and not any(missing.values())
     winner = max(top, key=lambda v: (means[v], -top.index(v))) if done else None
     return {"top_two": top, "means": means, "missing": missing, "winner": winner}
+
+
+def held_out_data(runs: list[tuple[str, int, str, str | None, str | None]], configs: list[str],
+                  seeds: tuple[int, ...] = HELD_OUT_SEEDS, edition: str = "v1") -> list[str]:
+    """What stops rule 3 from reading the held-out runs: a run of ``configs`` on seeds ``seeds`` whose dataset
+    is not of ``edition`` (rule 3 reads the second edition's S-MDPs), or a ``(task, seed)`` whose runs do not
+    share one data digest (every method of a task and seed runs on the same S-MDP). ``runs``: ``(task, seed,
+    config, dataset, data_digest)``; returns one line per problem (empty: none).
+
+    >>> ok = [("t", 1, "a", "torchrl_bies/hopper/medium-v1", "d1"), ("t", 1, "bc", "torchrl_bies/hopper/medium-v1", "d1")]
+    >>> held_out_data(ok, ["a", "bc"])
+    []
+    >>> held_out_data(ok + [("t", 1, "a", "torchrl_bies/hopper/medium-v0", "d0")], ["a", "bc"])
+    ['t seed 1: `a` on torchrl_bies/hopper/medium-v0 (not v1)', 't seed 1: data digests differ (d0, d1)']
+    """
+    from torchrl_bies.evaluation.results import edition_of
+
+    problems, digests = [], {}
+    for task, seed, config, dataset, digest in runs:
+        if seed not in seeds or config not in configs:
+            continue
+        if edition_of(dataset) != edition:
+            problems.append(f"{task} seed {seed}: `{config}` on {dataset} (not {edition})")
+        digests.setdefault((task, seed), set()).add(str(digest))
+    problems += [f"{t} seed {s}: data digests differ ({', '.join(sorted(d))})" for (t, s), d in digests.items()
+                 if len(d) > 1]
+    return problems
 
 
 def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[str, bool | None]]], winner: str,
@@ -199,7 +236,8 @@ def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[
     ``beats`` (on the tasks other than :data:`GUARD`, the winner's mean above ES w/p's on ≥ :data:`MIN_WINS`),
     ``guard`` (on :data:`GUARD` at most :data:`GUARD_MARGIN` below ES w/p), ``above_bc`` (never below BC's mean),
     ``trends`` (its weight trends on at least half of the runs' tasks: a task counts when most of its seeds trend),
-    ``no_collapse`` (no run with M − E > :data:`EXPLOITATION_LIMIT`); ``complete`` when every (task, seed) has the
+    ``no_collapse`` (no run with M − E > :data:`EXPLOITATION_LIMIT`; ``None`` while a run of the winner has no model
+    score to read it from, listed in ``unscored``); ``complete`` when every (task, seed) has the
     three methods. Until then every check is ``None`` (not yet), except a collapse already seen (``no_collapse``
     False).
 
@@ -210,7 +248,7 @@ def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[
     (1, True, True, True)
     """
     base = same_family_baseline(None, winner)
-    rows, collapsed = [], []
+    rows, collapsed, unscored = [], [], []
     for t in tasks:
         row = {"task": t}
         for name, algo in (("winner", winner), ("baseline", base), ("bc", "bc")):
@@ -221,6 +259,8 @@ def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[
         row["trends"] = (sum(trends) > len(trends) / 2) if trends else None
         collapsed += [(t, s, x) for s in seeds if (x := exploit.get(s, {}).get(winner, {}).get(t)) is not None
                       and x > EXPLOITATION_LIMIT]
+        unscored += [(t, s) for s in seeds if t in finals.get(s, {}).get(winner, {})
+                     and exploit.get(s, {}).get(winner, {}).get(t) is None]
         rows.append(row)
     have = [r for r in rows if r["winner"] is not None and r["baseline"] is not None]
     others = [r for r in have if r["task"] != GUARD]
@@ -232,11 +272,13 @@ def acceptance(finals: Scores, exploit: Scores, trend: dict[int, dict[str, dict[
     if not complete:  # a verdict on part of the runs is none: the rows above show what there is
         return {"rows": rows, "baseline": base, "wins": wins, "of": len([t for t in tasks if t != GUARD]),
                 "beats": None, "guard": None, "above_bc": None, "trends": None,
-                "no_collapse": False if collapsed else None, "collapsed": collapsed, "complete": False}
+                "no_collapse": False if collapsed else None, "collapsed": collapsed, "unscored": unscored,
+                "complete": False}
     return {"rows": rows, "baseline": base, "wins": wins, "of": len([t for t in tasks if t != GUARD]),
             "beats": wins >= MIN_WINS, "guard": guard, "above_bc": all(r["winner"] >= r["bc"] for r in bc_rows),
-            "trends": sum(trending) >= len(tasks) / 2, "no_collapse": not collapsed, "collapsed": collapsed,
-            "complete": True}
+            "trends": sum(trending) >= len(tasks) / 2,
+            "no_collapse": False if collapsed else None if unscored else True, "collapsed": collapsed,
+            "unscored": unscored, "complete": True}
 
 
 def linear_check(finals: dict[str, dict[int, float]], winner: str, seeds: tuple[int, ...] = ALL_SEEDS) -> dict:
