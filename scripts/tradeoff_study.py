@@ -224,13 +224,17 @@ def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> 
     guard = [diff(r, "baseline") for r in have if r["task"] == GUARD]
     below = [diff(r, "bc") for r in acc["rows"] if r["winner"] is not None and r["bc"] is not None
              and r["winner"] < r["bc"]]
+    by_lambda = [f"{r['env']}-{r['level']} seed {r['seed']}" for r in runs
+                 if r["algo"] == w and weight_trend(r["metrics"])["by"] == "multiplier"]
     lines += ["", f"- beats ES w/p in the mean on ≥ {MIN_WINS} of the {acc['of']} tasks other than {GUARD}: "
               f"{verdict[acc['beats']]} ({acc['wins']}; winner − ES w/p: ahead {', '.join(won) or 'none'}; "
               f"behind {', '.join(lost) or 'none'})",
               f"- {GUARD} at most {GUARD_MARGIN:g} below ES w/p: {verdict[acc['guard']]} ({', '.join(guard) or '–'})",
               f"- never below BC in a task's mean: {verdict[acc['above_bc']]}"
               + (f" (below: {', '.join(below)})" if below else ""),
-              f"- its weight trends on at least half the tasks: {verdict[acc['trends']]}",
+              f"- its weight trends on at least half the tasks: {verdict[acc['trends']]}"
+              + (f" (runs that trend by λ's ratio alone, α moving less than 0.1: {', '.join(by_lambda)})"
+                 if by_lambda else ""),
               f"- no run with M − E > +40: {verdict[acc['no_collapse']]}"
               + "".join(f"; {t} seed {s}: {x:+.1f}" for t, s, x in acc["collapsed"])
               + (f" (no model score to read: {', '.join(f'{t} seed {s}' for t, s in acc['unscored'])})"

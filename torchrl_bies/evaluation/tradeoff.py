@@ -64,11 +64,13 @@ def weight_trend(rows: list[dict], window: int = 20) -> dict:
     """Medians of ``alpha`` and ``multiplier`` over the first and last ``window`` metrics rows.
 
     ``trends``: ``|α_last − α_first| ≥ ALPHA_TREND`` or the multiplier's ratio (larger over smaller,
-    a zero median counted as 10⁻³) ≥ ``MULTIPLIER_TREND``; ``None`` without an α column.
+    a zero median counted as 10⁻³) ≥ ``MULTIPLIER_TREND``; ``None`` without an α column. ``by``: which of
+    the two made it trend (``"alpha"``, ``"multiplier"``, ``"both"``; ``None`` when it does not): a multiplier
+    near zero trends by its ratio while α = 1/(1 + λ) barely moves.
 
     >>> rows = [{"alpha": "0.5", "multiplier": str(1.0 if i < 20 else 0.2)} for i in range(40)]
-    >>> t = weight_trend(rows); t["multiplier_factor"], t["trends"]
-    (5.0, True)
+    >>> t = weight_trend(rows); t["multiplier_factor"], t["trends"], t["by"]
+    (5.0, True, 'multiplier')
     """
     def medians(key):
         vals = [_num(r.get(key)) for r in rows]
@@ -84,11 +86,14 @@ def weight_trend(rows: list[dict], window: int = 20) -> dict:
     if m0 is not None:
         lo, hi = sorted((max(m0, 1e-3), max(m1, 1e-3)))
         factor = hi / lo
-    trends = None
+    trends = by = None
     if a0 is not None:
-        trends = abs(a1 - a0) >= ALPHA_TREND or (factor is not None and factor >= MULTIPLIER_TREND)
+        by_alpha = abs(a1 - a0) >= ALPHA_TREND
+        by_multiplier = factor is not None and factor >= MULTIPLIER_TREND
+        trends = by_alpha or by_multiplier
+        by = {(True, True): "both", (True, False): "alpha", (False, True): "multiplier"}.get((by_alpha, by_multiplier))
     return {"alpha_first": a0, "alpha_last": a1, "multiplier_first": m0, "multiplier_last": m1,
-            "multiplier_factor": factor, "trends": trends}
+            "multiplier_factor": factor, "trends": trends, "by": by}
 
 
 def exploitation(run: dict) -> float | None:
