@@ -187,16 +187,19 @@ def _train_profile(res) -> list[str]:
                f"matmuls, the SiLU passes and Adam at its best take {rest['target_ms'] - rest['allowed_at_70_ms']:.2f} ms, "
                + (f"which leaves {rest['allowed_at_70_ms']:.2f} ms for everything else (the gather, the loss and its "
                   f"log-variance bounds, their gradients, the bias rows' decay); that takes {rest['measured_ms']:.2f} ms, "
-                  f"and inside the step Adam takes {rest['adam_cache_misses_ms']:.2f} ms more than alone (the gradient "
-                  "pass evicts its state from the caches). Reaching 70 % means removing Adam's cache misses (Adam on each "
-                  "block while the block is in the caches) and cutting the rest by "
+                  f"and Adam and the gradient pass cost {rest['adam_cache_misses_ms']:.2f} ms more together than apart"
+                  + (f" (Adam alone with its state evicted from the caches loses "
+                     f"{res['ms']['adam, caches evicted'] - res['ms']['adam']:.2f} ms: each pass evicts what the other "
+                     "reads)" if "adam, caches evicted" in res["ms"] else "")
+                  + ". Reaching 70 % means removing that interference (Adam on each block while the block is in the "
+                  "caches) and cutting the rest by "
                   f"{max(rest['measured_ms'] - rest['allowed_at_70_ms'], 0):.2f} ms (fewer elementwise passes, or "
                   "elementwise work fused into the matmuls); neither is built"
                   if rest["allowed_at_70_ms"] > 0 else
                   "more than the whole budget, so no step built from these eager kernels reaches 70 %")
                + f". The matmuls themselves run at {100 * frac['matmuls_alone']:.0f} % of the peak: what bounds the step is "
-               f"the memory-bound work around them, {bound_ms:.1f} ms of SiLU passes, other elementwise work and Adam's "
-               "cache misses")
+               f"the memory-bound work around them, {bound_ms:.1f} ms of SiLU passes, other elementwise work and the "
+               "passes' interference")
     return ["### What bounds the training step (`benchmarks/train_profile.py`)", "",
             f"{res['machine']}, {res['cpus']} CPUs, torch threads {res['threads']}, load average {load[0]:.1f} → "
             f"{load[1]:.1f}" + (f" ({res['load']})" if res.get("load") else "") + f", {res['date']}; the fused step "

@@ -18,8 +18,8 @@ ensemble at batch 256, as ``benchmarks/train_levers.py`` builds it. Cells timed 
   bandwidth at the working set Adam sees. Adam must read the parameters, their gradients and both moments
   and write back three of them: 7 × 4 bytes per parameter, so its floor is ``7/3`` of this cell.
 
-Adam inside the step costs more than alone (the gradient pass evicts its state from the caches): it is read
-as ``step − gradients``. Then 20 steps under torch's profiler, self CPU time per op. Reported: each part's
+Adam inside the step costs more than alone (Adam and the gradient pass each evict what the other reads): it
+is read as ``step − gradients``. Then 20 steps under torch's profiler, self CPU time per op. Reported: each part's
 share, the step's fraction of the bmm peak (``[7, B, 200] × [7, 200, 200]``, float32, measured here), and
 bounds on that fraction, each the step with everything but the named parts free: the matmuls alone; the
 matmuls and Adam at its memory floor; the same with the matmuls at the peak; the eager kernels no step of this
@@ -167,7 +167,7 @@ def main() -> None:
     for name, f in frac.items():
         print(f"  fraction of peak, {name:<28} {100 * f:5.1f} %")
     print(f"  at 70 % the step takes {target_ms:.2f} ms: the rest may take {rest['allowed_at_70_ms']:.2f} ms, "
-          f"takes {rest['measured_ms']:.2f} ms; Adam's cache misses in the step {rest['adam_cache_misses_ms']:.2f} ms")
+          f"takes {rest['measured_ms']:.2f} ms; Adam and the gradients together cost {rest['adam_cache_misses_ms']:.2f} ms more than apart")
     print_top(summary["top"])
     write_result(result, args.out)
 
