@@ -190,7 +190,7 @@ def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> 
     pairs = len(TASKS) * len(HELD_OUT_SEEDS)
     for v in rule3["top_two"]:
         lines.append(f"\n`{v}`: mean {_f(rule3['means'][v])} over {pairs - len(rule3['missing'][v])} of {pairs} runs")
-    problems = held_out_data([(f"{r['env']}-{r['level']}", int(r["seed"]), r["algo"], r.get("dataset"),
+    problems = held_out_data([(f"{r['env']}-{r['level']}", int(r["seed"]), r["algo"], edition_of(r.get("dataset")),
                                r.get("data_digest")) for r in runs], list(rule3["missing"]))
     if problems:
         lines += ["", "Rule 3 cannot read these runs, so it names no winner:", "", *(f"- {p}" for p in problems)]

@@ -199,11 +199,13 @@ def test_a_winner_run_without_a_model_score_leaves_the_collapse_check_open():
 def test_rule3_refuses_runs_of_another_edition_or_of_mixed_datasets():
     from torchrl_bies.evaluation.tradeoff import held_out_data
 
-    v1 = "torchrl_bies/hopper/medium-v1"
+    v1 = "v1"
     runs = [("hopper-medium", 1, c, v1, "d") for c in ("bc", "es_wp_sgd_decay", "a_sgd")]
     assert held_out_data(runs, ["bc", "es_wp_sgd_decay", "a_sgd"]) == []
-    assert held_out_data(runs + [("hopper-medium", 0, "a_sgd", "torchrl_bies/hopper/medium-v0", "e")],
+    assert held_out_data(runs + [("hopper-medium", 0, "a_sgd", "v0", "e")],
                          ["a_sgd"]) == []  # seed 0 is the screening's, not rule 3's
     assert held_out_data(runs + [("hopper-medium", 2, "other", "x", "e")], ["a_sgd"]) == []  # not a rule-3 config
     bad = held_out_data(runs[:2] + [("hopper-medium", 1, "a_sgd", v1, "e")], ["bc", "es_wp_sgd_decay", "a_sgd"])
     assert bad == ["hopper-medium seed 1: data digests differ (d, e)"]
+    assert held_out_data(runs[:2] + [("hopper-medium", 1, "a_sgd", None, "d")], ["a_sgd"]) == \
+        ["hopper-medium seed 1: `a_sgd` on None data (not v1)"]  # not one of the project's generated datasets

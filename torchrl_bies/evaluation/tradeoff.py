@@ -208,25 +208,24 @@ def held_out(finals: Scores, ranking: list[str], tasks: list[str], seeds: tuple[
 
 def held_out_data(runs: list[tuple[str, int, str, str | None, str | None]], configs: list[str],
                   seeds: tuple[int, ...] = HELD_OUT_SEEDS, edition: str = "v1") -> list[str]:
-    """What stops rule 3 from reading the held-out runs: a run of ``configs`` on seeds ``seeds`` whose dataset
-    is not of ``edition`` (rule 3 reads the second edition's S-MDPs), or a ``(task, seed)`` whose runs do not
-    share one data digest (every method of a task and seed runs on the same S-MDP). ``runs``: ``(task, seed,
-    config, dataset, data_digest)``; returns one line per problem (empty: none).
+    """What stops rule 3 from reading the held-out runs: a run of ``configs`` on seeds ``seeds`` whose data is not
+    of ``edition`` (rule 3 reads the second edition's S-MDPs), or a ``(task, seed)`` whose runs do not share one
+    data digest (every method of a task and seed runs on the same S-MDP). ``runs``: ``(task, seed, config,
+    data edition, data_digest)``, the edition as :func:`torchrl_bies.evaluation.results.edition_of` reads it from
+    the dataset id; returns one line per problem (empty: none).
 
-    >>> ok = [("t", 1, "a", "torchrl_bies/hopper/medium-v1", "d1"), ("t", 1, "bc", "torchrl_bies/hopper/medium-v1", "d1")]
+    >>> ok = [("t", 1, "a", "v1", "d1"), ("t", 1, "bc", "v1", "d1")]
     >>> held_out_data(ok, ["a", "bc"])
     []
-    >>> held_out_data(ok + [("t", 1, "a", "torchrl_bies/hopper/medium-v0", "d0")], ["a", "bc"])
-    ['t seed 1: `a` on torchrl_bies/hopper/medium-v0 (not v1)', 't seed 1: data digests differ (d0, d1)']
+    >>> held_out_data(ok + [("t", 1, "a", "v0", "d0")], ["a", "bc"])
+    ['t seed 1: `a` on v0 data (not v1)', 't seed 1: data digests differ (d0, d1)']
     """
-    from torchrl_bies.evaluation.results import edition_of
-
     problems, digests = [], {}
-    for task, seed, config, dataset, digest in runs:
+    for task, seed, config, data_edition, digest in runs:
         if seed not in seeds or config not in configs:
             continue
-        if edition_of(dataset) != edition:
-            problems.append(f"{task} seed {seed}: `{config}` on {dataset} (not {edition})")
+        if data_edition != edition:
+            problems.append(f"{task} seed {seed}: `{config}` on {data_edition} data (not {edition})")
         digests.setdefault((task, seed), set()).add(str(digest))
     problems += [f"{t} seed {s}: data digests differ ({', '.join(sorted(d))})" for (t, s), d in digests.items()
                  if len(d) > 1]
