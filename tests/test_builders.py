@@ -87,12 +87,33 @@ def test_es_wp_sgd_is_es_wp_stepped_like_the_default():
 
 
 def test_the_default_s_mdp_budget_is_gradient_steps_so_small_datasets_stop_by_early_stopping():
-    """Issue #9, item 2: 1M rows (medium) train the 40 epochs they always did (the same cached S-MDPs), 3M rows
-    (mixed) about the same gradient steps, and medium-replay's 60k rows are not cut by an epoch cap."""
+    """Issue #9, item 2, with round 3 of docs/smdp_budget.md: the default (S20) trains 1M rows (medium) 20 epochs,
+    3M rows (mixed) about the same gradient steps, and medium-replay's 60k rows are not cut by an epoch cap;
+    ``model=reference`` trains the 40 epochs of 1M rows it always did (the same cached S-MDPs)."""
+    from hydra import compose, initialize_config_dir
+
     from torchrl_bies.builders import ensemble_configs
 
-    model = OmegaConf.load(CONFIG_DIR / "model" / "default.yaml")
-    _, train = ensemble_configs(model, 0, "generated")
-    epochs = {n: train.epoch_budget(n).max_epochs for n in (60_000, 1_000_000, 3_000_000)}
-    assert epochs[1_000_000] == 40 and epochs[3_000_000] == 13
-    assert epochs[60_000] * -(-train.split(60_000)[0] // train.batch_size) > 0.99 * model.train.max_gradient_steps
+    for name, budget, medium, mixed in (("default", 77_740, 20, 6), ("reference", 155_480, 40, 13)):
+        with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+            model = compose("config", overrides=[f"model={name}"]).model
+        assert model.train.max_gradient_steps == budget
+        _, train = ensemble_configs(model, 0, "generated")
+        epochs = {n: train.epoch_budget(n).max_epochs for n in (60_000, 1_000_000, 3_000_000)}
+        assert (epochs[1_000_000], epochs[3_000_000]) == (medium, mixed), name
+        assert epochs[60_000] * -(-train.split(60_000)[0] // train.batch_size) > 0.99 * budget
+
+def test_model_reference_is_the_recipe_before_s20_under_the_same_cache_keys():
+    """Every S-MDP trained before round 3 adopted S20 loads with ``model=reference``: its configs are the old
+    default's, field for field (the cache key hashes them)."""
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_bies.builders import ensemble_configs
+
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        reference = compose("config", overrides=["model=reference"]).model
+        old = compose("config", overrides=["model.train.max_gradient_steps=155480"]).model
+        default = compose("config").model
+    assert ensemble_configs(reference, 0) == ensemble_configs(old, 0)
+    assert ensemble_configs(default, 0) != ensemble_configs(reference, 0)
+    assert OmegaConf.to_container(reference.ensemble) == OmegaConf.to_container(default.ensemble)

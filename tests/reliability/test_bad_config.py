@@ -42,8 +42,8 @@ BAD = [
     ("data.path=/tmp/x.hdf5", "data.path='/tmp/x.hdf5' is read only with data.source=d4rl"),
     ("model.ensemble.num_members=1", "model.ensemble.num_members=1: must be an integer ≥ 2"),
     ("model.snapshots=[0]", "model.snapshots=[0]: must be a list of positive integers"),
-    ("model.snapshots=[155480]", "model.snapshots=[155480]: each budget must be below "
-                                 "model.train.max_gradient_steps=155480"),
+    ("model.snapshots=[77740]", "model.snapshots=[77740]: each budget must be below "
+                                "model.train.max_gradient_steps=77740"),
 ]
 
 
@@ -167,5 +167,6 @@ def test_snapshots_need_a_constant_rate_and_are_result_neutral():
 
     with pytest.raises(ConfigError, match=r"^model.snapshots=\[40000\]: needs model.train.lr_schedule=constant"):
         validate_run_config(_cfg("model.snapshots=[40000]", "model.train.lr_schedule=cosine"))
-    validate_run_config(_cfg("model.snapshots=[38870,77740]"))
+    validate_run_config(_cfg("model.snapshots=[38870]"))  # S10 inside the default S20
+    validate_run_config(_cfg("model=reference", "model.snapshots=[38870,77740]"))  # as the v1 sweep trains them
     assert run_config_key(_cfg("model.snapshots=[38870]")) == run_config_key(_cfg())

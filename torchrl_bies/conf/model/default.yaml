@@ -15,8 +15,10 @@ train:
   bootstrap: bootstrap  # bootstrap | permutation
   holdout_unit: auto    # rows | episodes | auto (rows for generated data, scored on another seed's dataset; episodes otherwise)
   max_epochs: null      # no epoch cap: the budget is max_gradient_steps, so a small dataset stops by early stopping
-  max_gradient_steps: 155480  # 40 epochs of a 1M-row dataset (2-core budget; hopper-medium: ~0.5 %/epoch holdout gain
-                              # left at 33): mixed (3M) and medium-expert (2M) cost the same (whole epochs)
+  max_gradient_steps: 77740   # S20: 20 epochs of a 1M-row dataset (19 on hopper/walker2d-medium), adopted by round 3
+                              # of docs/smdp_budget.md (open-loop MSE and BiES's final score, medium trio, seeds
+                              # 0-2); mixed (3M) and medium-expert (2M) cost the same (whole epochs). The 155,480-step
+                              # recipe before it (the first edition's, the trade-off study's) is model=reference
   max_time_s: null      # wall-time cap in seconds
   patience: 5
   improvement: 0.01
