@@ -99,7 +99,7 @@ def main() -> None:
     act, grad_in = [torch.empty_like(p) for p in pre], [torch.empty_like(p) for p in pre]
 
     def silu_passes():
-        for p, o, g in zip(pre, act, grad_in):
+        for p, o in zip(pre, act):
             torch.ops.aten.silu.out(p, out=o)
         for p, o, g in zip(pre, act, grad_in):
             torch.ops.aten.silu_backward.grad_input(o, p, grad_input=g)
