@@ -96,6 +96,30 @@ def test_nonfinite_predictions_terminate_with_the_worst_q():
     assert q_rows.squeeze(-1).tolist() == [-float("inf"), 0.0, 0.0] and term_rows.squeeze(-1).tolist()[0]
 
 
+
+
+def test_transition_packs_forwards_outputs_and_a_diverging_row_leaves_the_others_bits():
+    """``transition`` is ``forward`` with r̂, q, u in one ``[B, 3]`` tensor; a step with a diverging row (the masked
+    path) gives every other row the bits of a step where all rows are finite (the path that skips the masks)."""
+    from torchrl_bies.envs.smdp import SMDPWorldModel
+
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT, num_members=5, num_elites=3, hidden=(32, 32), weight_decay=(0.0,) * 3)
+    world = SMDPWorldModel(model.eval(), hopper)
+    s, a = torch.randn(40, OBS) * 0.01 + torch.tensor([1.25] + [0.0] * (OBS - 1)), torch.rand(40, ACT) * 2 - 1
+    draws = world.draw(40)
+    with torch.inference_mode():
+        nxt, r, q, term, u = world(s, a, None, draws)
+        packed = world.transition(s, a, None, draws)
+        assert torch.equal(packed[0], nxt) and torch.equal(packed[1], torch.cat([r, q, u], -1))
+        assert torch.equal(packed[2], term)
+        bad = s.clone()
+        bad[7, 2] = 3e38  # its prediction overflows
+        nxt_b, r_b, q_b, term_b, u_b = world(bad, a, None, draws)
+    assert q_b[7].item() == -float("inf") and term_b[7].item() and torch.equal(nxt_b[7], bad[7])
+    keep = torch.arange(40) != 7
+    for x, y in zip((nxt, r, q, term, u), (nxt_b, r_b, q_b, term_b, u_b)):
+        assert torch.equal(x[keep], y[keep])
 def test_mean_mode_is_deterministic_and_sample_mode_seeded():
     a = _env((4,), next_state="mean").rollout(5, break_when_any_done=False)
     b = _env((4,), next_state="mean").rollout(5, break_when_any_done=False, tensordict=None)

@@ -65,13 +65,13 @@ def test_compaction_skips_dead_rows_and_keeps_the_objectives(next_state):
     state = problem.state_dict()
     computed = []
     world = problem.env.world
-    original = world.forward
+    original = world.transition
 
     def spy(obs, action, rows=None, draws=None):
         computed.append(obs.shape[0] if rows is None else rows.numel())
         return original(obs, action, rows, draws)
 
-    world.forward = spy
+    world.transition = spy
     compact = problem.evaluate(theta, starts)
     rows = theta.shape[0] * 3  # 18 rows, computed as 3 tiles of 8
     assert min(computed) < rows and computed[0] == 24

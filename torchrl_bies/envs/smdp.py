@@ -108,6 +108,7 @@ class SMDPWorldModel(nn.Module):
         self.grad = False  # the S-MDP is a simulator: no autograd graph unless asked for
         self.chunk_rows = 512  # rows per ensemble forward (benchmarks/rollout.py: best rate at ~512)
         self._work = Workspace()  # the buffers of steps without autograd (one set per thread)
+        self._aranges: dict[torch.device, torch.Tensor] = {}  # row indices, kept between steps
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None,
                 draws: tuple[torch.Tensor, torch.Tensor] | None = None):
@@ -119,6 +120,19 @@ class SMDPWorldModel(nn.Module):
         ``draws``: the rows' ``(member, noise)`` from :meth:`draw` (or made by the caller: e.g. one draw
         shared by the rows of an antithetic pair, or one fixed member per row) instead of fresh draws
         from :attr:`generator`; given draws set the next state in either ``next_state`` mode."""
+        batch_shape = obs.shape[:-1]
+        next_obs, signals, terminated = self.transition(obs.reshape(-1, obs.shape[-1]),
+                                                        action.reshape(-1, action.shape[-1]), rows, draws)
+        reward, q, u = signals.unbind(-1)
+        return (next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1), q.reshape(*batch_shape, 1),
+                terminated.reshape(*batch_shape, 1), u.reshape(*batch_shape, 1))
+
+    def transition(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None,
+                   draws: tuple[torch.Tensor, torch.Tensor] | None = None
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`forward` on flat rows (``obs [B, obs_dim]``, ``action [B, act_dim]``) with its signals
+        packed: ``(next_obs [B, obs_dim], signals [B, 3], terminated [B, 1])``, the signals' columns r̂, q, u
+        (the same bits as :meth:`forward`'s; a simulator's inner loop keeps them together)."""
         with torch.set_grad_enabled(self.grad and torch.is_grad_enabled()):
             return self._forward(obs, action, rows, draws)
 
@@ -135,11 +149,8 @@ class SMDPWorldModel(nn.Module):
         noise = torch.randn(num_rows, obs_dim + 1, device=device, generator=gen)
         return pick, noise
 
-    def _forward(self, obs: torch.Tensor, action: torch.Tensor, rows: torch.Tensor | None = None,
+    def _forward(self, s_all: torch.Tensor, a_all: torch.Tensor, rows: torch.Tensor | None = None,
                  draws: tuple[torch.Tensor, torch.Tensor] | None = None):
-        batch_shape = obs.shape[:-1]
-        s_all = obs.reshape(-1, obs.shape[-1])
-        a_all = action.reshape(-1, action.shape[-1])
         elites = self.ensemble.elites
         B_all = s_all.shape[0]
         sampled = self.next_state == "sample" or draws is not None  # given draws: their members' Gaussians
@@ -156,8 +167,12 @@ class SMDPWorldModel(nn.Module):
         if work is not None:  # the same ops on the same values as below: the same bits, no large allocation
             ens = self.ensemble
             out = work.buffer("out", (ens.num_members, B, 2 * ens.out_dim), s)
-            for sc, ac, oc in zip(s.split(self.chunk_rows), a.split(self.chunk_rows), out.split(self.chunk_rows, 1)):
-                ens.head_output(sc, ac, out=oc, work=work)  # cache-sized blocks: ~1.5x faster on CPU
+            if B <= self.chunk_rows:
+                ens.head_output(s, a, out=out, work=work)
+            else:  # cache-sized blocks: ~1.5x faster on CPU
+                for sc, ac, oc in zip(s.split(self.chunk_rows), a.split(self.chunk_rows),
+                                      out.split(self.chunk_rows, 1)):
+                    ens.head_output(sc, ac, out=oc, work=work)
             mean_all, logvar_all = ens.split_output(out, work)
         elif B > self.chunk_rows:  # cache-sized blocks: large batches run ~1.5x faster on CPU
             parts = [self.ensemble(sc, ac) for sc, ac in zip(s.split(self.chunk_rows), a.split(self.chunk_rows))]
@@ -176,7 +191,7 @@ class SMDPWorldModel(nn.Module):
         # the next state comes from the elites; only the picked member's row is read (no [K, B, D] copies)
         if sampled:
             pick, noise = (pick_all, noise_all) if rows is None else (pick_all[rows], noise_all[rows])
-            idx = torch.arange(B, device=s.device)
+            idx = self._arange(B, s.device)
             delta = mean_all[pick, idx] + torch.exp(0.5 * logvar_all[pick, idx]) * noise
         else:
             delta = mean_all[elites].mean(0)
@@ -185,19 +200,27 @@ class SMDPWorldModel(nn.Module):
         var = logvar_u.exp() if work is None else torch.exp(logvar_u, out=work.buffer("var", logvar_u.shape, s))
         u = var.sum(-1).amax(0).sqrt()  # MOPO: max over members of ||σ||₂
         signals = torch.stack([reward, q, u], -1)  # [B, 3]: one finiteness check, one mask
-        finite = torch.isfinite(next_obs).all(-1, keepdim=True) & torch.isfinite(signals).all(-1, keepdim=True)
-        # a non-finite prediction terminates its row with q = -inf (worst, never best); r̂, u and s' stay finite
-        next_obs, bad = torch.where(finite, next_obs, s), ~finite
-        signals = signals.masked_fill(bad, 0.0)
-        signals[:, 1:2].masked_fill_(bad, -float("inf"))
-        terminated = terminated | bad
+        finite = torch.isfinite(torch.cat([next_obs, signals], -1)).all(-1, keepdim=True)
+        # a non-finite prediction terminates its row with q = -inf (worst, never best); r̂, u and s' stay finite.
+        # On CPU, where reading the flag costs no device sync, the masks are skipped when every row is finite.
+        if s.device.type != "cpu" or torch.compiler.is_compiling() or not bool(finite.all()):
+            next_obs, bad = torch.where(finite, next_obs, s), ~finite
+            signals = signals.masked_fill(bad, 0.0)
+            signals[:, 1:2].masked_fill_(bad, -float("inf"))
+            terminated = terminated | bad
         if rows is not None:  # back to the full batch: the rows not computed stay put, terminated
             next_obs = s_all.index_copy(0, rows, next_obs)
             signals = signals.new_zeros(B_all, 3).index_copy_(0, rows, signals)
             terminated = terminated.new_ones(B_all, 1).index_copy_(0, rows, terminated)
-        reward, q, u = signals.unbind(-1)
-        return (next_obs.reshape(*batch_shape, -1), reward.reshape(*batch_shape, 1), q.reshape(*batch_shape, 1),
-                terminated.reshape(*batch_shape, 1), u.reshape(*batch_shape, 1))
+        return next_obs, signals, terminated
+
+    def _arange(self, n: int, device: torch.device) -> torch.Tensor:
+        """``torch.arange(n)`` on ``device``, kept between steps (a view of the longest made so far)."""
+        cached = self._aranges.get(device)
+        if cached is None or cached.numel() < n:
+            with torch.inference_mode(False):  # a normal tensor: steps in and out of inference mode share it
+                cached = self._aranges[device] = torch.arange(max(n, 1024), device=device)
+        return cached[:n]
 
 
 class SMDPEnv(ModelBasedEnvBase):

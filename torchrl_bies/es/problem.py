@@ -73,7 +73,7 @@ import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
-from torchrl_bies.envs.smdp import SMDPEnv
+from torchrl_bies.envs.smdp import SMDPEnv, SMDPWorldModel
 from torchrl_bies.policies.mlp import PolicyPopulation
 from torchrl_bies.runtime import intra_op_threads
 
@@ -182,6 +182,15 @@ def lower_confidence_bound(j_members: torch.Tensor, k: float) -> torch.Tensor:
     return torch.where(bad, torch.full_like(lcb, -float("inf")), lcb)
 
 
+def _transition(world: torch.nn.Module, s: torch.Tensor, a: torch.Tensor, draws=None):
+    """``(next_obs, signals [B, 3] (r̂, q, u), terminated)`` of flat rows: :meth:`SMDPWorldModel.transition`, or
+    the five outputs of a replacement world's forward (:meth:`SMDPEnv.set_world`)."""
+    if isinstance(world, SMDPWorldModel):
+        return world.transition(s, a, None, draws)
+    nxt, r, q, term, u = world(s, a) if draws is None else world(s, a, None, draws)
+    return nxt, torch.cat([r, q, u], -1), term
+
+
 class _PopulationActor(torch.nn.Module):
     """``observation [P*M, obs] -> action [P*M, act]`` for a fixed population (TorchRL policy)."""
 
@@ -261,14 +270,16 @@ class SMDPProblem:
         a = self.population(theta, s).reshape(P * M, -1)
         s = s.reshape(P * M, obs_dim)
         if live is None:
-            return self.env.world(s, a) if draws is None else self.env.world(s, a, None, draws)
-        rows, n = live
-        sub = (s[rows], a[rows]) if draws is None else (s[rows], a[rows], None, tuple(x[rows] for x in draws))
-        nxt, r, q, term, u = (x[:n] for x in self.env.world(*sub))  # the padding's rows dropped
-        rows = rows[:n]
-        signals = s.new_zeros(P * M, 3).index_copy_(0, rows, torch.cat([r, q, u], -1))
+            nxt, signals, term = _transition(self.env.world, s, a, draws)
+        else:
+            rows, n = live
+            nxt, signals, term = _transition(self.env.world, s[rows], a[rows],
+                                             None if draws is None else (draws[0][rows], draws[1][rows]))
+            rows = rows[:n]  # the padding's rows dropped
+            nxt, term = s.index_copy(0, rows, nxt[:n]), term.new_ones(P * M, 1).index_copy_(0, rows, term[:n])
+            signals = signals.new_zeros(P * M, 3).index_copy_(0, rows, signals[:n])
         r, q, u = signals.split(1, -1)
-        return s.index_copy(0, rows, nxt), r, q, term.new_ones(P * M, 1).index_copy_(0, rows, term), u
+        return nxt, r, q, term, u
 
     def start_states(self, num_pairs: int) -> torch.Tensor:
         """``[2N, M, obs]``: M states from ρ₀ per pair, shared by the pair's two candidates (with
