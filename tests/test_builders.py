@@ -72,6 +72,35 @@ def test_the_ablations_of_the_default_differ_from_it_in_their_one_part():
             assert ablation == {**default, "name": name, **part}, name
 
 
+def test_the_study_configurations_do_not_follow_the_default(tmp_path):
+    """The trade-off study's variants, its ES w/p baselines and the first edition's default (``bies_mgda``) resolve
+    the same whatever ``algo=bies`` is: adopting the study's winner as the default changes none of them, while the
+    ablations of the default (``bies_no_bc``, ``bies_fixed_alpha``, ``bies_k500``) follow it."""
+    import shutil
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from torchrl_bies.evaluation.tradeoff import ADAM_BASELINE, SGD_BASELINE
+
+    variants = sorted(p.stem for p in (CONFIG_DIR / "algo").glob("bies_*_*.yaml")  # the study's: bies_<rule>_<opt>…
+                      if p.stem.split("_")[1] in ("smf", "con", "cagrad"))
+    assert len(variants) == 10, variants
+
+    other = tmp_path / "conf"
+    shutil.copytree(CONFIG_DIR, other)
+    (other / "algo" / "bies.yaml").write_text("defaults:\n  - bies_paper\n  - _self_\nname: bies\nlr: 0.123\n")
+
+    def resolve(conf, names):
+        with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+            return {n: OmegaConf.to_container(compose("config", overrides=[f"algo={n}"]).algo) for n in names}
+
+    fixed = [*variants, SGD_BASELINE, ADAM_BASELINE, "bies_mgda", "bies_paper", "bies_l2_alive"]
+    assert resolve(CONFIG_DIR, fixed) == resolve(other, fixed)
+    following = ["bies_no_bc", "bies_fixed_alpha", "bies_k500"]
+    assert all(cfg["lr"] == 0.123 for cfg in resolve(other, following).values())
+
+
 def test_es_wp_sgd_is_es_wp_stepped_like_the_default():
     """The optimiser ablation (docs/results_preamble.md): ``es_wp``'s config with the default's optimiser, lr and
     gradient scaling, nothing else."""

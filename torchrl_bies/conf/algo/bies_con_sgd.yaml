@@ -4,7 +4,7 @@
 # Lagrange multiplier λ by projected dual ascent (λ_0 = 1, η = 0.5 on the violation normalised by the bound),
 # step α g^r + (1 − α) g^q with α = 1/(1 + λ) on ARS-scaled gradients; SGD γ_t = 0.01 · 0.985^t; CRN per pair.
 defaults:
-  - bies
+  - bies_mgda
   - _self_
 name: bies_con_sgd
 grad_normalization: ars

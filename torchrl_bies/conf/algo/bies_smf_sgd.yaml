@@ -4,7 +4,7 @@
 # shrinks to ~1/4 over 100 iterations, as Adam's did in the first edition); common random numbers per pair;
 # θ's diagnostics from 8 starts with fixed draws and member-wise returns.
 defaults:
-  - bies
+  - bies_mgda
   - _self_
 name: bies_smf_sgd
 grad_normalization: ars_initial
