@@ -29,3 +29,25 @@ def test_batch_shapes_and_nonfinite():
     big = nxt[0, :1].clone()
     big[0, 7] = 150.0  # outside the healthy state range (the np.abs(x < 100) bug would miss it)
     assert hopper(None, None, big).item()
+
+
+@pytest.mark.parametrize("env", ["hopper", "walker2d"])
+def test_health_ranges_are_open_at_both_ends(env):
+    """Gymnasium's healthy ranges are open intervals: a row exactly on a bound falls, one just inside stands
+    (``|x| < c`` in the code is ``-c < x < c``; NaN is never healthy)."""
+    from torchrl_bies.models.termination import walker2d
+
+    fn, dim = (hopper, 11) if env == "hopper" else (walker2d, 17)
+    ok = torch.zeros(dim)
+    ok[0] = 1.25
+    bounds = [(1, 0.2), (3, 100.0)] if env == "hopper" else [(1, 1.0)]
+    rows, want = [], []
+    for i, c in bounds:
+        for value, falls in ((c, True), (-c, True), (torch.nextafter(torch.tensor(c), torch.tensor(0.0)).item(), False),
+                             (-torch.nextafter(torch.tensor(c), torch.tensor(0.0)).item(), False), (-0.0, False),
+                             (float("nan"), True)):
+            row = ok.clone()
+            row[i] = value
+            rows.append(row)
+            want.append(falls)
+    assert fn(None, None, torch.stack(rows)).squeeze(-1).tolist() == want

@@ -39,14 +39,15 @@ def hopper(obs, action, next_obs: torch.Tensor) -> torch.Tensor:
     """Hopper-v5 ``terminated`` from the next observation."""
     z, angle = next_obs[..., 0], next_obs[..., 1]
     state = next_obs[..., 1:]
-    healthy = (z > 0.7) & (angle > -0.2) & (angle < 0.2) & ((state > -100) & (state < 100)).all(-1)
+    # |x| < c is -c < x < c exactly (negation is exact; NaN fails both): fewer ops in the simulator's inner loop
+    healthy = (z > 0.7) & (angle.abs() < 0.2) & (state.abs() < 100).all(-1)
     return (~healthy | _nonfinite(next_obs)).unsqueeze(-1)
 
 
 def walker2d(obs, action, next_obs: torch.Tensor) -> torch.Tensor:
     """Walker2d-v5 ``terminated`` from the next observation."""
     z, angle = next_obs[..., 0], next_obs[..., 1]
-    healthy = (z > 0.8) & (z < 2.0) & (angle > -1.0) & (angle < 1.0)
+    healthy = (z > 0.8) & (z < 2.0) & (angle.abs() < 1.0)
     return (~healthy | _nonfinite(next_obs)).unsqueeze(-1)
 
 
