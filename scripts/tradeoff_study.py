@@ -45,8 +45,9 @@ def main() -> None:
     parser.add_argument("--archive", type=Path, default=REPO / "docs" / "tradeoff_runs")
     parser.add_argument("--reference", type=Path, default=REPO / "docs" / "results_runs")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--linear", type=Path, default=REPO / "docs" / "results_runs_linear",
-                        help="the noisy-linear dataset's runs (the acceptance's last item, for the winner)")
+    parser.add_argument("--linear", type=Path, default=REPO / "docs" / "results_runs_linear_v1",
+                        help="the noisy-linear dataset's runs (the acceptance's last item, for the winner): the v1 "
+                             "dataset's (whole episodes, the same bits on every CPU), as the second edition's data")
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown here too")
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the weights against iterations")
     args = parser.parse_args()
