@@ -103,7 +103,7 @@ def main() -> None:
     parser.add_argument("--penalty", type=float, default=0.0, help="MOPO's λ (0: the model reward r̂ itself)")
     parser.add_argument("--overrides", nargs="*", default=[], help="Hydra overrides of the experiment config")
     parser.add_argument("--train", default="auto", choices=["auto", "never"],
-                        help="train a missing S-MDP (auto, 40-130 min on a CPU thread) or refuse (never)")
+                        help="train a missing S-MDP (auto, 20-65 min on a CPU thread) or refuse (never)")
     args = parser.parse_args()
     torch.manual_seed(args.seed)
 

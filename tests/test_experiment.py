@@ -17,7 +17,7 @@ def test_one_call_refuses_or_announces_a_training_then_loads_it(monkeypatch, tmp
     monkeypatch.setenv("TORCHRL_BIES_DATA", str(tmp_path / "root"))
     with pytest.raises(SMDPNotTrainedError, match=r"hopper.*train='never'.*examples/train_smdp.py"):
         make_smdp_env("hopper", "random", seed=0, overrides=TINY, train="never", progress=False)
-    with pytest.warns(SMDPTrainingWarning, match="training the S-MDP of .*hopper.*40-130 minutes"):
+    with pytest.warns(SMDPTrainingWarning, match="training the S-MDP of .*hopper.*20-65 minutes"):
         env = make_smdp_env("hopper", "random", seed=0, overrides=TINY, batch_size=[4], max_steps=20,
                             progress=False)
     assert isinstance(env, SMDPEnv) and env.batch_size == torch.Size([4])

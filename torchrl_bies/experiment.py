@@ -13,7 +13,7 @@ Example:
     Traceback (most recent call last):
     TypeError: make_smdp_env('hopper', ...): the second argument is then a dataset level (a str, e.g. 'medium'), got int
     >>> env = make_smdp_env("hopper", "medium", seed=0, batch_size=[64])  # doctest: +SKIP
-    >>> # the main job's S-MDP: loaded from artifacts/smdp, or trained for 40-130 minutes
+    >>> # the main job's S-MDP: loaded from artifacts/smdp, or trained for 20-65 minutes
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def make_smdp_env(model: GaussianEnsemble | str, data: OfflineData | str, *, see
     data=medium seed=k`` searches in, its config composed with Hydra ``overrides`` (such as
     ``["data.num_steps=20000", "model=tiny"]``) and checked before any work. ``seed`` is the *run* seed
     (default 0); the env's next-state sampling and disagreement are the config's ``model.*``. A missing
-    S-MDP is trained with a :class:`~torchrl_bies.models.cache.SMDPTrainingWarning` first (40–130 minutes
+    S-MDP is trained with a :class:`~torchrl_bies.models.cache.SMDPTrainingWarning` first (20–65 minutes
     on one CPU thread); ``train="never"`` raises :class:`~torchrl_bies.models.cache.SMDPNotTrainedError`
     instead. ``env_kwargs`` go to :func:`torchrl_bies.envs.make_smdp_env` (``batch_size``, ``max_steps``,
     ``penalty``, ``init_states``).

@@ -1,6 +1,6 @@
 """``SMDPEnv``: the learned S-MDP as a TorchRL ``ModelBasedEnvBase``.
 
-One step runs the ensemble on ``(observation, action)`` for every row at once
+One step runs the ensemble on ``(smdp_state, action)`` for every row at once (``observation`` is the policy's copy)
 and writes, under ``"next"``:
 
 - ``observation``: ``s + Δs`` from one uniformly drawn elite's Gaussian per row
@@ -336,7 +336,7 @@ class SMDPEnv(ModelBasedEnvBase):
 
     @property
     def world(self) -> SMDPWorldModel:
-        """The transition on tensors (``(s, a) -> (s', r̂, q, terminated[, u])``)."""
+        """The transition on tensors (``(s, a) -> (s', r̂, q, terminated, u)``; ``transition`` gives them packed)."""
         return self.world_model.module
 
     def set_world(self, module: torch.nn.Module) -> None:

@@ -124,7 +124,7 @@ class SMDPNotTrainedError(LookupError):
 
 
 class SMDPTrainingWarning(UserWarning):
-    """An S-MDP training starts (it takes 40–130 minutes on one CPU thread at the experiments' recipe)."""
+    """An S-MDP training starts (20–65 minutes on one CPU thread at the default recipe, S20; twice that with ``model=reference``)."""
 
 
 #: ``train=`` of :func:`fit_or_load_ensemble`: ``auto`` loads, else trains (with a warning); ``never`` loads,
@@ -317,8 +317,8 @@ def _announce_training(data: OfflineData, train_cfg: TrainConfig, path: Path, tr
                                   "model options), or pass train='auto'")
     resumed = " (resuming its checkpoint)" if path.with_name("partial.pt").is_file() else ""
     message = (f"training the S-MDP of {data.dataset_id} (seed {train_cfg.seed}){resumed}: it is in no "
-               f"model store and not in {path.parent.parent}; at the experiments' recipe this takes 40-130 "
-               f"minutes on one CPU thread (pass train='never' to refuse instead)")
+               f"model store and not in {path.parent.parent}; at the default recipe (S20) this takes "
+               f"20-65 minutes on one CPU thread, twice that with model=reference (pass train='never' to refuse instead)")
     log.warning(message)
     warnings.warn(message, SMDPTrainingWarning, stacklevel=4)
 

@@ -1,5 +1,5 @@
-# Ablation of the adaptive trade-off: the default BiES (torchrl_bies/conf/algo/bies.yaml: ars scaling, J^q over live
-# steps, SGD) with a fixed weight alpha on J^r instead of MGDA's alpha
+# Ablation of the adaptive trade-off: the default BiES (whatever algo=bies is; today bies_mgda's ars scaling, J^q
+# over live steps, SGD) with a fixed weight alpha on J^r instead of the default's own weight
 defaults:
   - bies
   - _self_

@@ -1,6 +1,7 @@
 # BiES read literally (Algorithm 2 as printed): bi-objective ES on (J^r, J^q) with per-objective elites and the
 # MGDA weight alpha, unscaled objective gradients, J^q = sum(q)/H, Adam. One set of hyperparameters for all tasks.
-# The baselines (es_wp, como_cma_es, bc, bies_l2_alive, bies_fixed_alpha) share its machinery.
+# Derived from it directly: bies_mgda (hence bies and the trade-off study's variants), es_wp, como_cma_es, bc,
+# bies_l2_alive, bies_paper_no_bc; all share its machinery.
 # The parts a user swaps inside a method are groups of their own: algo/policy, algo/bc (default | none), algo/eval,
 # e.g. python examples/bies.py algo=bies algo/bc=none (Table 4's ablation).
 defaults:
