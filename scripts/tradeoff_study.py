@@ -31,6 +31,8 @@ TASKS = ["hopper-medium", "walker2d-medium", "hopper-random", "hopper-medium-rep
 VARIANTS = ["bies_smf_sgd", "bies_smf_adam", "bies_con_sgd", "bies_con_adam", "bies_con_adam_lcb",
             "bies_smf_sgd_nocrn", "bies_smf_adam_nocrn", "bies_con_sgd_nocrn", "bies_con_adam_nocrn", "bies_cagrad_adam"]
 BASELINES = ["bc", SGD_BASELINE, ADAM_BASELINE]
+#: the tasks of the weight plot (`--weight-plot`, docs/algorithm.md), one per env, fixed before rule 3 named a winner
+WEIGHT_TASKS = ("hopper-medium", "walker2d-medium", "halfcheetah-medium-replay")
 #: left out by the run order's amendment of 2026-12-24 12:50 (docs/results_preamble.md): the Adam twins of variants
 #: rule 1 had already excluded
 LEFT_OUT = ("bies_smf_adam_nocrn", "bies_con_adam_nocrn")
@@ -50,6 +52,10 @@ def main() -> None:
                              "dataset's (whole episodes, the same bits on every CPU), as the second edition's data")
     parser.add_argument("--out", type=Path, default=None, help="write the Markdown here too")
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the weights against iterations")
+    parser.add_argument("--weight-plot", type=Path, default=None,
+                        help="PNG of one config's α and λ against iterations, seeds 0–2, on WEIGHT_TASKS")
+    parser.add_argument("--weight-config", default=None,
+                        help="the config of --weight-plot (default: rule 3's winner; without one, nothing is drawn)")
     args = parser.parse_args()
 
     every = collect_runs([args.archive])
@@ -128,6 +134,14 @@ def main() -> None:
     print(text)
     if args.out:
         args.out.write_text(text)
+    if args.weight_plot:
+        config = args.weight_config
+        if config is None and out["complete"]:
+            config = held_out(_scores(every)[0], out["ranking"], TASKS)["winner"]
+        if config is None:
+            print("[tradeoff_study] --weight-plot: no winner yet and no --weight-config: nothing drawn")
+        else:
+            _weight_plot(every, config, args.weight_plot)
     if args.plot:
         _plot(by, args.plot)
 
@@ -253,6 +267,47 @@ def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> 
     lines += [f"- on the noisy-linear dataset (`{linear.name if linear else '–'}`), ≥ BC in the mean and on every "
               f"seed: {verdict[lin['passes']]} ({cells})"]
     return lines
+
+
+def _weight_plot(runs: list[dict], config: str, path: Path) -> None:
+    """``config``'s weight against iterations on :data:`WEIGHT_TASKS`, one line per seed: α (the weight on J^r) above,
+    the constrained rule's multiplier λ below (log scale; absent for the other rules)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def series(rows, key):
+        pts = [(float(r["iteration"]), float(r[key])) for r in rows if r.get(key) not in (None, "")]
+        return [x for x, _ in pts], [y for _, y in pts]
+
+    mine = {(f"{r['env']}-{r['level']}", int(r["seed"])): r for r in runs if r["algo"] == config}
+    has_lambda = any(series(r["metrics"], "multiplier")[0] for r in mine.values())
+    nrows = 2 if has_lambda else 1
+    fig, axes = plt.subplots(nrows, len(WEIGHT_TASKS), figsize=(4.3 * len(WEIGHT_TASKS), 2.9 * nrows + 0.4),
+                             squeeze=False, sharex=True, layout="constrained")
+    for col, task in enumerate(WEIGHT_TASKS):
+        for seed in range(3):
+            if (task, seed) not in mine:
+                continue
+            rows = mine[(task, seed)]["metrics"]
+            axes[0][col].plot(*series(rows, "alpha"), lw=1.2, label=f"seed {seed}")
+            if has_lambda:
+                xs, ys = series(rows, "multiplier")
+                axes[1][col].plot(xs, [max(y, 1e-3) for y in ys], lw=1.2, label=f"seed {seed}")
+        axes[0][col].set_title(task)
+        axes[0][col].set_ylim(-0.02, 1.02)
+        if has_lambda:
+            axes[1][col].set_yscale("log")
+        axes[-1][col].set_xlabel("iteration")
+    axes[0][0].set_ylabel("α (weight on J^r)")
+    if has_lambda:
+        axes[1][0].set_ylabel("λ (10⁻³ floor)")
+    axes[0][-1].legend(fontsize=8)
+    fig.suptitle(f"{config}: its weight per iteration")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _plot(by: dict, path: Path) -> None:

@@ -74,6 +74,10 @@ def test_script_prints_the_screening_and_the_partial_verdict(tmp_path):
     assert "| `bies_smf_sgd` | 80.0 | 80.0 | 90.0 | +10.0 | 0.30 → 0.60 | – → – | yes |" in text
     assert "| `bies_smf_sgd` | `es_wp_sgd_decay` | 1/7 | not yet | 1 | 80.0 | 1 |" in text
     assert "Partial screening" in text and (tmp_path / "w.png").stat().st_size > 0
+    proc = subprocess.run([sys.executable, str(REPO / "scripts" / "tradeoff_study.py"), "--archive", str(tmp_path),
+                           "--reference", str(first), "--weight-plot", str(tmp_path / "weight.png")],
+                          capture_output=True, text=True, timeout=300)
+    assert "no winner yet" in proc.stdout and not (tmp_path / "weight.png").exists()  # nothing to draw before rule 3
     assert "data `torchrl_bies/hopper/medium-v1` (second edition), digest abc" in text and "98.0" not in text
     assert "First edition's `es_wp` on `torchrl_bies/hopper/medium-v1`: not shown" in text
 
@@ -162,10 +166,12 @@ def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_pa
         if v not in ("bies_smf_sgd", "bies_con_sgd") and v not in study.LEFT_OUT:
             _run(tmp_path, study.TASKS[0], v, 1.0, 1.0, [0.5] * 40)
     proc = subprocess.run([sys.executable, str(REPO / "scripts" / "tradeoff_study.py"), "--archive", str(tmp_path),
-                           "--reference", str(tmp_path / "none"), "--linear", str(tmp_path / "none")],
+                           "--reference", str(tmp_path / "none"), "--linear", str(tmp_path / "none"),
+                           "--weight-plot", str(tmp_path / "weight.png")],
                           capture_output=True, text=True, timeout=300, cwd=REPO)
     assert proc.returncode == 0, proc.stderr[-2000:]
     text = proc.stdout
+    assert (tmp_path / "weight.png").stat().st_size > 0  # the winner's weight, drawn once rule 3 names it
     assert "Ranking: `bies_smf_sgd`, `bies_con_sgd`" in text  # 7 wins each by more than 1: smf's mean is higher
     assert "## Held-out seeds 1–2 (rule 3)" in text and "**Winner (rule 3): `bies_con_sgd`.**" in text
     assert "`bies_smf_sgd`: mean -inf over 14 of 14 runs" in text  # the worst, not a crash or a missing run
