@@ -20,6 +20,7 @@ Example:
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import csv
 import errno
@@ -393,6 +394,15 @@ class RunDirBusy(RuntimeError):
 
 
 _HELD_RUN_DIR: dict[str, object] = {}  # run directory -> the open lock file this process holds
+
+
+@atexit.register
+def _release_run_dirs() -> None:
+    """Closes the held lock files at exit (the process ending releases them anyway; this spares the
+    interpreter's unclosed-file warning)."""
+    for fh in _HELD_RUN_DIR.values():
+        fh.close()
+    _HELD_RUN_DIR.clear()
 
 
 def lock_run_dir(run_dir: str | os.PathLike) -> None:
