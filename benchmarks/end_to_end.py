@@ -47,6 +47,7 @@ def main() -> None:
               "stages_s": summary["times"], "smdp_cache_hit": summary["smdp_cache_hit"],
               "final_score": summary["final_score"], "bc_score": summary["bc_score"], "algo": summary["algo"],
               "label": args.label, "cpus": os.cpu_count(), "loadavg_1min": [load_before, load_after],
+              "machine": summary.get("machine"), "run_threads": summary.get("threads"),
               "date": time.strftime("%Y-%m-%d %H:%M")}
     print(json.dumps(result, indent=1))
     out = Path(args.out)

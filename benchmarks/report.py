@@ -59,16 +59,16 @@ def _targets(roll, peer, e2e) -> list[str]:
         if fresh:
             rows.append(f"| README main job, fresh machine (2 cores) | < 20 min | {fresh[-1]['wall_s'] / 60:.1f} min | "
                         f"loads the shipped S-MDP; ES {fresh[-1]['stages_s']['es_s']:.0f} s of it |")
-        if cold:
+        if cold:  # the first cold record is the 40-epoch recipe of that issue's time
             rows.append(f"| S-MDP trained cold (40 epochs, 1M rows) | main job < 20 min | "
-                        f"{cold[-1]['stages_s']['smdp_s'] / 60:.0f} min of S-MDP | shorter trainings miss the holdout "
+                        f"{cold[0]['stages_s']['smdp_s'] / 60:.0f} min of S-MDP | shorter trainings miss the holdout "
                         f"MSE (`docs/smdp_budget.md`) |")
     if not rows:
         return []
     return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
 
 
-def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None, prof_t=None) -> list[str]:
+def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None, prof_t=None, e2e=None) -> list[str]:
     """Issue #45's targets on the training step, the rollout step and the ES stage, old and new side by side
     (one run each)."""
     rows = []
@@ -121,6 +121,15 @@ def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None, prof_
                     + (f"; matmuls are {100 * prof['matmul_share']:.0f} % of a population evaluation, so even with the rest free "
                        f"and perfect scaling 2 threads need {prof['matmul_share'] * sp['this@1'] / 2:.2f} s/it "
                        "(`benchmarks/es_profile.py`)" if prof else "") + " |")
+    cold = [r for r in e2e or [] if not r["smdp_cache_hit"] and r.get("machine")]  # records since S20 name the machine
+    if cold:
+        r = cold[-1]
+        st = r["stages_s"]
+        rows.append(f"| cold main job, no shipped S-MDP (`benchmarks/end_to_end.py`, `TORCHRL_BIES_MODEL_STORE=none`, "
+                    f"a fresh data root, {r['machine']}, torch threads {r.get('run_threads')}) | ≤ 25 min | "
+                    f"{r['wall_s'] / 60:.1f} min | data {st['data_s']:.0f} s, S-MDP {st['smdp_s']:.0f} s, BC "
+                    f"{st['bc_s']:.0f} s, ES {st['es_s']:.0f} s; final {r['final_score']:.1f} from BC {r['bc_score']:.1f}; "
+                    f"load average {r['loadavg_1min'][0]:.1f} → {r['loadavg_1min'][1]:.1f} ({r.get('label', '')}) |")
     if not rows:
         return []
     return ["## Targets of issue #45", "", "| target | asked | before → after | note |", "|---|---|---|---|",
@@ -263,7 +272,7 @@ def main() -> None:
     roll, peer, e2e = _load("rollout"), _load("peer"), _load("end_to_end")
     lines += _targets(roll, peer, e2e)
     lines += _targets_45(_load("train"), peer, _load("train_levers"), _load("es_stage"), _load("es_profile"),
-                         _load("mkl_dispatch"), _load("train_profile"))
+                         _load("mkl_dispatch"), _load("train_profile"), e2e)
     if roll:
         peak = max(roll["bmm_gflops"].values())
         lines += ["## S-MDP rollout (`benchmarks/rollout.py`)", "",

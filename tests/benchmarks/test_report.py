@@ -81,3 +81,18 @@ def test_train_profile_section_states_what_is_left_for_the_rest_at_70_percent():
     res["rest"]["allowed_at_70_ms"] = -0.1
     assert "no step built from these eager kernels reaches 70 %" in "\n".join(report._train_profile(res))
     assert report._train_profile(None) == []
+
+
+def test_the_cold_main_job_row_reads_the_latest_cold_record_that_names_its_machine():
+    """Issue #45's cold main job: the latest record without a cached S-MDP that names its machine (end_to_end.py
+    records it from the S20 recipe on); issue #13's 40-epoch row keeps the first cold record."""
+    old = {"smdp_cache_hit": False, "wall_s": 2500.0, "stages_s": {"data_s": 76, "smdp_s": 2340, "bc_s": 22, "es_s": 56},
+           "final_score": 1.2, "bc_score": 40.0}
+    new = {"smdp_cache_hit": False, "wall_s": 1317.0, "machine": "M", "run_threads": 2, "loadavg_1min": [2.1, 1.9],
+           "stages_s": {"data_s": 69, "smdp_s": 876, "bc_s": 17, "es_s": 348}, "final_score": 91.76, "bc_score": 46.87,
+           "label": "cold"}
+    text = "\n".join(report._targets_45(None, None, e2e=[old, new]))
+    assert "| cold main job" in text and "M, torch threads 2) | ≤ 25 min | 21.9 min | data 69 s, S-MDP 876 s" in text
+    assert "final 91.8 from BC 46.9" in text
+    assert report._targets_45(None, None, e2e=[old]) == []  # a record without its machine predates S20
+    assert "| 39 min of S-MDP |" in "\n".join(report._targets(None, None, [old, new]))
