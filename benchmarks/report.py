@@ -68,6 +68,11 @@ def _targets(roll, peer, e2e) -> list[str]:
     return ["## Targets of issue #13", "", "| target | asked | measured | note |", "|---|---|---|---|", *rows, ""]
 
 
+def _score(x) -> str:
+    """A run's normalised score with one decimal; ``–`` where the run has none (a diverged run's final score)."""
+    return "–" if x is None else f"{x:.1f}"
+
+
 def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None, prof_t=None, e2e=None) -> list[str]:
     """Issue #45's targets on the training step, the rollout step and the ES stage, old and new side by side
     (one run each)."""
@@ -128,7 +133,8 @@ def _targets_45(train, peer, levers=None, stage=None, prof=None, mkl=None, prof_
         rows.append(f"| cold main job, no shipped S-MDP (`benchmarks/end_to_end.py`, `TORCHRL_BIES_MODEL_STORE=none`, "
                     f"a fresh data root, {r['machine']}, torch threads {r.get('run_threads')}) | ≤ 25 min | "
                     f"{r['wall_s'] / 60:.1f} min | data {st['data_s']:.0f} s, S-MDP {st['smdp_s']:.0f} s, BC "
-                    f"{st['bc_s']:.0f} s, ES {st['es_s']:.0f} s; final {r['final_score']:.1f} from BC {r['bc_score']:.1f}; "
+                    f"{st['bc_s']:.0f} s, ES {st['es_s']:.0f} s; final {_score(r['final_score'])} from BC "
+                    f"{_score(r['bc_score'])}; "
                     f"load average {r['loadavg_1min'][0]:.1f} → {r['loadavg_1min'][1]:.1f} ({r.get('label', '')}) |")
     if not rows:
         return []
@@ -380,7 +386,7 @@ def main() -> None:
                          f"{r.get('threads', 'default')} | {load} | "
                          f"{r['smdp_cache_hit']} | {st['data_s']:.0f} s | {st['smdp_s']:.0f} s | "
                          f"{st['bc_s']:.0f} s | {st['es_s']:.0f} s | {r['wall_s']:.0f} s | {r['peak_rss_mb']:.0f} MB | "
-                         f"{r['final_score']:.1f} |")
+                         f"{_score(r['final_score'])} |")
         lines.append("")
     if peer:
         lines += ["## Side by side with OfflineRL-Kit (`benchmarks/peer.py`)", "",

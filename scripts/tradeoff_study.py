@@ -128,16 +128,16 @@ def main() -> None:
                   + ", ".join(f"`{v}`" for v in LEFT_OUT) + "."]
     lines += ["", ("Ranking: " + ", ".join(f"`{v}`" for v in out["ranking"])) if out["complete"] else
               "Partial screening: no winner is declared (rule 5)."]
+    winner = None
     if args.seed == 0:
-        lines += _held_out(every, out, args.linear)
+        held, winner = _held_out(every, out, args.linear)
+        lines += held
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
         args.out.write_text(text)
     if args.weight_plot:
-        config = args.weight_config
-        if config is None and out["complete"]:
-            config = held_out(_scores(every)[0], out["ranking"], TASKS)["winner"]
+        config = args.weight_config or winner  # rule 3's, as the report names it (seed 0's screening)
         if config is None:
             print("[tradeoff_study] --weight-plot: no winner yet and no --weight-config: nothing drawn")
         else:
@@ -180,12 +180,13 @@ def _scores(runs: list[dict]) -> tuple[dict, dict, dict]:
     return finals, exploit, trend
 
 
-def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> list[str]:
-    """Rule 3 on the archive's seeds 1–2 and, with a winner, the issue's acceptance over seeds 0–2."""
+def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> tuple[list[str], str | None]:
+    """Rule 3 on the archive's seeds 1–2 and, with a winner, the issue's acceptance over seeds 0–2: the report's
+    lines and the winner (``None`` while rule 3 names none, or refuses the runs)."""
     finals, exploit, trend = _scores(runs)
     configs = [a for a in BASELINES + VARIANTS if any(a in finals.get(s, {}) for s in HELD_OUT_SEEDS)]
     if not configs:
-        return []
+        return [], None
     seeds = "–".join(map(str, HELD_OUT_SEEDS))
     lines = ["", f"## Held-out seeds {seeds} (rule 3)", "",
              "Final scores. Rule 3 takes the top two of rule 2's ranking with their ES w/p; the winner is the one "
@@ -201,7 +202,7 @@ def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> 
     if not rule3["top_two"]:
         lines += ["", "Rule 2 has not ranked (the screening is partial): no top two yet; the runs above are "
                   "reported, and used for the choice only once their variant is in the top two."]
-        return lines
+        return lines, None
     pairs = len(TASKS) * len(HELD_OUT_SEEDS)
     for v in rule3["top_two"]:
         lines.append(f"\n`{v}`: mean {_f(rule3['means'][v])} over {pairs - len(rule3['missing'][v])} of {pairs} runs")
@@ -209,12 +210,12 @@ def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> 
                                r.get("data_digest")) for r in runs], list(rule3["missing"]))
     if problems:
         lines += ["", "Rule 3 cannot read these runs, so it names no winner:", "", *(f"- {p}" for p in problems)]
-        return lines
+        return lines, None
     if rule3["winner"] is None:
         short = [f"`{c}` {len(m)}" for c, m in rule3["missing"].items() if m]
         lines += ["", f"Rule 3 has no winner yet: every (task, seed) needs its four runs; missing of {pairs}: "
                   + ", ".join(short) + "."]
-        return lines
+        return lines, None
     if rule3["means"][rule3["top_two"][0]] == rule3["means"][rule3["top_two"][-1]]:
         lines += ["", "The two means are equal: the winner is rule 2's first (an order no rule declares)."]
     w = rule3["winner"]
@@ -266,8 +267,7 @@ def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> 
     cells = ", ".join(f"seed {s}: {_f(lin['winner'][s])} vs {_f(lin['bc'][s])}" for s in lin["winner"])
     lines += [f"- on the noisy-linear dataset (`{linear.name if linear else '–'}`), ≥ BC in the mean and on every "
               f"seed: {verdict[lin['passes']]} ({cells})"]
-    return lines
-
+    return lines, w
 
 def _weight_plot(runs: list[dict], config: str, path: Path) -> None:
     """``config``'s weight against iterations on :data:`WEIGHT_TASKS`, one line per seed: α (the weight on J^r) above,

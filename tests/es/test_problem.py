@@ -65,13 +65,13 @@ def test_compaction_skips_dead_rows_and_keeps_the_objectives(next_state):
     state = problem.state_dict()
     computed = []
     world = problem.env.world
-    original = world.transition
+    original = world.forward
 
-    def spy(obs, action, rows=None, draws=None):
+    def spy(obs, action, rows=None, draws=None):  # a patched forward: the fused step goes through it
         computed.append(obs.shape[0] if rows is None else rows.numel())
         return original(obs, action, rows, draws)
 
-    world.transition = spy
+    world.forward = spy
     compact = problem.evaluate(theta, starts)
     rows = theta.shape[0] * 3  # 18 rows, computed as 3 tiles of 8
     assert min(computed) < rows and computed[0] == 24
@@ -82,6 +82,23 @@ def test_compaction_skips_dead_rows_and_keeps_the_objectives(next_state):
     assert set(computed) == {24}
     for k in full:  # whole tiles: a row's transition does not depend on the rows beside it
         assert torch.equal(compact[k], full[k]), k
+
+
+def test_the_fused_step_honours_forward_hooks_and_keeps_the_bits():
+    """A forward hook on the world model sees every step of the fused rollout (the step goes through the module
+    call, not around it), and the objectives are the hookless step's bits."""
+    problem, theta = _setup(next_state="sample", horizon=20)
+    starts = problem.start_states(3)
+    state = problem.state_dict()
+    plain = problem.evaluate(theta, starts)
+    calls = []
+    handle = problem.env.world.register_forward_hook(lambda module, args, out: calls.append(args[0].shape[0]))
+    problem.load_state_dict(state)
+    hooked = problem.evaluate(theta, starts)
+    handle.remove()
+    assert len(calls) >= 16 and all(n % 8 == 0 for n in calls)  # every step, in whole tiles
+    for k in plain:
+        assert torch.equal(plain[k], hooked[k]), k
 
 
 @pytest.mark.parametrize("rows", [8, 16, 24, 64, 128, 200])

@@ -45,7 +45,7 @@ def test_weight_trend_without_a_weight_and_with_a_flat_one():
 
 
 def _run(root: Path, task: str, algo: str, final: float, model: float | None, alphas=None, seed: int = 0,
-         digest: str | None = "abc"):
+         digest: str | None = "abc", multipliers=None):
     d = root / task / algo / f"seed{seed}"
     d.mkdir(parents=True)
     env, level = task.split("-", 1)
@@ -56,7 +56,8 @@ def _run(root: Path, task: str, algo: str, final: float, model: float | None, al
         w = csv.DictWriter(f, ["iteration", "alpha", "multiplier", "eval_score"])
         w.writeheader()
         for i, a in enumerate(alphas or [], 1):
-            w.writerow({"iteration": i, "alpha": a, "multiplier": "", "eval_score": final if i == len(alphas) else ""})
+            w.writerow({"iteration": i, "alpha": a, "multiplier": "" if multipliers is None else multipliers[i - 1],
+                        "eval_score": final if i == len(alphas) else ""})
 
 
 def test_script_prints_the_screening_and_the_partial_verdict(tmp_path):
@@ -159,7 +160,8 @@ def test_script_reports_rule3_and_the_acceptance_once_the_screening_ranks(tmp_pa
             _run(tmp_path, task, "bc", 10.0, None, seed=seed)
             _run(tmp_path, task, "es_wp_sgd_decay", 50.0, 50.0, [1.0] * 40, seed=seed)
             _run(tmp_path, task, "bies_smf_sgd", 40.0, 40.0, [0.5] * 40, seed=seed)
-            _run(tmp_path, task, "bies_con_sgd", 60.0, 60.0, [0.5] * 20 + [0.2] * 20, seed=seed)
+            _run(tmp_path, task, "bies_con_sgd", 60.0, 60.0, [0.5] * 20 + [0.2] * 20, seed=seed,
+                 multipliers=[1.0] * 20 + [4.0] * 20)  # the constrained rule's λ: the plot's second row
     diverged = tmp_path / "hopper-random" / "bies_smf_sgd" / "seed2" / "summary.json"  # a non-finite final score
     diverged.write_text(json.dumps({**json.loads(diverged.read_text()), "final_score": None}))
     for v in study.VARIANTS:  # every other variant out by rule 1 on its first task

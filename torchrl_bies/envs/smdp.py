@@ -215,7 +215,10 @@ class SMDPWorldModel(nn.Module):
         return next_obs, signals, terminated
 
     def _arange(self, n: int, device: torch.device) -> torch.Tensor:
-        """``torch.arange(n)`` on ``device``, kept between steps (a view of the longest made so far)."""
+        """``torch.arange(n)`` on ``device``, kept between steps (a view of the longest made so far; made afresh
+        while compiling, where a cache the graph mutates would cost a recompile)."""
+        if torch.compiler.is_compiling():
+            return torch.arange(n, device=device)
         cached = self._aranges.get(device)
         if cached is None or cached.numel() < n:
             with torch.inference_mode(False):  # a normal tensor: steps in and out of inference mode share it

@@ -182,10 +182,22 @@ def lower_confidence_bound(j_members: torch.Tensor, k: float) -> torch.Tensor:
     return torch.where(bad, torch.full_like(lcb, -float("inf")), lcb)
 
 
+def _plain_world_model(world: torch.nn.Module) -> bool:
+    """Whether calling ``world`` is exactly :meth:`SMDPWorldModel.forward`: no subclass override, no forward
+    patched on the instance, no module or global forward hooks."""
+    from torch.nn.modules import module as nn_module
+
+    return (isinstance(world, SMDPWorldModel) and type(world).forward is SMDPWorldModel.forward
+            and "forward" not in world.__dict__ and not (world._forward_hooks or world._forward_pre_hooks)
+            and not (getattr(nn_module, "_global_forward_hooks", None) or
+                     getattr(nn_module, "_global_forward_pre_hooks", None)))
+
+
 def _transition(world: torch.nn.Module, s: torch.Tensor, a: torch.Tensor, draws=None):
     """``(next_obs, signals [B, 3] (r̂, q, u), terminated)`` of flat rows: :meth:`SMDPWorldModel.transition`, or
-    the five outputs of a replacement world's forward (:meth:`SMDPEnv.set_world`)."""
-    if isinstance(world, SMDPWorldModel):
+    the five outputs of the world's forward: a replacement world's (:meth:`SMDPEnv.set_world`), or a world model
+    whose forward is overridden, patched or hooked (the step then goes through it, as the env's does)."""
+    if _plain_world_model(world):
         return world.transition(s, a, None, draws)
     nxt, r, q, term, u = world(s, a) if draws is None else world(s, a, None, draws)
     return nxt, torch.cat([r, q, u], -1), term
