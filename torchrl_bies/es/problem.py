@@ -580,7 +580,9 @@ class SMDPProblem:
 
     def _fused_block(self, theta, starts, pre):
         P, M, _ = starts.shape
-        s = starts.reshape(P * M, -1)
+        # a copy made here is an inference tensor like every later state, so a compiled step sees one kind (a
+        # normal tensor's extra dispatch key would recompile the graph at the second step)
+        s = starts.reshape(P * M, -1).clone()
         alive = torch.ones(P * M, dtype=torch.bool, device=s.device)
         live = tiled_rows(P * M, device=s.device)  # the rows computed (padded to whole tiles), None: all
         rs, qs, us, alives = [], [], [], []
