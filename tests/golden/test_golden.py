@@ -38,7 +38,9 @@ pytestmark = pytest.mark.xdist_group("golden")
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).with_name("golden.json")
-ALGOS = ("bies", "bies_paper", "es_wp", "como_cma_es")
+#: the first edition's default is bies_mgda (algo=bies until issue #50 adopts its winner; the same config, the same
+#: bits), so the records stay comparable across that change
+ALGOS = ("bies_mgda", "bies_paper", "es_wp", "como_cma_es")
 QUICK = ["env=hopper", "data=medium", "+experiment=quick", "progress=false", "seed=0"]
 
 
