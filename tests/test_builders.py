@@ -101,16 +101,37 @@ def test_the_study_configurations_do_not_follow_the_default(tmp_path):
     assert all(cfg["lr"] == 0.123 for cfg in resolve(other, following).values())
 
 
-def test_es_wp_sgd_is_es_wp_stepped_like_the_default():
-    """The optimiser ablation (docs/results_preamble.md): ``es_wp``'s config with the default's optimiser, lr and
-    gradient scaling, nothing else."""
+def test_the_default_is_the_trade_off_study_s_winner():
+    """Issue #50: ``algo=bies`` is, but for its name, the configuration that ``docs/tradeoff.md`` (written by
+    ``scripts/tradeoff_study.py`` from the archived runs) names as rule 3's winner, and ES w/p in its optimiser family
+    is the one the study compared it with."""
+    import re
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from torchrl_bies.evaluation.tradeoff import same_family_baseline
+
+    report = (Path(__file__).resolve().parents[1] / "docs" / "tradeoff.md").read_text()
+    winner = re.search(r"\*\*Winner \(rule 3\): `(\w+)`\.\*\*", report).group(1)
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        default, study = (OmegaConf.to_container(compose("config", overrides=[f"algo={n}"]).algo)
+                          for n in ("bies", winner))
+    assert default == {**study, "name": "bies"}, winner
+    assert same_family_baseline(default, "bies") == "es_wp_sgd_decay" and default["weighting"] == "constrained"
+
+
+def test_es_wp_sgd_is_es_wp_stepped_like_the_first_edition_s_default():
+    """The optimiser ablation (docs/results_preamble.md): ``es_wp``'s config with the first edition's default's
+    (``bies_mgda``) optimiser, lr and gradient scaling, nothing else."""
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         algo = {n: OmegaConf.to_container(compose("config", overrides=[f"algo={n}"]).algo)
-                for n in ("bies", "es_wp", "es_wp_sgd")}
-    stepping = {k: algo["bies"][k] for k in ("optimizer", "lr", "grad_normalization")}
+                for n in ("bies_mgda", "es_wp", "es_wp_sgd")}
+    stepping = {k: algo["bies_mgda"][k] for k in ("optimizer", "lr", "grad_normalization")}
     assert stepping == {"optimizer": "sgd", "lr": 0.01, "grad_normalization": "ars"}
     assert algo["es_wp_sgd"] == {**algo["es_wp"], "name": "es_wp_sgd", **stepping}
 

@@ -77,8 +77,12 @@ def as_columns(runs: list[dict], columns: dict[str, str]) -> list[dict]:
     return [{**r, "algo": source[r["algo"]], "archived_as": r["algo"]} if r["algo"] in source else r for r in runs]
 
 
-#: runs archived under another name with exactly the configuration of a method: the α study's winner became
-#: ``algo=bies`` (the same config values, checked when it did), so its study runs are ``bies`` runs in the tables
+#: runs archived under another name with exactly the configuration of a method: the α study's winner became the first
+#: edition's ``algo=bies`` (the same config values, checked when it did), so its study runs are ``bies`` runs in that
+#: edition's tables (``docs/results_runs``). The trade-off study's winner, ``bies_con_sgd``, is ``algo=bies`` since
+#: issue #50 (tests/test_builders.py checks it); it is not listed here, where it would merge two configurations in
+#: the first edition's archive: the second edition runs it as ``bies``, and ``--column bies=bies_con_sgd``
+#: (:func:`as_columns`) shows runs made under its study name
 SAME_AS = {"bies": ("bies_ars_alive_sgd",)}
 
 

@@ -1,5 +1,5 @@
-# Ablation of the adaptive trade-off: the default BiES (whatever algo=bies is; today bies_mgda's ars scaling, J^q
-# over live steps, SGD) with a fixed weight alpha on J^r instead of the default's own weight
+# Ablation of the adaptive trade-off: the default BiES (whatever algo=bies is; today bies_con_sgd's constrained
+# reading) with a fixed weight alpha on J^r instead of the default's own weight (a fixed alpha overrides `weighting`)
 defaults:
   - bies
   - _self_

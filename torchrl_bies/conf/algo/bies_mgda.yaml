@@ -6,9 +6,9 @@
 #   falls early collects fewer negative q terms, so J^q would pay for falling);
 # - optimizer: sgd with lr 0.01 - the plain step of Eq. 5, for which MGDA's common-ascent property holds
 #   (γ fixed a priori for an initial per-coordinate step of ≈ 0.0035, not tuned).
-# algo=bies_paper is the literal reading (unscaled gradients, 1/H, Adam), whose α collapses to ≈ 0. algo=bies is
-# this until the trade-off study (issue #50) names its winner; its study variants derive from this file, not from
-# bies, so that adopting the winner changes none of them.
+# algo=bies_paper is the literal reading (unscaled gradients, 1/H, Adam), whose α collapses to ≈ 0. algo=bies was
+# this until the trade-off study (issue #50) adopted its winner, bies_con_sgd; the study's variants derive from this
+# file, not from bies, so that the adoption changed none of them.
 defaults:
   - bies_paper
   - _self_
