@@ -13,7 +13,11 @@ check the skip).
 
 An AMD EPYC whose MKL takes its Intel path (``torchrl_bies.mkl_dispatch``, the default there) matched the
 Intel Xeon's record bit for bit (2026-12-24: the data, the S-MDP training and all four runs), so its entry
-names the Xeon's (``same_as``); with ``TORCHRL_BIES_MKL_DISPATCH=off`` it has a record of its own.
+named the Xeon's (``same_as``) until ``bies`` was recorded on it (2026-12-25, with the other four runs checked
+equal to the Xeon's first); with ``TORCHRL_BIES_MKL_DISPATCH=off`` it has a record of its own.
+
+A record may lack an algo added after it was made (``bies`` once issue #50 adopted its winner, recorded on the AMD
+EPYC first): that algo's test skips on such a CPU, naming the command that records it; the others still run.
 
 Regenerate this machine's record (after an intended change, stated in the commit message; regenerate
 every recorded machine's then, or drop the records that can no longer be checked):
@@ -38,9 +42,10 @@ pytestmark = pytest.mark.xdist_group("golden")
 
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = Path(__file__).with_name("golden.json")
-#: the first edition's default is bies_mgda (algo=bies until issue #50 adopts its winner; the same config, the same
-#: bits), so the records stay comparable across that change
-ALGOS = ("bies_mgda", "bies_paper", "es_wp", "como_cma_es")
+#: the first edition's default is bies_mgda (the same config and bits as algo=bies before issue #50 adopted its
+#: winner), so the records stay comparable across that change; ``bies`` is the default of today
+ALGOS = ("bies", "bies_mgda", "bies_paper", "es_wp", "como_cma_es")
+RECORD_COMMAND = "TORCHRL_BIES_UPDATE_GOLDEN=1 python -m pytest tests/golden"
 QUICK = ["env=hopper", "data=medium", "+experiment=quick", "progress=false", "seed=0"]
 
 
@@ -84,19 +89,19 @@ def records(tmp_path_factory):
     if golden_record(_machine()) is None and not _updating():
         pytest.skip(f"no golden record for this CPU ({_machine()!r}; recorded: "
                     f"{', '.join(json.loads(GOLDEN.read_text()))}): bit-for-bit runs hold per CPU model. Record one "
-                    "with TORCHRL_BIES_UPDATE_GOLDEN=1 python -m pytest tests/golden at a commit whose runs match a "
-                    "recorded machine's")
+                    f"with {RECORD_COMMAND} at a commit whose runs match a recorded machine's")
     tmp = tmp_path_factory.mktemp("golden")
     env = {**os.environ, "TORCHRL_BIES_DATA": str(tmp / "root"), "OMP_NUM_THREADS": "1"}
     out = {}
-    for algo in ALGOS:
+    recorded = golden_record(_machine()) or {}
+    for algo in ALGOS if _updating() else [a for a in ALGOS if a in recorded]:
         run_dir = tmp / algo
         proc = subprocess.run([sys.executable, str(REPO / "examples" / "bies.py"), *QUICK, f"algo={algo}",
                                f"hydra.run.dir={run_dir}"], cwd=tmp, env=env, capture_output=True, text=True,
                               timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
         out[algo] = _record(run_dir)
-    if _updating():  # this machine's record only
+    if _updating():  # this machine's record only (an alias becomes a record of its own)
         recorded = json.loads(GOLDEN.read_text())
         recorded[_machine()] = out
         GOLDEN.write_text(json.dumps(recorded, indent=1, sort_keys=True) + "\n")
@@ -109,7 +114,12 @@ COLUMNS_ADDED = {"lr", "sigma", "scale_r", "scale_q", "multiplier", "J_q_bound",
 
 
 @pytest.mark.parametrize("algo", ALGOS)
-def test_quick_preset_reproduces_the_golden_run(records, algo):
+def test_quick_preset_reproduces_the_golden_run(request, algo):
+    recorded = golden_record(_machine())
+    if recorded is not None and algo not in recorded and not _updating():  # before the runs: nothing to compare
+        pytest.skip(f"the golden record of this CPU ({_machine()!r}) has no {algo!r} run (added after the record was "
+                    f"made): record it with {RECORD_COMMAND} at a commit whose other runs match the record")
+    records = request.getfixturevalue("records")
     golden = golden_record(_machine())[algo]
     got = records[algo]
     hint = f" (the record of {_machine()!r})"
@@ -136,6 +146,23 @@ def test_a_cpu_without_a_record_skips_with_the_command():
                           env={**{k: v for k, v in os.environ.items() if k != "TORCHRL_BIES_UPDATE_GOLDEN"},
                                "TORCHRL_BIES_GOLDEN_MACHINE": "A CPU no one recorded"},  # (an update records nothing)
                           capture_output=True, text=True, timeout=300, cwd=REPO)
-    assert proc.returncode == 0 and "4 skipped" in proc.stdout, proc.stdout[-2000:]
+    assert proc.returncode == 0 and f"{len(ALGOS)} skipped" in proc.stdout, proc.stdout[-2000:]
     assert "no golden record for this CPU ('A CPU no one recorded'" in proc.stdout
     assert "TORCHRL_BIES_UPDATE_GOLDEN=1" in proc.stdout
+
+
+def test_an_algo_a_record_lacks_skips_with_the_command():
+    """A CPU whose record predates an algo (the Intel Xeon's predates ``bies`` = ``bies_con_sgd``) skips that algo's
+    test, naming the command that records it, and runs nothing for it."""
+    lacking = [m for m, r in json.loads(GOLDEN.read_text()).items() if "same_as" not in r and set(ALGOS) - set(r)]
+    if not lacking:
+        pytest.skip("every record has every algo: no record to check the skip with")
+    algo = sorted(set(ALGOS) - set(golden_record(lacking[0])))[0]
+    others = " and ".join(f"not {a}" for a in ALGOS if a != algo and a not in algo)
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", str(Path(__file__)), "-k",
+                           f"reproduces and {others}"],
+                          env={**{k: v for k, v in os.environ.items() if k != "TORCHRL_BIES_UPDATE_GOLDEN"},
+                               "TORCHRL_BIES_GOLDEN_MACHINE": lacking[0]},
+                          capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert proc.returncode == 0 and "1 skipped" in proc.stdout and "passed" not in proc.stdout, proc.stdout[-2000:]
+    assert f"has no {algo!r} run" in proc.stdout and "TORCHRL_BIES_UPDATE_GOLDEN=1" in proc.stdout
