@@ -47,9 +47,11 @@ def columns_text(runs: list[dict], columns: dict[str, str]) -> str:
         return (f"Columns: `{c0}` holds the runs of `{n0}`" + "".join(f", `{c}` those of `{n}`" for c, n in rest)
                 + " (`--column`).")
     present = {r["algo"] for r in runs}
-    return "`bies` is the default (`torchrl_bies/conf/algo/bies.yaml`)" + "".join(
-        f"; its cells include the runs of {', '.join(f'`{o}`' for o in others)}, which have exactly its "
-        "configuration" for method, others in SAME_AS.items() if method == "bies" and present & set(others)) + "."
+    return ("`bies` is the default BiES of the commit each run was made at (`bies_mgda`'s configuration up to issue "
+            "#50, `bies_con_sgd`'s since)" + "".join(
+                f"; its cells include the runs of {', '.join(f'`{o}`' for o in others)}, which had exactly the first "
+                "edition's configuration" for method, others in SAME_AS.items()
+                if method == "bies" and present & set(others)) + ".")
 
 
 def paper_tables(runs: list[dict], paper: dict, source: str, reports: list[dict] | None = None,
