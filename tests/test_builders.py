@@ -85,7 +85,7 @@ def test_the_study_configurations_do_not_follow_the_default(tmp_path):
 
     variants = sorted(p.stem for p in (CONFIG_DIR / "algo").glob("bies_*_*.yaml")  # the study's: bies_<rule>_<opt>…
                       if p.stem.split("_")[1] in ("smf", "con", "cagrad"))
-    assert len(variants) == 10, variants
+    assert len(variants) == 13, variants  # round 1's ten, round 2's three (bies_con_sgd_{med,d3,med_d3})
 
     other = tmp_path / "conf"
     shutil.copytree(CONFIG_DIR, other)

@@ -136,6 +136,29 @@ def test_dual_ascent_rises_when_violated_and_falls_with_slack():
     assert dual_ascent(0.0, -1.0, -2.0, 0.5) == 0.0  # projected: never negative
 
 
+def test_the_median_budget_ignores_a_few_outlier_rollouts_that_move_the_mean():
+    """``constrained_median``: the same dual ascent on the population's median J^q. Hand-made objectives: every
+    candidate's J^q is −1 but three outliers at −1000, so the mean crosses the bound (−2) and λ rises; the median
+    stays at −1 (slack) and λ falls. Without outliers the two rules take (nearly) the same steps."""
+    def run(weighting, outliers):
+        es = BiES(torch.zeros(4), BiESConfig(num_pairs=4, num_elites=2, sigma=0.1, lr=0.01, optimizer="sgd",
+                                             grad_normalization="ars", weighting=weighting, constraint_delta=1.0,
+                                             dual_lr=0.5, multiplier_init=1.0, seed=0))
+        lams = []
+        for it in range(3):
+            x = es.ask()
+            j_q = -1.0 - 0.001 * x.pow(2).sum(-1)
+            if it > 0 and outliers:
+                j_q[:outliers] = -1000.0
+            lams.append(es.tell(-(x - 1).pow(2).sum(-1), j_q)["multiplier"])
+        return lams, es.theta
+    mean, _ = run("constrained", 3)
+    median, _ = run("constrained_median", 3)
+    assert mean[2] > mean[1] and median[2] < median[1] < 1.0
+    (a, theta_a), (b, theta_b) = run("constrained", 0), run("constrained_median", 0)
+    assert a == pytest.approx(b, abs=1e-4) and torch.allclose(theta_a, theta_b, atol=1e-5)
+
+
 def test_scale_fixed_gradient_keeps_the_first_scale_so_its_norm_carries_the_signal():
     es = BiES(torch.zeros(20), BiESConfig(num_pairs=8, num_elites=4, sigma=0.1, lr=0.01, optimizer="sgd",
                                           grad_normalization="ars_initial", seed=0))
@@ -202,7 +225,7 @@ def test_lr_and_sigma_decay_and_resume():
 
 
 def test_bad_tradeoff_config():
-    with pytest.raises(ValueError, match="valid choices: mgda, constrained, cagrad"):
+    with pytest.raises(ValueError, match="valid choices: mgda, constrained, constrained_median, cagrad"):
         BiESConfig(weighting="pcgrad")
     with pytest.raises(ValueError, match="lr_decay must be in"):
         BiESConfig(lr_decay=0.0)

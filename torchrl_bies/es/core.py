@@ -38,6 +38,8 @@ The weight between the objectives (``weighting``):
   ``λ ← max(0, λ + η (c − Ĵ^q)/|c|)`` (``η = dual_lr``; Ĵ^q the population's mean J^q, c the bound);
   the step is ``g = α g^r + (1 − α) g^q`` with ``α = 1/(1 + λ)``: λ rises while the budget is
   exceeded and falls while there is slack (:func:`dual_ascent`);
+- ``constrained_median``: the same with Ĵ^q (and J^q_0) the population's median J^q, which a few
+  outlier rollouts (J^q is heavy-tailed) do not move;
 - ``cagrad``: the conflict-averse direction of CAGrad (Liu et al., 2021) for two objectives
   (:func:`cagrad_direction`), which maximises the worse objective's improvement within a ball
   of radius ``c||g_0||`` around the average gradient g_0, not pinned to the min-norm point.
@@ -68,7 +70,7 @@ __all__ = ["BiESConfig", "BiES", "mgda_alpha", "elite_indices", "elite_gradient"
            "WEIGHTINGS"]
 
 GRAD_NORMALIZATIONS = ("none", "ars", "ars_initial", "ars_ema", "l2")
-WEIGHTINGS = ("mgda", "constrained", "cagrad")
+WEIGHTINGS = ("mgda", "constrained", "constrained_median", "cagrad")
 
 
 def mgda_alpha(g_r: torch.Tensor, g_q: torch.Tensor) -> torch.Tensor:
@@ -233,7 +235,8 @@ class BiESConfig:
     grad_normalization: str = "none"  # none (Algorithm 2 as printed) | ars (÷ b σ_R, ARS V2-t) | ars_initial
     #                                   (÷ b σ_R of iteration 1) | ars_ema (÷ b · moving average of σ_R) | l2
     scale_ema: float = 0.05  # rate of ars_ema's moving average
-    weighting: str = "mgda"  # mgda (Eq. 7) | constrained (J^r s.t. a disagreement budget) | cagrad
+    weighting: str = "mgda"  # mgda (Eq. 7) | constrained (J^r s.t. a disagreement budget) | constrained_median
+    #                          (its population statistic the median) | cagrad
     constraint_delta: float = 1.0  # constrained: J^q ≥ J^q_0 − δ|J^q_0| (δ = 1: the disagreement may double)
     dual_lr: float = 0.5  # constrained: η of the multiplier's dual ascent
     multiplier_init: float = 1.0  # constrained: λ_0 (α_0 = 1/(1 + λ_0))
@@ -342,8 +345,9 @@ class BiES:
             alpha = torch.tensor(cfg.alpha)
         elif cfg.weighting == "mgda":
             alpha = mgda_alpha(g_r, g_q)
-        elif cfg.weighting == "constrained":
-            j_hat = float(j_q.mean())  # the population's mean J^q: 2N·M rollouts around θ
+        elif cfg.weighting in ("constrained", "constrained_median"):
+            # the population's mean (or median) J^q: 2N candidates around θ, each averaged over its M starts
+            j_hat = float(j_q.mean() if cfg.weighting == "constrained" else j_q.median())
             if self.q_reference is None:
                 self.q_reference = j_hat
             bound = self.q_reference - cfg.constraint_delta * abs(self.q_reference)
