@@ -12,7 +12,8 @@ member, elites, and the 1/10/100-step open-loop prediction errors and return
 gap on held-out real trajectories: a dataset of the same level generated with
 another seed for ``data.source=generated``, the
 episodes the S-MDP's training held out for every other source (Minari, D4RL;
-``model.train.holdout_unit: auto``); see ``torchrl_bies.models.quality``.
+``model.train.holdout_unit: auto``); see ``torchrl_bies.models.quality``. An S-MDP that held out random rows
+(``model.train.holdout_unit=rows``) has no unseen trajectory: its report has no open-loop part and says why.
 """
 from __future__ import annotations
 
@@ -42,15 +43,16 @@ log = logging.getLogger(__name__)
 
 
 def heldout_rows(cfg: DictConfig, data, info: dict):
-    """``(rows, what they are)``: real trajectories the S-MDP never trained on."""
+    """``(rows, what they are)``: real trajectories the S-MDP never trained on; ``(None, why not)`` for an S-MDP
+    that held out random rows (``model.train.holdout_unit=rows``), which leaves no whole trajectory unseen."""
     if cfg.data.source == "generated":
         other = load_offline_data(cfg.env.name, cfg.data.level, cfg.data.source, seed=cfg.data.seed + 1000,
                                   num_steps=min(cfg.data.num_steps, 100_000), progress=cfg.progress)
         return other.data[:], f"{other.dataset_id} (generated with seed {cfg.data.seed + 1000})"
     episodes = info.get("holdout_episodes")
-    if not episodes:  # a user's holdout_unit=rows: no whole episode was held out
-        raise SystemExit(f"error: the S-MDP of {data.dataset_id} held out random rows, so no real trajectory is "
-                         f"unseen; train it with model.train.holdout_unit=episodes (or auto) to score it")
+    if not episodes:  # a user's holdout_unit=rows: no whole episode was held out, so no open-loop score
+        return None, (f"none: the S-MDP of {data.dataset_id} held out random rows, so no real trajectory is unseen "
+                      f"(model.train.holdout_unit=episodes or auto gives one)")
     rows = data.data[:]
     rows = rows[torch.isin(rows["episode"].reshape(-1), torch.tensor(episodes))]
     return rows, f"{len(episodes)} episodes of {data.dataset_id} held out of the S-MDP's training"
@@ -71,7 +73,9 @@ def main(cfg: DictConfig) -> None:
     # Held-out real trajectories: the same level, another generation seed; else the episodes training held out
     heldout, heldout_from = heldout_rows(cfg, data, info)
     quality = {}
-    for horizon in (100, 10):  # the longest windows the held-out episodes allow
+    if heldout is None:  # reported without its open-loop part, which a sweep's tables show as missing
+        log.warning("no open-loop report: %s", heldout_from.removeprefix("none: "))
+    for horizon in (100, 10) if heldout is not None else ():  # the longest windows the held-out episodes allow
         try:
             segments = real_segments(heldout, horizon=horizon, max_segments=512, seed=cfg.seed)
         except ValueError as err:

@@ -114,7 +114,12 @@ def test_train_smdp_scores_a_minari_dataset_on_episodes_it_held_out(root, tmp_pa
                            "data.source=minari", "data.dataset_id=mine/hopper/tiny-v0", "model=tiny",
                            "model.train.holdout_unit=rows", "progress=false", f"hydra.run.dir={run_dir}"],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
-    assert proc.returncode != 0 and "train it with model.train.holdout_unit=episodes" in proc.stderr
+    # a rows holdout leaves no trajectory unseen: the report says so and has no open-loop part, and the script
+    # (a sweep's S-MDP job) succeeds, so a sweep over such S-MDPs runs its methods
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = json.loads((run_dir / "smdp_report.json").read_text())
+    assert report["open_loop"] == {} and report["open_loop_data"].startswith("none: ")
+    assert "held out random rows" in report["open_loop_data"] and "no open-loop report" in proc.stdout + proc.stderr
 
 
 TINY_BIES = ["env=hopper", "data=random", "+experiment=quick", "model=tiny", "data.num_steps=5000",
