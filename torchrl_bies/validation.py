@@ -84,7 +84,7 @@ RULES: dict[str, tuple[Callable, str]] = {
     "algo.sigma": (_within(MIN_SIGMA, MAX_STEP), f"must be in [{MIN_SIGMA:g}, {MAX_STEP:g}] (θ is float32: a "
                                                   f"smaller σ leaves every candidate equal to θ)"),
     "algo.lr": (_within(0, MAX_STEP, open_lo=True), f"must be in (0, {MAX_STEP:g}]"),
-    "algo.alpha": (lambda x: x is None or (_num(x) and 0 <= x <= 1), "must be null (MGDA) or in [0, 1]"),
+    "algo.alpha": (lambda x: x is None or (_num(x) and 0 <= x <= 1), "must be null (the weighting's own) or in [0, 1]"),
     "algo.penalty_lambda": (_within(0, MAX_PENALTY), f"must be in [0, {MAX_PENALTY:g}] (larger overflows J_pen "
                                                      f"in float32)"),
     "algo.optimizer": (lambda x: x in ("adam", "sgd"), "must be one of adam, sgd"),

@@ -155,6 +155,15 @@ def test_the_median_budget_ignores_a_few_outlier_rollouts_that_move_the_mean():
     mean, _ = run("constrained", 3)
     median, _ = run("constrained_median", 3)
     assert mean[2] > mean[1] and median[2] < median[1] < 1.0
+    # outliers in the first population: the mean's J^q_0 (hence its bound) moves with them, the median's does not
+    for weighting, reference in (("constrained", -375.625), ("constrained_median", -1.0)):
+        es = BiES(torch.zeros(4), BiESConfig(num_pairs=4, num_elites=2, sigma=0.1, lr=0.01, optimizer="sgd",
+                                             grad_normalization="ars", weighting=weighting, seed=0))
+        x = es.ask()
+        j_q = torch.full((8,), -1.0)
+        j_q[:3] = -1000.0
+        es.tell(-(x - 1).pow(2).sum(-1), j_q)
+        assert es.q_reference == pytest.approx(reference), weighting
     (a, theta_a), (b, theta_b) = run("constrained", 0), run("constrained_median", 0)
     assert a == pytest.approx(b, abs=1e-4) and torch.allclose(theta_a, theta_b, atol=1e-5)
 

@@ -152,15 +152,14 @@ def test_a_cpu_without_a_record_skips_with_the_command():
 
 
 def test_an_algo_a_record_lacks_skips_with_the_command():
-    """A CPU whose record predates an algo (the Intel Xeon's predates ``bies`` = ``bies_con_sgd``) skips that algo's
-    test, naming the command that records it, and runs nothing for it."""
+    """A CPU whose record predates an algo (the Intel Xeon's and the AMD EPYC's without MKL's Intel path predate
+    ``bies`` = ``bies_con_sgd``) skips that algo's test, naming the command that records it, and runs nothing for it."""
     lacking = [m for m, r in json.loads(GOLDEN.read_text()).items() if "same_as" not in r and set(ALGOS) - set(r)]
     if not lacking:
         pytest.skip("every record has every algo: no record to check the skip with")
     algo = sorted(set(ALGOS) - set(golden_record(lacking[0])))[0]
-    others = " and ".join(f"not {a}" for a in ALGOS if a != algo and a not in algo)
-    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", str(Path(__file__)), "-k",
-                           f"reproduces and {others}"],
+    node = f"{Path(__file__)}::test_quick_preset_reproduces_the_golden_run[{algo}]"
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", node],
                           env={**{k: v for k, v in os.environ.items() if k != "TORCHRL_BIES_UPDATE_GOLDEN"},
                                "TORCHRL_BIES_GOLDEN_MACHINE": lacking[0]},
                           capture_output=True, text=True, timeout=300, cwd=REPO)

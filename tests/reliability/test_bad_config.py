@@ -37,7 +37,7 @@ BAD = [
     ("seed=-1", "seed=-1: must be a non-negative integer"),
     ("seed=1.5", "seed=1.5: must be a non-negative integer"),
     ("algo.num_elites=40", "algo.num_elites=40: must be ≤ algo.num_pairs=32"),
-    ("algo.alpha=1.5", "algo.alpha=1.5: must be null (MGDA) or in [0, 1]"),
+    ("algo.alpha=1.5", "algo.alpha=1.5: must be null (the weighting's own) or in [0, 1]"),
     ("threads=0", "threads=0: must be 'auto' or a positive integer"),
     ("data.path=/tmp/x.hdf5", "data.path='/tmp/x.hdf5' is read only with data.source=d4rl"),
     ("model.ensemble.num_members=1", "model.ensemble.num_members=1: must be an integer ≥ 2"),

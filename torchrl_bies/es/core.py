@@ -38,8 +38,9 @@ The weight between the objectives (``weighting``):
   ``λ ← max(0, λ + η (c − Ĵ^q)/|c|)`` (``η = dual_lr``; Ĵ^q the population's mean J^q, c the bound);
   the step is ``g = α g^r + (1 − α) g^q`` with ``α = 1/(1 + λ)``: λ rises while the budget is
   exceeded and falls while there is slack (:func:`dual_ascent`);
-- ``constrained_median``: the same with Ĵ^q (and J^q_0) the population's median J^q, which a few
-  outlier rollouts (J^q is heavy-tailed) do not move;
+- ``constrained_median``: the same with Ĵ^q (and J^q_0) the population's median J^q (``torch.median``: the
+  lower of the two middle values of the 2N candidates), which a few outlier rollouts (J^q is heavy-tailed) do not
+  move;
 - ``cagrad``: the conflict-averse direction of CAGrad (Liu et al., 2021) for two objectives
   (:func:`cagrad_direction`), which maximises the worse objective's improvement within a ball
   of radius ``c||g_0||`` around the average gradient g_0, not pinned to the min-norm point.

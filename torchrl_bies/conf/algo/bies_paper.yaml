@@ -23,7 +23,8 @@ alpha: null               # null: MGDA (Eq. 7); a number in [0, 1]: fixed weight
 grad_normalization: none  # none (paper) | ars: / (b sigma_R) per objective (ARS V2-t) | ars_initial: / (b sigma_R
 #                           of iteration 1) | ars_ema: / (b * moving average of sigma_R) | l2: / ||g^m||
 scale_ema: 0.05           # ars_ema: rate of the moving average
-weighting: mgda           # mgda (Eq. 7) | constrained (J^r s.t. J^q >= J^q_0 - delta|J^q_0|, dual ascent) | cagrad
+weighting: mgda           # mgda (Eq. 7) | constrained (J^r s.t. J^q >= J^q_0 - delta|J^q_0|, dual ascent) |
+                          # constrained_median (the same on the population's median J^q) | cagrad
 constraint_delta: 1.0     # constrained: relative disagreement budget (1: the disagreement may double)
 dual_lr: 0.5              # constrained: step of the multiplier's dual ascent on the normalised violation
 multiplier_init: 1.0      # constrained: initial multiplier (alpha = 1/(1 + multiplier))
