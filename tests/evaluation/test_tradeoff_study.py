@@ -217,3 +217,32 @@ def test_rule3_refuses_runs_of_another_edition_or_of_mixed_datasets():
     assert bad == ["hopper-medium seed 1: data digests differ (d, e)"]
     assert held_out_data(runs[:2] + [("hopper-medium", 1, "a_sgd", None, "d")], ["a_sgd"]) == \
         ["hopper-medium seed 1: `a_sgd` on None data (not v1)"]  # not one of the project's generated datasets
+
+
+def test_round2_reads_each_baseline_from_its_declared_archive_and_applies_rules_b_and_c():
+    """Round 2 (docs/results_preamble.md, "Study, round 2"): hopper-medium's and walker2d-medium's seed-0 baselines
+    are round 2's own v1 runs (round 1's there are v0 and are ignored), the other tasks' round 1's; rule B ranks
+    by wins over es_wp_sgd_decay, rule C replaces the default only for a ≥ 1-point held-out gain."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+    import tradeoff_round2 as r2
+
+    def run(task, algo, seed, final):
+        env, level = task.split("-", 1)
+        return {"env": env, "level": level, "algo": algo, "seed": seed, "final_score": final, "model_score": final}
+
+    round1, round2 = [], []
+    for t in r2.TASKS:
+        (round2 if t in r2.RERUN else round1).extend([run(t, "bc", 0, 10.0), run(t, "es_wp_sgd_decay", 0, 50.0)])
+        round2 += [run(t, "bies_con_sgd_med", 0, 60.0), run(t, "bies_con_sgd_d3", 0, 40.0),
+                   run(t, "bies_con_sgd_med_d3", 0, 55.0)]
+        round1 += [run(t, "bies_con_sgd", s, 48.0) for s in (1, 2)]
+    round1 += [run("hopper-medium", "es_wp_sgd_decay", 0, 99.0)]  # a v0 seed-0 run: must not be read
+    finals, bc, _ = r2.seed0_inputs(round1, round2)
+    assert finals["es_wp_sgd_decay"]["hopper-medium"] == 50.0 and len(bc) == len(r2.TASKS)
+    text = r2.report(round1, round2)
+    assert "Rule B picks: `bies_con_sgd_med`." in text and "undecided: 14 held-out runs missing" in text
+    round2 += [run(t, "bies_con_sgd_med", s, 48.5) for t in r2.TASKS for s in (1, 2)]
+    assert "`algo=bies` stays `bies_con_sgd` (gain below 1)" in r2.report(round1, round2)
+    round2 = [r for r in round2 if r["seed"] == 0] + [run(t, "bies_con_sgd_med", s, 49.5) for t in r2.TASKS
+                                                    for s in (1, 2)]
+    assert "`bies_con_sgd_med` replaces `bies_con_sgd` as `algo=bies`" in r2.report(round1, round2)

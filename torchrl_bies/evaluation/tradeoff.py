@@ -29,7 +29,7 @@ import math
 import statistics
 
 __all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "held_out", "held_out_data", "acceptance",
-           "linear_check",
+           "linear_check", "select_round2", "round2_decision", "ROUND2_VARIANTS", "ROUND2_GAIN",
            "ALPHA_TREND", "MULTIPLIER_TREND",
            "BC_MARGIN", "EXPLOITATION_LIMIT", "WIN_MARGIN", "SGD_BASELINE", "ADAM_BASELINE"]
 
@@ -167,6 +167,53 @@ def select(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: d
     eligible = [r for r in rows if r["eligible"]]
     eligible.sort(key=lambda r: (-r["wins"], -round(r["mean"], 6), -r["trending"], not r["crn"], not r["sgd"]))
     return {"complete": complete, "rows": rows, "ranking": [r["variant"] for r in eligible] if complete else []}
+
+
+#: round 2 of the study (docs/results_preamble.md, "Study, round 2"), in its rule B's tie-break order
+ROUND2_VARIANTS = ("bies_con_sgd_med", "bies_con_sgd_d3", "bies_con_sgd_med_d3")
+#: rule C: the held-out gain over the default that a round-2 variant needs to replace it
+ROUND2_GAIN = 1.0
+
+
+def select_round2(finals: dict[str, dict[str, float]], bc: dict[str, float], exploit: dict[str, dict[str, float]],
+                  tasks: list[str]) -> dict:
+    """Round 2's rules A and B on seed 0: :func:`select`'s eligibility (rule A is round 1's rule 1) and wins over
+    ``es_wp_sgd_decay``, ranked by wins, then mean final score, then ``_med`` over not, then δ = 1 over δ = 3
+    (:data:`ROUND2_VARIANTS`' order). Returns :func:`select`'s dict with ``ranking`` in this order.
+
+    >>> f = {"bies_con_sgd_med": {"t": 50.0}, "bies_con_sgd_d3": {"t": 50.0}, "bies_con_sgd_med_d3": {"t": 20.0},
+    ...      "es_wp_sgd_decay": {"t": 40.0}}
+    >>> select_round2(f, {"t": 30.0}, {}, ["t"])["ranking"]  # med_d3 below BC - 2: out; a tie: _med first
+    ['bies_con_sgd_med', 'bies_con_sgd_d3']
+    """
+    out = select(finals, bc, exploit, {}, tasks, list(ROUND2_VARIANTS))
+    eligible = [r for r in out["rows"] if r["eligible"]]
+    eligible.sort(key=lambda r: (-r["wins"], -round(r["mean"], 6), ROUND2_VARIANTS.index(r["variant"])))
+    return {**out, "ranking": [r["variant"] for r in eligible] if out["complete"] else []}
+
+
+def round2_decision(finals: "Scores", variant: str | None, default: str, tasks: list[str],
+                    seeds: tuple[int, ...] = HELD_OUT_SEEDS) -> dict:
+    """Round 2's rule C: ``variant``'s and ``default``'s mean final scores over ``tasks`` × ``seeds``; the variant
+    replaces the default only if its mean is at least :data:`ROUND2_GAIN` higher, and only once every
+    ``(task, seed)`` has both runs.
+
+    >>> f = {s: {"v": {"t": v}, "d": {"t": 49.0}} for s, v in ((1, 49.5), (2, 51.5))}
+    >>> round2_decision(f, "v", "d", ["t"])["replace"], round2_decision(f, "v", "d", ["t"], seeds=(1,))["replace"]
+    (True, False)
+    >>> del f[2]["v"]; out = round2_decision(f, "v", "d", ["t"]); out["decided"], out["missing"]
+    (False, [('v', 't', 2)])
+    """
+    means, missing = {}, []
+    for c in (variant, default):
+        if c is None:
+            continue
+        have = [finals[s][c][t] for t in tasks for s in seeds if t in finals.get(s, {}).get(c, {})]
+        missing += [(c, t, s) for t in tasks for s in seeds if t not in finals.get(s, {}).get(c, {})]
+        means[c] = _mean(have)
+    done = variant is not None and not missing
+    replace = done and means[variant] >= means[default] + ROUND2_GAIN
+    return {"means": means, "missing": missing, "decided": done, "replace": replace}
 
 
 Scores = dict[int, dict[str, dict[str, float]]]  # {seed: {config: {task: value}}}
