@@ -11,7 +11,6 @@ rule decides until its inputs are complete.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -20,17 +19,13 @@ sys.path.insert(0, str(REPO))
 
 from torchrl_bies.evaluation.results import collect_runs  # noqa: E402
 from torchrl_bies.evaluation.tradeoff import (HELD_OUT_SEEDS, ROUND2_GAIN, ROUND2_VARIANTS, SGD_BASELINE,  # noqa: E402
-                                              exploitation, round2_decision, select_round2)
+                                              exploitation, final_score, round2_decision, select_round2)
 
 TASKS = ["hopper-medium", "walker2d-medium", "hopper-random", "hopper-medium-replay", "hopper-mixed",
          "walker2d-medium-replay", "halfcheetah-medium-replay"]
 #: the tasks whose seed 0 ran on v0 data in round 1: their seed-0 baselines are round 2's own v1 runs
 RERUN = ("hopper-medium", "walker2d-medium")
 DEFAULT = "bies_con_sgd"
-
-
-def _final(run: dict) -> float:
-    return -math.inf if run.get("final_score") is None else float(run["final_score"])
 
 
 def _task(run: dict) -> str:
@@ -49,11 +44,11 @@ def seed0_inputs(round1: list[dict], round2: list[dict]) -> tuple[dict, dict, di
             continue
         if algo not in ROUND2_VARIANTS and (task in RERUN) != from_round2:
             continue
-        finals.setdefault(algo, {})[task] = _final(r)
+        finals.setdefault(algo, {})[task] = final_score(r)
         if (x := exploitation(r)) is not None:
             exploit.setdefault(algo, {})[task] = x
         if algo == "bc":
-            bc[task] = _final(r)
+            bc[task] = final_score(r)
     return finals, bc, exploit
 
 
@@ -82,7 +77,7 @@ def report(round1: list[dict], round2: list[dict]) -> str:
     for from_round1, r in [*((True, r) for r in round1), *((False, r) for r in round2)]:
         s = int(r["seed"])  # the default's held-out runs are round 1's, the variants' round 2's
         if s in HELD_OUT_SEEDS and _task(r) in TASKS and (r["algo"] == DEFAULT) == from_round1:
-            held.setdefault(s, {}).setdefault(r["algo"], {})[_task(r)] = _final(r)
+            held.setdefault(s, {}).setdefault(r["algo"], {})[_task(r)] = final_score(r)
     if pick:
         c = round2_decision(held, pick, DEFAULT, TASKS)
         means = ", ".join(f"`{k}` {v:.2f}" for k, v in c["means"].items() if v is not None)

@@ -13,7 +13,6 @@ rule 3 has a winner, issue #50's acceptance is read over seeds 0–2.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -22,7 +21,7 @@ sys.path.insert(0, str(REPO))
 
 from torchrl_bies.evaluation.results import collect_runs, edition_of  # noqa: E402
 from torchrl_bies.evaluation.tradeoff import (ADAM_BASELINE, GUARD, GUARD_MARGIN, HELD_OUT_SEEDS,  # noqa: E402
-                                              MIN_WINS, SGD_BASELINE, acceptance, exploitation, held_out,
+                                              MIN_WINS, SGD_BASELINE, acceptance, exploitation, final_score, held_out,
                                               held_out_data, linear_check, select, weight_trend)
 
 #: the screening tasks and variants, as declared
@@ -96,8 +95,8 @@ def main() -> None:
             if "first edition" in name:
                 continue
             if r["algo"] == "bc":
-                bc[task] = _final(r)
-            finals.setdefault(r["algo"], {})[task] = _final(r)
+                bc[task] = final_score(r)
+            finals.setdefault(r["algo"], {})[task] = final_score(r)
             if x is not None:
                 exploit.setdefault(r["algo"], {})[task] = x
             trend.setdefault(r["algo"], {})[task] = t["trends"]
@@ -163,17 +162,12 @@ def _rel(path: Path) -> str:
         return str(path)
 
 
-def _final(run: dict) -> float:
-    """A run's final score; a null one (strict JSON's non-finite) is the worst, never a missing run."""
-    return -math.inf if run.get("final_score") is None else float(run["final_score"])
-
-
 def _scores(runs: list[dict]) -> tuple[dict, dict, dict]:
     """``{seed: {config: {task: value}}}`` of the final score, M − E and the weight's trend."""
     finals, exploit, trend = {}, {}, {}
     for r in runs:
         seed, task, algo = int(r["seed"]), f"{r['env']}-{r['level']}", r["algo"]
-        finals.setdefault(seed, {}).setdefault(algo, {})[task] = _final(r)
+        finals.setdefault(seed, {}).setdefault(algo, {})[task] = final_score(r)
         if (x := exploitation(r)) is not None:
             exploit.setdefault(seed, {}).setdefault(algo, {})[task] = x
         trend.setdefault(seed, {}).setdefault(algo, {})[task] = weight_trend(r["metrics"])["trends"]
@@ -262,7 +256,7 @@ def _held_out(runs: list[dict], screening: dict, linear: Path | None = None) -> 
     finals = {}
     for r in lin_runs:
         if not datasets or r.get("dataset") in datasets:
-            finals.setdefault(r["algo"], {})[int(r["seed"])] = _final(r)
+            finals.setdefault(r["algo"], {})[int(r["seed"])] = final_score(r)
     lin = linear_check(finals, w)
     cells = ", ".join(f"seed {s}: {_f(lin['winner'][s])} vs {_f(lin['bc'][s])}" for s in lin["winner"])
     lines += [f"- on the noisy-linear dataset (`{linear.name if linear else '–'}`), ≥ BC in the mean and on every "

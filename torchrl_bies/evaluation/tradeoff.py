@@ -29,7 +29,7 @@ import math
 import statistics
 
 __all__ = ["weight_trend", "exploitation", "same_family_baseline", "select", "held_out", "held_out_data", "acceptance",
-           "linear_check", "select_round2", "round2_decision", "ROUND2_VARIANTS", "ROUND2_GAIN",
+           "linear_check", "final_score", "select_round2", "round2_decision", "ROUND2_VARIANTS", "ROUND2_GAIN",
            "ALPHA_TREND", "MULTIPLIER_TREND",
            "BC_MARGIN", "EXPLOITATION_LIMIT", "WIN_MARGIN", "SGD_BASELINE", "ADAM_BASELINE"]
 
@@ -94,6 +94,15 @@ def weight_trend(rows: list[dict], window: int = 20) -> dict:
         by = {(True, True): "both", (True, False): "alpha", (False, True): "multiplier"}.get((by_alpha, by_multiplier))
     return {"alpha_first": a0, "alpha_last": a1, "multiplier_first": m0, "multiplier_last": m1,
             "multiplier_factor": factor, "trends": trends, "by": by}
+
+
+def final_score(run: dict) -> float:
+    """A run's final score; a null one (strict JSON's non-finite) is the worst, never a missing run.
+
+    >>> final_score({"final_score": 40.0}), final_score({"final_score": None})
+    (40.0, -inf)
+    """
+    return -math.inf if run.get("final_score") is None else float(run["final_score"])
 
 
 def exploitation(run: dict) -> float | None:
